@@ -3,9 +3,10 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+BENCH_STAMP := $(VENV)/.bench-installed
 PROFILE ?= paper
 
-.PHONY: report test smoke unit notebooks bench clean venv
+.PHONY: report test smoke unit bench clean venv fuzz
 
 $(STAMP): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -16,8 +17,9 @@ $(STAMP): requirements.txt pyproject.toml
 
 venv: $(STAMP)
 
+# every model trained and every notebook executed under the profile; the planned schedule is printed first
 report: $(STAMP)
-	$(BIN)/python -m humangen.report --profile $(PROFILE)
+	$(BIN)/python -m humangen.pipeline --profile $(PROFILE)
 
 # unit tests, the stored notebooks under nbval, then a papermill smoke run of the whole pipeline
 test: $(STAMP)
@@ -26,12 +28,21 @@ test: $(STAMP)
 	$(MAKE) smoke
 
 smoke: $(STAMP)
-	$(BIN)/python -m humangen.report --profile smoke --out build/smoke --check
+	$(BIN)/python -m humangen.pipeline --profile smoke --out build/smoke --check
 
 unit: $(STAMP)
 	$(BIN)/python -m pytest -q tests
 
-bench: $(STAMP)
+# the readers' fuzz tests with a long budget (the unit tests run the same tests with 2,000 examples)
+fuzz: $(STAMP)
+	HUMANGEN_FUZZ_EXAMPLES=50000 $(BIN)/python -m pytest -q tests/test_fuzz.py
+
+# the peer BVH readers bench_load.py compares against, pinned in benchmarks/requirements.txt (not humangen's)
+$(BENCH_STAMP): $(STAMP) benchmarks/requirements.txt
+	$(BIN)/python -m pip install -q --no-deps -r benchmarks/requirements.txt
+	touch $(BENCH_STAMP)
+
+bench: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/bench_load.py
 	$(BIN)/python benchmarks/bench_train.py
 

@@ -3,10 +3,10 @@
     .venv/bin/python benchmarks/bench_inbetween.py build/inbetween/paper/checkpoint.pt            # test: 08, 09
     .venv/bin/python benchmarks/bench_inbetween.py CKPT --subjects 06 --out val.csv                # validation
 
-Every window of evaluation.gap_windows is wiped with evaluation.visible (NaN outside the frames the protocol
-allows) before either method sees it; SLERP is fill_slerp(root="lerp"); the error is
-metrics.joint_position_error_cm over the gap frames, every joint, root trajectory included. Rows: protocol, gap,
-subject (and "all"), windows, frames, SLERP cm, model cm, ratio = model / SLERP (frame-weighted means).
+The evaluation engine (humangen.evaluation.evaluate, position metric only) scores the model and SLERP
+(fill_slerp, root="lerp") on the same gap windows, each wiped to what its protocol allows. Rows: protocol, gap,
+subject (and "all"), windows, frames, SLERP cm, model cm, ratio = model / SLERP (window means; within one gap
+length every window has the same frames, so these are the frame-weighted means too).
 """
 from __future__ import annotations
 
@@ -15,46 +15,30 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from humangen.datasets import load_dataset  # noqa: E402
-from humangen.evaluation import GAPS, PROTOCOLS, gap_windows, visible  # noqa: E402
-from humangen.inpaint import fill_slerp  # noqa: E402
-from humangen.metrics import joint_position_error_cm_per_frame  # noqa: E402
-from humangen.train_inbetween import load_inbetween  # noqa: E402
+from humangen.evaluation import GAPS, PROTOCOLS, evaluate  # noqa: E402
+from humangen.fills import InbetweenFill, fill_slerp  # noqa: E402
 
 
 def score(ckpt, ds, trials, gaps=GAPS, protocols=tuple(PROTOCOLS)) -> pd.DataFrame:
     rows = []
     for proto in protocols:
-        ctx = PROTOCOLS[proto]
-        fill = load_inbetween(ckpt, context=ctx)
-        for g in gaps:
-            for tid in trials:
-                m = ds.motions[tid]
-                for w in gap_windows(tid, m.n_frames, g, ctx):
-                    seen = visible(m, w)
-                    frames = np.arange(w.a + 1, w.b) - w.start
-                    ref = m[w.start:w.b + 1]
-                    # scored on the window's frames only: positions are per frame, so this equals scoring the
-                    # whole motion at the gap frames, at a fraction of the forward kinematics
-                    e_s = joint_position_error_cm_per_frame(fill_slerp(seen, [w.gap], root="lerp")[w.start:w.b + 1],
-                                                            ref, frames)
-                    e_m = joint_position_error_cm_per_frame(fill(seen, [w.gap], root="lerp")[w.start:w.b + 1],
-                                                            ref, frames)
-                    rows.append({"protocol": proto, "gap": g, "subject": m.source.get("subject", ""),
-                                 "trial": tid, "frames": len(frames), "slerp_sum": e_s.sum(), "model_sum": e_m.sum()})
-    df = pd.DataFrame(rows)
+        methods = {"model": InbetweenFill.from_checkpoint(ckpt, context=PROTOCOLS[proto]), "SLERP": fill_slerp}
+        rows.append(evaluate(ds, methods, gaps=list(gaps), protocol=proto, trials=trials, with_l2p=False,
+                             metrics=("pos_cm",)))
+    df = pd.concat(rows, ignore_index=True)
+    df = df.pivot_table(index=["protocol", "gap", "subject", "trial", "a"], columns="method", values="pos_cm")
+    df = df.reset_index()
     out = []
     for keys, grp in [(k, v) for k, v in df.groupby(["protocol", "gap", "subject"])] + \
             [((p, g, "all"), v) for (p, g), v in df.groupby(["protocol", "gap"])]:
-        f = grp["frames"].sum()
-        s, mo = grp["slerp_sum"].sum() / f, grp["model_sum"].sum() / f
-        out.append({"protocol": keys[0], "gap": keys[1], "subject": keys[2], "windows": len(grp), "frames": f,
-                    "slerp_cm": s, "model_cm": mo, "ratio": mo / s})
+        s, mo = grp["SLERP"].mean(), grp["model"].mean()
+        out.append({"protocol": keys[0], "gap": keys[1], "subject": keys[2], "windows": len(grp),
+                    "frames": len(grp) * keys[1], "slerp_cm": s, "model_cm": mo, "ratio": mo / s})
     return pd.DataFrame(out).sort_values(["protocol", "subject", "gap"]).reset_index(drop=True)
 
 

@@ -6,8 +6,9 @@ Compared, on the real cmu-walk training poses, in one run:
   DataLoader(shuffle=True, num_workers=4), autograd, torch.optim.Adam. Timed with torch's default thread count
   and with one thread; the faster counts (so a busy machine cannot flatter the ratio).
 - autograd32: plain PyTorch done well: float32 tensors in memory, autograd, torch.optim.Adam(fused=True).
-- fast: humangen.train.FastEngine (hand-written forward/backward, one flat fused Adam), one thread.
-Then the paper profile (ceil(N / batch) steps x epochs per model, plus one test-set evaluation per epoch) is
+- fast: humangen.training.pose.FastEngine (hand-written forward/backward, one flat fused Adam), one thread.
+Then the paper profile (notebooks/profiles/paper.yaml: ceil(N / batch) steps x epochs per model, plus one
+test-set evaluation per epoch) is
 projected for two processes of one thread each, as the pipeline trains the three models: once from the solo
 rates and once with the slow-down measured when two training processes share the machine.
 
@@ -28,14 +29,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+import yaml  # noqa: E402
 from torch.utils.data import DataLoader, Dataset  # noqa: E402
 
+from humangen import paths  # noqa: E402
 from humangen.datasets import load_dataset  # noqa: E402
-from humangen.models import PAPER_HPARAMS, build_model  # noqa: E402
-from humangen.train import AutogradEngine, FastEngine, evaluate  # noqa: E402
+from humangen.models import build_model  # noqa: E402
+from humangen.training.pose import AutogradEngine, FastEngine, evaluate  # noqa: E402
 
 ORDER = ["ae_large", "ae_small", "vae"]
 MAX_S = 10.0  # seconds at most per measurement
+# the report's hyperparameters per model (epochs, batch_size, lr), as the pipeline runs them
+PAPER_HPARAMS = yaml.safe_load((paths.PROFILES / "paper.yaml").read_text())["models"]
 
 
 class OriginalPoses(Dataset):

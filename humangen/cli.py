@@ -35,35 +35,51 @@ def parse_frames(specs: list[str], n_frames: int) -> list[tuple[int, int]]:
     return gaps
 
 
+def _output_path(args) -> Path:
+    """-o checked before any work: not a folder, not under a file, not the input unless --force."""
+    out = Path(args.output)
+    if out.is_dir():
+        raise ValueError(f"-o {out}: is a folder; give a file name, e.g. {out / 'filled.bvh'}")
+    parent = next((p for p in out.absolute().parents if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise ValueError(f"-o {out}: {parent} is a file, not a folder")
+    if out.exists() and Path(args.input).exists() and out.samefile(args.input) and not args.force:
+        raise ValueError(f"-o {out} is the input file; it would be overwritten (pass --force to do that)")
+    return out
+
+
 def cmd_inpaint(args) -> int:
-    from .inpaint import fill_slerp
+    from .device import resolve as resolve_device
+    from .fills import InbetweenFill, fill_slerp
     from .io.bvh import read_bvh, write_bvh
 
+    out_path = _output_path(args)
+    resolve_device(args.device)  # a bad --device fails before any work, whatever the method
     motion = read_bvh(args.input)
     gaps = parse_frames(args.frames, motion.n_frames)
     if args.method == "slerp":
         out = fill_slerp(motion, gaps, root="lerp")
         used = "SLERP"
     else:
-        from .train_inbetween import load_inbetween
-
         ckpt = Path(args.model) if args.model else DEFAULT_MODEL
         if not ckpt.exists():
             raise FileNotFoundError(f"{ckpt}: model checkpoint not found (train one with `make report`, or pass "
                                     "--model CKPT, or --method slerp)")
-        fill = load_inbetween(ckpt)
+        fill = InbetweenFill.from_checkpoint(ckpt, device=args.device)
         out = fill(motion, gaps, root="lerp")
-        used = f"model {ckpt}"
-    write_bvh(out, args.output)
+        rate = float(fill.config["fps"])
+        used = f"model {ckpt}" + (f" (resampled {motion.fps:g} -> {rate:g} -> {motion.fps:g} fps)"
+                                  if abs(rate - motion.fps) > 1e-6 else "")
+    write_bvh(out, out_path)
     n = sum(b - a - 1 for a, b in gaps)
-    print(f"filled {n} frames in {len(gaps)} gap(s) of {args.input} with {used}; wrote {args.output}")
+    print(f"filled {n} frames in {len(gaps)} gap(s) of {args.input} with {used}; wrote {out_path}")
     return 0
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="humangen", description="Generative models of human walking motion.")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    rp = sub.add_parser("report", help="run the notebooks and build the report (see python -m humangen.report -h)")
+    rp = sub.add_parser("report", help="run the notebooks and build the report (see python -m humangen.pipeline -h)")
     rp.add_argument("rest", nargs=argparse.REMAINDER)
     ip = sub.add_parser("inpaint", help="fill missing frames of a BVH file")
     ip.add_argument("input", help="BVH file with the skeleton the model was trained on")
@@ -72,15 +88,18 @@ def main(argv=None) -> int:
     ip.add_argument("--model", default=None, help=f"in-betweening checkpoint (default: {DEFAULT_MODEL})")
     ip.add_argument("--method", choices=["model", "slerp"], default="model")
     ip.add_argument("-o", "--output", required=True, help="BVH file to write")
+    ip.add_argument("--force", action="store_true", help="allow -o to be the input file (overwrites it)")
+    ip.add_argument("--device", default="auto", help="auto (CUDA when present, else CPU), cpu or cuda[:N]")
     args = ap.parse_args(argv)
     if args.cmd == "report":
-        from .report import main as report_main
+        from .pipeline.runner import main as report_main
 
         return report_main(args.rest)
     try:
         return cmd_inpaint(args)
-    except (ValueError, FileNotFoundError, KeyError) as e:
-        print(f"humangen inpaint: error: {e}", file=sys.stderr)
+    except (ValueError, OSError, KeyError) as e:  # the readers' and checkpoints' errors name the file
+        msg = e.args[0] if isinstance(e, KeyError) and e.args else e
+        print(f"humangen inpaint: error: {msg}", file=sys.stderr)
         return 2
 
 

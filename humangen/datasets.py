@@ -25,7 +25,7 @@ from .motion import Motion
 from .progress import bar
 from .skeleton import Skeleton
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 
 # The CMU body joints that carry motion in the shipped files (the report's models saw SMPL's 22 body joints).
 # Left out: hand detail (FingerBase, HandIndex1, Thumb: noisy, the right thumb jumps by up to 177 degrees between
@@ -73,6 +73,14 @@ class DatasetSpec:
     reader_args: dict = field(default_factory=dict)
     feet: list[str] = field(default_factory=list)
     description: str = ""
+    # Axes every consumer reads (metrics, evaluation, the in-betweener, rendering): the world's up axis, and the
+    # root joint's local axis that points forward when the body faces forward (0 x, 1 y, 2 z).
+    up_axis: int = 1  # BVH files here are Y-up; AMASS is Z-up
+    forward_axis: int = 2  # CMU BVH Hips and SMPL's pelvis face their local +Z
+
+    @property
+    def up(self) -> str:
+        return "xyz"[self.up_axis]
 
 
 @dataclass
@@ -82,6 +90,7 @@ class Dataset:
     normalizer: Normalizer
     rep: str
     cache_path: Path | None = None
+    key: str = ""  # content key: the files' bytes and every loading parameter; models trained on it record it
     _split: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -177,14 +186,15 @@ def amass_cmu_walk(root: str | Path, body_model: str | Path | None = None) -> Da
                            f"e.g. {missing[:3]}")
     return DatasetSpec(name="amass-cmu-walk", trials=trials, joints=SMPL_BODY_JOINTS, unit_cm=100.0,
                        table_motion="39_12", unlike_motion="46_01", reader="amass", feet=SMPL_FEET,
-                       reader_args={"body_model": str(body_model) if body_model else None},
+                       reader_args={"body_model": str(body_model) if body_model else None}, up_axis=2,
                        description="AMASS CMU, SMPL-H, the report's 80 walk trials and split")
 
 
 def bvh_folder(root: str | Path, test: str | list[str] = "", subject: str | None = None,
                test_subjects: list[str] | None = None, joints: list[str] | None = None, unit_cm: float = 1.0,
                pattern: str = "**/*.bvh", feet: list[str] | None = None, name: str = "bvh-folder",
-               table_motion: str | None = None, drop_first_frame: bool = False) -> DatasetSpec:
+               table_motion: str | None = None, drop_first_frame: bool = False, up_axis: int = 1,
+               forward_axis: int = 2) -> DatasetSpec:
     """Any folder of BVH files.
 
     Split by file name: `test` is one or more fnmatch patterns on the file stem (e.g. "*_old_*").
@@ -193,15 +203,23 @@ def bvh_folder(root: str | Path, test: str | list[str] = "", subject: str | None
     root = Path(root)
     if not root.is_dir():
         raise DatasetError(f"{root}: folder not found")
-    files = sorted(root.glob(pattern))
+    # hidden files are never trials: an interrupted write's temporary file starts with a dot
+    files = sorted(f for f in root.glob(pattern) if not any(p.startswith(".") for p in f.relative_to(root).parts))
     if not files:
         raise DatasetError(f"{root}: no files match {pattern!r}")
     pats = [test] if isinstance(test, str) else list(test)
+    if subject:
+        try:
+            subject_re = re.compile(subject)
+        except re.error as e:
+            raise DatasetError(f"subject pattern {subject!r} is not a valid regular expression: {e}") from None
+        if subject_re.groups < 1:
+            raise DatasetError(f"subject pattern {subject!r} needs a group for the subject id, e.g. r'(\\d+)_'")
     trials = []
     for f in files:
         stem = f.stem
         if subject:
-            m = re.search(subject, stem)
+            m = subject_re.search(stem)
             if not m:
                 raise DatasetError(f"{f}: subject pattern {subject!r} does not match the file name")
             subj = m.group(1)
@@ -217,15 +235,23 @@ def bvh_folder(root: str | Path, test: str | list[str] = "", subject: str | None
     first_test = next(t.id for t in trials if t.split == "test")
     return DatasetSpec(name=name, trials=trials, joints=joints, unit_cm=unit_cm,
                        table_motion=table_motion or first_test, drop_first_frame=drop_first_frame,
-                       feet=feet or [], description=f"BVH files under {root}")
+                       feet=feet or [], description=f"BVH files under {root}", up_axis=up_axis,
+                       forward_axis=forward_axis)
 
 
 REGISTRY = {"cmu-walk": cmu_walk, "amass-cmu-walk": amass_cmu_walk, "bvh-folder": bvh_folder}
 
 
 def get_spec(name: str, **params) -> DatasetSpec:
+    import inspect
+
     if name not in REGISTRY:
         raise DatasetError(f"unknown dataset {name!r}; known: {sorted(REGISTRY)}")
+    accepted = inspect.signature(REGISTRY[name]).parameters
+    unknown = sorted(set(params) - set(accepted))
+    if unknown:
+        raise DatasetError(f"dataset {name!r} takes no parameter {', '.join(map(repr, unknown))}; it takes "
+                           f"{', '.join(accepted)}")
     return REGISTRY[name](**params)
 
 
@@ -244,15 +270,32 @@ def _read(spec: DatasetSpec, trial: Trial) -> Motion:
         m = read_bvh(trial.path, unit_cm=spec.unit_cm, source=src)
     if spec.drop_first_frame:
         m = m[1:]
+    m.up_axis = spec.up_axis
     if m.n_frames < 2:
         raise DatasetError(f"{trial.path}: only {m.n_frames} frame(s) of motion")
     return m
+
+
+def _check_alike(spec: DatasetSpec, motions: dict[str, Motion]) -> None:
+    """One skeleton and one frame rate per dataset: the models and the evaluation assume both."""
+    first = spec.trials[0]
+    m0 = motions[first.id]
+    for t in spec.trials[1:]:
+        m = motions[t.id]
+        if not m.skeleton.matches(m0.skeleton):
+            extra = sorted(set(m.skeleton.names) ^ set(m0.skeleton.names))[:6]
+            raise DatasetError(f"{t.path}: another skeleton than {first.path} ({m.skeleton.n_joints} joints against "
+                               f"{m0.skeleton.n_joints}; differing names {extra}); one dataset holds one skeleton")
+        if not np.isclose(m.fps, m0.fps):
+            raise DatasetError(f"{t.path}: {m.fps:g} fps, but {first.path} is at {m0.fps:g} fps; one dataset holds "
+                               "one frame rate (resample the files, humangen.motion.resample)")
 
 
 def _cache_key(spec: DatasetSpec, rep: str, norm: str) -> str:
     h = hashlib.blake2b(digest_size=12)
     params = {"v": CACHE_VERSION, "name": spec.name, "joints": spec.joints, "unit": spec.unit_cm, "rep": rep,
               "norm": norm, "drop": spec.drop_first_frame, "reader": spec.reader, "args": spec.reader_args,
+              "axes": [spec.up_axis, spec.forward_axis], "feet": spec.feet,
               "trials": [(t.id, t.subject, t.split) for t in spec.trials]}
     h.update(json.dumps(params, sort_keys=True).encode())
     for t in spec.trials:
@@ -286,7 +329,8 @@ def _save(path: Path, ds: "Dataset") -> None:
         arrays[f"root_{i}"] = m.root_pos
         if m.joint_trans is not None:
             arrays[f"trans_{i}"] = m.joint_trans
-        meta["trials"].append({"id": tid, "fps": m.fps, "source": m.source, "skeleton": _skeleton_meta(m.skeleton)})
+        meta["trials"].append({"id": tid, "fps": m.fps, "source": m.source, "up_axis": m.up_axis,
+                               "skeleton": _skeleton_meta(m.skeleton)})
     for k, v in normalizer.to_dict().items():
         arrays[f"norm_{k}"] = np.asarray(v)
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
@@ -303,7 +347,7 @@ def _load(path: Path) -> tuple[dict[str, Motion], Normalizer, dict]:
             motions[t["id"]] = Motion(lrot=z[f"lrot_{i}"], root_pos=z[f"root_{i}"], fps=t["fps"],
                                       skeleton=_skeleton_from_meta(t["skeleton"]),
                                       joint_trans=z[f"trans_{i}"] if f"trans_{i}" in z else None,
-                                      source=t["source"])
+                                      source=t["source"], up_axis=int(t.get("up_axis", 1)))
         norm = Normalizer.from_dict({k: z[f"norm_{k}"] for k in ("mean", "std", "mode", "rep", "eps")})
         split = {s: z[f"split_{s}"] for s in ("train", "test")}
     return motions, norm, split
@@ -320,14 +364,16 @@ def load_dataset(name: str = "cmu-walk", rep: str = "matrix", norm: str = "share
     for t in spec.trials:
         if not t.path.exists():
             raise DatasetError(f"{t.path}: file of trial {t.id} not found")
-    key = _cache_key(spec, rep, norm) if cache else None
+    key = _cache_key(spec, rep, norm)
     cpath = paths.CACHE / f"{name}-{key}.npz" if cache else None
     if cache and cpath.exists():
         motions, normalizer, split = _load(cpath)
         if list(motions) == [t.id for t in spec.trials]:
-            return Dataset(spec=spec, motions=motions, normalizer=normalizer, rep=rep, cache_path=cpath, _split=split)
+            return Dataset(spec=spec, motions=motions, normalizer=normalizer, rep=rep, cache_path=cpath, key=key,
+                           _split=split)
     motions = {t.id: _read(spec, t) for t in bar(spec.trials, desc=f"reading {name}", progress=progress)}
-    ds = Dataset(spec=spec, motions=motions, normalizer=Normalizer(np.zeros(1), np.ones(1)), rep=rep)
+    _check_alike(spec, motions)
+    ds = Dataset(spec=spec, motions=motions, normalizer=Normalizer(np.zeros(1), np.ones(1)), rep=rep, key=key)
     ds.joint_idx()  # fails early, naming missing joints
     ds.normalizer = Normalizer.fit(ds.split_features("train", normalized=False), mode=norm, rep=rep)
     if cache:

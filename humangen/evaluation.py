@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .inpaint import Gap
+from .fills import Gap
 from .motion import Motion
 
 GAPS = [1, 2, 4, 8, 16, 32, 64, 128]
@@ -89,39 +89,40 @@ def visible_all(motion: Motion, windows: list[Window]) -> Motion:
     return out
 
 
-def _window_metrics(pred: Motion, ref: Motion, w: Window, joint_idx, feet, floor, stats, l2p_joints) -> dict:
-    from . import metrics as M
+def _scorers(ds, ref0: Motion, with_l2p: bool) -> dict:
+    """metric -> score(pred crop, ref crop, window in crop frames, floor) for one dataset's test motions."""
+    from . import metrics
 
-    gap = np.arange(w.a + 1, w.b)
-    row = {"pos_cm": M.joint_position_error_cm(pred, ref, gap),
-           "rot_deg": M.global_rotation_error_deg(pred, ref, gap, joints=joint_idx),
-           "report_mse": M.report_mse(pred, ref, joint_idx, gap),
-           "l2q": M.l2q(pred, ref, gap, joints=joint_idx),
-           "npss": M.npss(pred, ref, gap, joints=joint_idx) if gap.size >= 4 else np.nan}
-    if stats is not None:
-        row["l2p"] = M.l2p(pred, ref, gap, stats, joints=l2p_joints)
+    joint_idx = ds.joint_idx(ref0)
+    feet = [f for f in ds.spec.feet if f in ref0.skeleton.names]
+    fwd = ds.spec.forward_axis
+
+    def gap(w):
+        return np.arange(w.a + 1, w.b)
+
+    out = {"pos_cm": lambda p, r, w, fl: metrics.joint_position_error_cm(p, r, gap(w)),
+           "rot_deg": lambda p, r, w, fl: metrics.global_rotation_error_deg(p, r, gap(w), joints=joint_idx),
+           "report_mse": lambda p, r, w, fl: metrics.report_mse(p, r, joint_idx, gap(w)),
+           "l2q": lambda p, r, w, fl: metrics.l2q(p, r, gap(w), joints=joint_idx),
+           "npss": lambda p, r, w, fl: (metrics.npss(p, r, gap(w), joints=joint_idx, forward_axis=fwd)
+                                        if w.b - w.a - 1 >= 4 else np.nan)}
+    if with_l2p:
+        train = [ds.motions[t] for t in ds.train_ids]
+        stats = metrics.position_stats(train, joints=joint_idx, forward_axis=fwd)
+        # a joint that never moves (Bandai's joint_Root) has zero std: L2P cannot normalise it, and it carries nothing
+        still = (stats[1].reshape(-1, 3) <= 0).any(axis=1)
+        l2p_joints = [j for j, s in zip(joint_idx, still) if not s]
+        if still.any():
+            stats = metrics.position_stats(train, joints=l2p_joints, forward_axis=fwd)
+        out["l2p"] = lambda p, r, w, fl: metrics.l2p(p, r, gap(w), stats, joints=l2p_joints, forward_axis=fwd)
     if feet:
-        steps = np.arange(w.a, w.b)  # speeds into and out of the gap both count
-        row["skate"] = M.foot_skate(pred, feet, steps, floor=floor)
-        row["skate_ref"] = M.foot_skate(ref, feet, steps, floor=floor)
-    if w.a + 1 >= 2 and w.b <= pred.n_frames - 2:
-        row["pop"] = M.pop(pred, ref, w.a + 1, w.b)
-    return row
+        # speeds into and out of the gap both count
+        out["skate"] = lambda p, r, w, fl: metrics.foot_skate(p, feet, np.arange(w.a, w.b), floor=fl)
+    out["pop"] = lambda p, r, w, fl: metrics.pop(p, r, w.a + 1, w.b) if w.a + 1 >= 2 and w.b <= p.n_frames - 2 else np.nan
+    return out
 
 
-def evaluate(ds, methods: dict, gaps=GAPS, protocol: str = "keyframes", trials=None, stride_scale: float = 1.0,
-             with_l2p: bool = True, progress=None) -> "pd.DataFrame":
-    """One row per (method, trial, gap placement) with every metric over the gap frames.
-
-    methods: name -> fill(motion, gaps, root="lerp"); a method with a `context` attribute larger than the
-    protocol allows is refused. All placements of one gap length in one trial are filled in one call (they do not
-    overlap), on the motion with every frame the protocol hides wiped to NaN; then each window is scored on its crop.
-    """
-    import pandas as pd
-
-    from . import metrics as M
-    from .progress import bar
-
+def _check_methods(methods: dict, protocol: str) -> int:
     if protocol not in PROTOCOLS:
         raise ValueError(f"protocol must be one of {list(PROTOCOLS)}, got {protocol!r}")
     context = PROTOCOLS[protocol]
@@ -129,56 +130,102 @@ def evaluate(ds, methods: dict, gaps=GAPS, protocol: str = "keyframes", trials=N
         if getattr(fill, "context", 1) > context:
             raise ValueError(f"method {name} reads {fill.context} frames before a gap; protocol {protocol} allows "
                              f"{context}")
+    return context
+
+
+def fill_windows(fill, name: str, ref: Motion, windows: list[Window], seen: Motion | None = None) -> Motion:
+    """The reference with every window's gap filled by `fill`, which sees only what the windows' protocol allows
+    (all placements in one call: they do not overlap); seen: visible_all(ref, windows) if already made."""
+    from .motion import splice
+
+    gaps = [w.gap for w in windows]
+    filled = fill(visible_all(ref, windows) if seen is None else seen, gaps, root="lerp")
+    gap_idx = np.concatenate([np.arange(w.a + 1, w.b) for w in windows])
+    if not (np.isfinite(filled.lrot[gap_idx]).all() and np.isfinite(filled.root_pos[gap_idx]).all()):
+        raise ValueError(f"method {name} left non-finite values in the gaps of {ref.name}: did it read frames its "
+                         "protocol hides?")
+    return splice(ref, filled, gaps)  # the known frames are the reference's; only the gaps come from the method
+
+
+def evaluate(ds, methods: dict, gaps=GAPS, protocol: str = "keyframes", trials=None, stride_scale: float = 1.0,
+             with_l2p: bool = True, metrics=None, progress=None) -> "pd.DataFrame":
+    """One row per (method, trial, gap placement) with every metric (or those named in `metrics`) over the gap.
+
+    methods: name -> fill(motion, gaps, root="lerp"); a method with a `context` attribute larger than the
+    protocol allows is refused. Placements: gap_windows every round(max(8, gap + context) * stride_scale) frames.
+    Each window is scored on its crop (MARGIN frames beyond it), with the dataset's up and forward axes.
+    """
+    import pandas as pd
+
+    from .metrics import foot_floor
+    from .progress import bar
+
+    context = _check_methods(methods, protocol)
     trials = list(trials or ds.test_ids)
-    joint_idx = ds.joint_idx(ds.motions[trials[0]])
-    feet = [f for f in ds.spec.feet if f in ds.motions[trials[0]].skeleton.names]
-    stats, l2p_joints = None, joint_idx
-    if with_l2p:
-        train = [ds.motions[t] for t in ds.train_ids]
-        stats = M.position_stats(train, joints=joint_idx)
-        # a joint that never moves (Bandai's joint_Root) has zero std: L2P cannot normalise it, and it carries nothing
-        still = (stats[1].reshape(-1, 3) <= 0).any(axis=1)
-        if still.any():
-            l2p_joints = [j for j, s in zip(joint_idx, still) if not s]
-            stats = M.position_stats(train, joints=l2p_joints)
+    ref0 = ds.motions[trials[0]]
+    scorers = _scorers(ds, ref0, with_l2p and (metrics is None or "l2p" in metrics))
+    if metrics is not None:
+        unknown = set(metrics) - set(METRICS)
+        if unknown:
+            raise ValueError(f"unknown metrics {sorted(unknown)}; known: {list(METRICS)}")
+        scorers = {k: v for k, v in scorers.items() if k in metrics}
+    feet = [f for f in ds.spec.feet if f in ref0.skeleton.names]
     rows = []
-    jobs = [(t, g) for t in trials for g in gaps]
-    for trial, g in bar(jobs, desc=f"evaluating ({protocol})", progress=progress):
+    for trial, g in bar([(t, g) for t in trials for g in gaps], desc=f"evaluating ({protocol})", progress=progress):
         ref = ds.motions[trial]
         stride = int(round(max(8, g + context) * stride_scale))
         windows = gap_windows(trial, ref.n_frames, g, context, stride=max(stride, g + context))
         if not windows:
             continue
-        seen = visible_all(ref, windows)
-        floor = M.foot_floor(ref, feet) if feet else None
+        floor = foot_floor(ref, feet) if feet and "skate" in scorers else None
+        crops = [crop(ref, w) for w in windows]
+        seen = visible_all(ref, windows)  # the same object for every method: they may share work on it
         for name, fill in methods.items():
-            filled = fill(seen, [w.gap for w in windows], root="lerp")
-            gap_idx = np.concatenate([np.arange(w.a + 1, w.b) for w in windows])
-            if not (np.isfinite(filled.lrot[gap_idx]).all() and np.isfinite(filled.root_pos[gap_idx]).all()):
-                raise ValueError(f"method {name} left non-finite values in the gaps of {trial} (gap {g}): did it "
-                                 "read frames its protocol hides?")
-            pred = ref.copy()  # the known frames are the reference's; only the gaps come from the method
-            for w in windows:
-                sl = slice(w.a + 1, w.b)
-                pred.lrot[sl] = filled.lrot[sl]
-                pred.root_pos[sl] = filled.root_pos[sl]
-                if pred.joint_trans is not None:
-                    pred.joint_trans[sl] = filled.joint_trans[sl]
-            for w in windows:
-                p, wl = crop(pred, w)
-                r, _ = crop(ref, w)
-                row = _window_metrics(p, r, wl, joint_idx, feet, floor, stats, l2p_joints)
+            pred = fill_windows(fill, name, ref, windows, seen)
+            for w, (r, wl) in zip(windows, crops):
+                p, _ = crop(pred, w)
                 rows.append({"method": name, "protocol": protocol, "trial": trial,
                              "subject": ref.source.get("subject", ""), "gap": g, "gap_s": g / ref.fps, "a": w.a,
-                             **row})
+                             **{k: score(p, r, wl, floor) for k, score in scorers.items()}})
     return pd.DataFrame(rows)
+
+
+# --- summaries ---------------------------------------------------------------------------------------------------
+
+
+def _interval(samples: tuple, statistic, n_boot: int, seed: int, ci: float) -> tuple[float, float]:
+    """Percentile-bootstrap interval of statistic(*samples, axis) with scipy (rows resampled together when there
+    are several samples: a paired bootstrap); a single value is its own interval."""
+    from scipy import stats
+
+    if samples[0].size < 2:
+        v = float(statistic(*samples, axis=-1))
+        return v, v
+    res = stats.bootstrap(samples, statistic, n_resamples=n_boot, confidence_level=ci, method="percentile",
+                          paired=len(samples) > 1, vectorized=True, random_state=np.random.default_rng(seed))
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def mean_ci(values, n_boot: int = 1000, seed: int = 0, ci: float = 0.95) -> dict:
+    """Mean of values with a percentile-bootstrap interval (seeded: same inputs, same interval); NaN values (e.g.
+    foot_skate with no contact frames) are left out, n says how many were used. Returns dict(mean, lo, hi, n)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[~np.isnan(v)]
+    if v.size == 0:
+        raise ValueError("mean_ci: no (non-NaN) values")
+    if not np.all(np.isfinite(v)):
+        raise ValueError("mean_ci: values contain infinities")
+    if not 0 < ci < 1:
+        raise ValueError(f"ci must lie in (0, 1), got {ci}")
+    if n_boot < 1:
+        raise ValueError(f"n_boot must be >= 1, got {n_boot}")
+    lo, hi = _interval((v,), np.mean, n_boot, seed, ci)
+    return {"mean": float(v.mean()), "lo": lo, "hi": hi, "n": int(v.size)}
 
 
 def summarize(df, metric: str = "pos_cm", by=("method", "gap"), n_boot: int = 1000, seed: int = 0):
     """Mean with a bootstrap 95% interval over gap placements, per group."""
     import pandas as pd
-
-    from .metrics import aggregate
 
     out = []
     for key, d in df.groupby(list(by), sort=False):
@@ -186,10 +233,14 @@ def summarize(df, metric: str = "pos_cm", by=("method", "gap"), n_boot: int = 10
         vals = vals[np.isfinite(vals)]
         if not vals.size:
             continue
-        agg = aggregate(vals, n_boot=n_boot, seed=seed)
+        agg = mean_ci(vals, n_boot=n_boot, seed=seed)
         out.append({**dict(zip(by, key if isinstance(key, tuple) else (key,))), "metric": metric,
                     "mean": agg["mean"], "lo": agg["lo"], "hi": agg["hi"], "n": int(vals.size)})
     return pd.DataFrame(out)
+
+
+def _ratio_of_means(v, b, axis=-1):
+    return v.mean(axis=axis) / b.mean(axis=axis)
 
 
 def ratio_to(df, baseline: str = "SLERP", metric: str = "pos_cm", n_boot: int = 1000, seed: int = 0):
@@ -197,7 +248,6 @@ def ratio_to(df, baseline: str = "SLERP", metric: str = "pos_cm", n_boot: int = 
     95% interval (placements resampled together for both)."""
     import pandas as pd
 
-    rng = np.random.default_rng(seed)
     keys = ["trial", "gap", "a"]
     base = df[df["method"] == baseline].set_index(keys)[metric]
     out = []
@@ -209,11 +259,28 @@ def ratio_to(df, baseline: str = "SLERP", metric: str = "pos_cm", n_boot: int = 
         v, b = v[ok], b[ok]
         if not v.size or b.mean() == 0:
             continue
-        idx = rng.integers(0, v.size, (n_boot, v.size))
-        boots = v[idx].mean(1) / b[idx].mean(1)
-        out.append({"method": method, "gap": gap, "ratio": v.mean() / b.mean(), "lo": np.quantile(boots, 0.025),
-                    "hi": np.quantile(boots, 0.975), "n": int(v.size)})
+        lo, hi = _interval((v, b), _ratio_of_means, n_boot, seed, 0.95)
+        out.append({"method": method, "gap": gap, "ratio": v.mean() / b.mean(), "lo": lo, "hi": hi, "n": int(v.size)})
     return pd.DataFrame(out, columns=["method", "gap", "ratio", "lo", "hi", "n"])
+
+
+def ratio_table(results: dict, method: str, baseline: str = "SLERP", by: str | None = None, n_boot: int = 1000,
+                seed: int = 0):
+    """`method` / `baseline` position error per protocol (and per `by` group, e.g. "subject") and gap, with paired
+    intervals and the baseline's own error in cm. results: protocol -> evaluate() rows of both methods."""
+    import pandas as pd
+
+    parts = []
+    for p, df in results.items():
+        for grp, d in (df.groupby(by) if by else [(None, df)]):
+            r = ratio_to(d, baseline, n_boot=n_boot, seed=seed)
+            r = r[r.method == method].assign(protocol=p)
+            if by:
+                r[by] = grp
+            r[f"{baseline} cm"] = r["gap"].map(d[d.method == baseline].groupby("gap")["pos_cm"].mean())
+            parts.append(r)
+    cols = ["protocol"] + ([by] if by else []) + ["gap", f"{baseline} cm", "ratio", "lo", "hi", "n"]
+    return pd.concat(parts, ignore_index=True)[cols]
 
 
 def method_table(summary, value: str = "mean", lower_is_better: bool = True, fmt: str = "{:.3f}"):
@@ -227,3 +294,29 @@ def method_table(summary, value: str = "mean", lower_is_better: bool = True, fmt
             shown.loc[m, gap] = f"**{shown.loc[m, gap]}**"
     shown.columns = [f"gap {c}" for c in shown.columns]
     return shown.reset_index()
+
+
+GOALS = {"keyframes": 0.5, "context": 0.4}  # model / SLERP position error at gaps >= 32 frames (the issue's goal)
+NOT_WORSE = 1.0005  # "never worse than SLERP": a mean ratio within 0.05% of 1 counts as a tie, not a loss
+
+
+def goal_table(ratios, protocol_col: str = "protocol"):
+    """Per protocol: worst ratio to SLERP at any gap, and the worst at gaps >= 32, against the goals."""
+    import pandas as pd
+
+    rows = []
+    for p, d in ratios.groupby(protocol_col, sort=False):
+        long = d[d["gap"] >= 32]
+        worst_any = d.loc[d["ratio"].idxmax()]
+        worst_long = long.loc[long["ratio"].idxmax()] if len(long) else None
+        goal = GOALS[p]
+        rows.append({"protocol": p,
+                     "worst ratio, any gap": round(float(worst_any["ratio"]), 4),
+                     "at gap": int(worst_any["gap"]),
+                     "never worse than SLERP": bool(worst_any["ratio"] <= NOT_WORSE),
+                     "worst ratio, gaps >= 32": round(float(worst_long["ratio"]), 3) if worst_long is not None
+                     else float("nan"),
+                     "goal, gaps >= 32": goal,
+                     "goal met": bool(worst_long is not None and worst_long["ratio"] <= goal
+                                      and worst_any["ratio"] <= NOT_WORSE)})
+    return pd.DataFrame(rows)

@@ -181,24 +181,9 @@ def _continuous(q: np.ndarray) -> np.ndarray:
 
 
 def _facing_rotation(root_rot: np.ndarray, up_axis: int, forward_axis: int) -> np.ndarray:
-    """(3, 3) rotation about the up axis taking the root's horizontal forward direction to a fixed horizontal axis.
-
-    LaFAN1's rotate_at_frame takes the root's local forward axis to global +X; here the target is +X too unless X is
-    up (then +Z). forward_axis is the root's local axis that points forward (CMU BVH Hips: Z; LaFAN1's hips: Y).
-    """
-    up = np.eye(3)[up_axis]
-    f = root_rot[:, forward_axis].copy()
-    f[up_axis] = 0.0
-    n = np.linalg.norm(f)
-    if n < 1e-6:
-        raise ValueError(f"root's local axis {forward_axis} is vertical at the key frame: choose the forward_axis "
-                         "that points forward in this skeleton")
-    f /= n
-    target = np.eye(3)[0 if up_axis != 0 else 2]
-    # Right-handed frames (a, up, a x up) for the source and target directions; R maps one onto the other.
-    src = np.stack([f, up, np.cross(f, up)], axis=1)
-    dst = np.stack([target, up, np.cross(target, up)], axis=1)
-    return dst @ src.T
+    """LaFAN1's rotate_at_frame takes the root's forward axis to global +X (here +Z when X is up); forward_axis is
+    the root's local axis that points forward (CMU BVH Hips: Z; LaFAN1's hips: Y)."""
+    return rot.facing_rotation(root_rot, up_axis, forward_axis, target_axis=0 if up_axis != 0 else 2)
 
 
 def _global_cm(m: Motion) -> tuple[np.ndarray, np.ndarray]:
@@ -242,6 +227,11 @@ def l2q(pred: Motion, ref: Motion, frames=None, joints=None) -> float:
     return float(l2q_per_frame(pred, ref, frames, joints).mean())
 
 
+def _up(m: Motion, up_axis: int | None) -> int:
+    """An explicit up axis, else the motion's own (set from its dataset's spec)."""
+    return m.up_axis if up_axis is None else int(up_axis)
+
+
 def _centre(gpos: np.ndarray, up_axis: int) -> np.ndarray:
     """(3,) the window's mean horizontal root position (up component 0): LaFAN1's "sequences around XZ = 0"."""
     c = gpos[:, 0].mean(axis=0)
@@ -255,7 +245,7 @@ def _canonical(gpos: np.ndarray, centre: np.ndarray, facing: np.ndarray) -> np.n
 
 
 def position_stats(motions, joints=None, window: int | None = None, offset: int | None = None,
-                   key_frame: int | None = None, up_axis: int = 1, forward_axis: int = 2
+                   key_frame: int | None = None, up_axis: int | None = None, forward_axis: int = 2
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Mean and std (each (K * 3,), joint-major x y z, cm) of canonical global positions over training windows.
 
@@ -265,7 +255,7 @@ def position_stats(motions, joints=None, window: int | None = None, offset: int 
     std over every frame of every window. LaFAN1 uses 50-frame windows every 20 frames and its key frame is the last
     of 10 context frames (index 9), at 30 fps; the defaults here (None) keep those durations at the motions' frame
     rate (at 120 fps: 200, 80, 39). Differences: positions in cm (LaFAN1's BVH units are cm), the root's forward axis
-    is a parameter (CMU Hips: local Z; LaFAN1: local Y), and up_axis is a parameter (both datasets: Y).
+    is a parameter (CMU Hips: local Z; LaFAN1: local Y), and the up axis is the motions' own (both datasets: Y).
     motions: Motions (or a dict of them) sharing a skeleton and fps.
     """
     ms = list(motions.values()) if isinstance(motions, dict) else list(motions)
@@ -284,6 +274,7 @@ def position_stats(motions, joints=None, window: int | None = None, offset: int 
         raise ValueError(f"need window >= 1, offset >= 1 and 0 <= key_frame < window; got {window}, {offset}, "
                          f"{key_frame}")
     j = _joints(sk, joints)
+    up_axis = _up(ms[0], up_axis)
     rows = []
     for m in ms:
         grot, gpos = _global_cm(m)
@@ -299,7 +290,7 @@ def position_stats(motions, joints=None, window: int | None = None, offset: int 
     return x.mean(axis=0), x.std(axis=0)
 
 
-def l2p_per_frame(pred: Motion, ref: Motion, frames, stats, joints=None, up_axis: int = 1, forward_axis: int = 2,
+def l2p_per_frame(pred: Motion, ref: Motion, frames, stats, joints=None, up_axis: int | None = None, forward_axis: int = 2,
                   key_frame: int | None = None) -> np.ndarray:
     """(F,) L2 norm of the difference of normalised canonical global positions, per frame."""
     _check_pair(pred, ref)
@@ -312,6 +303,7 @@ def l2p_per_frame(pred: Motion, ref: Motion, frames, stats, joints=None, up_axis
     if np.any(std <= 0):
         raise ValueError("stats std has zero entries: a position feature never varies in the training windows")
     key = _key_frame(f, key_frame, ref.n_frames)
+    up_axis = _up(ref, up_axis)
     gr_ref, gp_ref = _global_cm(ref)
     # The reference's canonical frame for both, as LaFAN1 re-orients each window before splitting prediction and
     # truth; the centring is shared too (it cancels in the difference anyway).
@@ -322,7 +314,7 @@ def l2p_per_frame(pred: Motion, ref: Motion, frames, stats, joints=None, up_axis
     return np.linalg.norm(np_ - nr, axis=1)
 
 
-def l2p(pred: Motion, ref: Motion, frames, stats, joints=None, up_axis: int = 1, forward_axis: int = 2,
+def l2p(pred: Motion, ref: Motion, frames, stats, joints=None, up_axis: int | None = None, forward_axis: int = 2,
         key_frame: int | None = None) -> float:
     """LaFAN1's L2P: mean over frames of || p_pred(t) - p_ref(t) ||_2 on normalised global positions.
 
@@ -383,7 +375,7 @@ def npss_features(m: Motion, frames=None, joints=None, facing: np.ndarray | None
     return _continuous(q).reshape(len(f), -1)
 
 
-def npss(pred: Motion, ref: Motion, frames=None, joints=None, up_axis: int = 1, forward_axis: int = 2,
+def npss(pred: Motion, ref: Motion, frames=None, joints=None, up_axis: int | None = None, forward_axis: int = 2,
          key_frame: int | None = None) -> float:
     """Normalized Power Spectrum Similarity (Gopalakrishnan et al. 2019) on global quaternions, as LaFAN1.
 
@@ -398,7 +390,7 @@ def npss(pred: Motion, ref: Motion, frames=None, joints=None, up_axis: int = 1, 
     _check_pair(pred, ref)
     f = _frames(frames, ref.n_frames)
     key = _key_frame(f, key_frame, ref.n_frames)
-    facing = _facing_rotation(ref.global_()[0][key, 0], up_axis, forward_axis)
+    facing = _facing_rotation(ref.global_()[0][key, 0], _up(ref, up_axis), forward_axis)
     qr = npss_features(ref, f, joints, facing)
     k = qr.shape[1] // 4
     qp = npss_features(pred, f, joints, facing, like=qr[0].reshape(k, 4))
@@ -408,14 +400,14 @@ def npss(pred: Motion, ref: Motion, frames=None, joints=None, up_axis: int = 1, 
 # --- physical plausibility ---------------------------------------------------------------------------------------
 
 
-def foot_floor(motion: Motion, feet, up_axis: int = 1) -> np.ndarray:
+def foot_floor(motion: Motion, feet, up_axis: int | None = None) -> np.ndarray:
     """(n_feet,) each foot joint's lowest height over the whole motion, cm: the default contact reference."""
     _check_motion(motion)
     j = _joints(motion.skeleton, feet)
-    return motion.positions()[:, j, up_axis].min(axis=0) * motion.skeleton.unit_cm
+    return motion.positions()[:, j, _up(motion, up_axis)].min(axis=0) * motion.skeleton.unit_cm
 
 
-def foot_skate(motion: Motion, feet, frames=None, height_threshold: float = 2.5, up_axis: int = 1,
+def foot_skate(motion: Motion, feet, frames=None, height_threshold: float = 2.5, up_axis: int | None = None,
                weighting: str = "none", floor=None) -> float:
     """Horizontal speed of feet in contact with the ground, cm/s.
 
@@ -441,6 +433,7 @@ def foot_skate(motion: Motion, feet, frames=None, height_threshold: float = 2.5,
     f = _frames(frames, motion.n_frames)
     j = _joints(motion.skeleton, feet)
     p = motion.positions()[:, j] * motion.skeleton.unit_cm  # (T, n_feet, 3) cm
+    up_axis = _up(motion, up_axis)
     floor = p[..., up_axis].min(axis=0) if floor is None else np.broadcast_to(np.asarray(floor, float), (len(j),))
     h = p[..., up_axis] - floor  # (T, n_feet)
     horiz = [a for a in range(3) if a != up_axis]
@@ -487,29 +480,3 @@ def pop(pred: Motion, ref: Motion, gap_start: int, gap_end: int, joints=None) ->
     _check_pair(pred, ref)
     return float(np.mean(boundary_jumps(pred, gap_start, gap_end, joints))
                  - np.mean(boundary_jumps(ref, gap_start, gap_end, joints)))
-
-
-# --- aggregation -------------------------------------------------------------------------------------------------
-
-
-def aggregate(values, n_boot: int = 1000, seed: int = 0, ci: float = 0.95) -> dict:
-    """Mean of per-motion (or per-gap) values with a percentile-bootstrap confidence interval.
-
-    Resamples the values with replacement n_boot times (numpy Generator seeded with `seed`: same inputs, same
-    interval) and takes the (1 - ci) / 2 and (1 + ci) / 2 quantiles of the resampled means. NaN values (e.g.
-    foot_skate with no contact frames) are left out; n is how many were used. Returns dict(mean, lo, hi, n).
-    """
-    v = np.asarray(values, dtype=np.float64).ravel()
-    v = v[~np.isnan(v)]
-    if v.size == 0:
-        raise ValueError("aggregate: no (non-NaN) values")
-    if not np.all(np.isfinite(v)):
-        raise ValueError("aggregate: values contain infinities")
-    if not 0 < ci < 1:
-        raise ValueError(f"ci must lie in (0, 1), got {ci}")
-    if n_boot < 1:
-        raise ValueError(f"n_boot must be >= 1, got {n_boot}")
-    rng = np.random.default_rng(seed)
-    means = v[rng.integers(0, v.size, size=(n_boot, v.size))].mean(axis=1)  # (n_boot,)
-    lo, hi = np.quantile(means, [(1 - ci) / 2, (1 + ci) / 2])
-    return {"mean": float(v.mean()), "lo": float(lo), "hi": float(hi), "n": int(v.size)}

@@ -7,6 +7,7 @@ import hashlib
 
 import numpy as np
 
+from . import rotations as rot
 from .skeleton import Skeleton, forward_kinematics
 
 
@@ -14,7 +15,8 @@ from .skeleton import Skeleton, forward_kinematics
 class Motion:
     """lrot (T, J, 3, 3) local rotations (root: global orientation); root_pos (T, 3) in skeleton units;
     joint_trans: optional (T, J, 3) per-frame local translations for files that animate every joint's position;
-    source: where it came from (path, trial id, subject, ...)."""
+    source: where it came from (path, trial id, subject, ...); up_axis: the world's up axis (0 x, 1 y, 2 z), set
+    from the dataset spec when loaded, so every consumer of a motion alone (metrics, fills, drawing) knows it."""
 
     lrot: np.ndarray
     root_pos: np.ndarray
@@ -22,6 +24,7 @@ class Motion:
     skeleton: Skeleton
     joint_trans: np.ndarray | None = None
     source: dict = field(default_factory=dict)
+    up_axis: int = 1
 
     def __post_init__(self):
         t, j = self.lrot.shape[:2]
@@ -29,6 +32,8 @@ class Motion:
             raise ValueError(f"motion: lrot {self.lrot.shape} does not fit a skeleton of {self.skeleton.n_joints}")
         if self.root_pos.shape != (t, 3):
             raise ValueError(f"motion: root_pos {self.root_pos.shape}, expected ({t}, 3)")
+        if self.up_axis not in (0, 1, 2):
+            raise ValueError(f"motion: up_axis must be 0, 1 or 2, got {self.up_axis!r}")
 
     @property
     def n_frames(self) -> int:
@@ -84,3 +89,60 @@ class Motion:
         jt = self.joint_trans.copy()
         jt[:, 0] = self.root_pos
         return jt
+
+
+def resample(motion: Motion, fps: float) -> Motion:
+    """The motion at another frame rate, over the same time span: frame k of the result is time k / fps, SLERP of
+    the local rotations and lerp of the translations between the two nearest frames (exact where times meet)."""
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"resample: fps must be a positive number, got {fps!r}")
+    if np.isclose(fps, motion.fps):
+        return motion.copy()
+    lr, rp, tr = time_warp(motion.lrot, motion.root_pos, motion.joint_trans, motion.fps / fps)
+    return replace(motion, lrot=lr, root_pos=rp, joint_trans=tr, fps=float(fps), source=dict(motion.source))
+
+
+def splice(ref: Motion, filled: Motion, gaps) -> Motion:
+    """The reference with only the frames strictly inside each gap (a, b) taken from `filled`."""
+    out = ref.copy()
+    for a, b in gaps:
+        sl = slice(a + 1, b)
+        out.lrot[sl] = filled.lrot[sl]
+        out.root_pos[sl] = filled.root_pos[sl]
+        if out.joint_trans is not None:
+            out.joint_trans[sl] = filled.joint_trans[sl]
+    return out
+
+
+# --- array transforms (training augmentation) ----------------------------------------------------------------------
+
+
+def mirror_motion(lrot, root, trans, perm, lat: int, world_axis: int):
+    """Reflect a motion left/right: L'_j = M L_twin(j) M in the joints' frames, the root's also reflected in the
+    world (M_w). Joint offsets stay (the rest skeletons here are nearly symmetric)."""
+    m_l = np.diag([-1.0 if a == lat else 1.0 for a in range(3)])
+    m_w = np.diag([-1.0 if a == world_axis else 1.0 for a in range(3)])
+    out = m_l @ lrot[:, perm] @ m_l  # (T, J, 3, 3)
+    out[:, 0] = m_w @ lrot[:, 0] @ m_l
+    r = root @ m_w
+    tr = None
+    if trans is not None:
+        tr = trans[:, perm] @ m_l
+        tr[:, 0] = trans[:, 0] @ m_w
+    return out, r, tr
+
+
+def time_warp(lrot, root, trans, speed: float):
+    """Resample a motion `speed` times faster (same fps): SLERP between the two nearest frames, lerp for
+    translations. Walking faster is not only walking in fast-forward, but cadence is what a gap must guess."""
+    if speed == 1.0:
+        return lrot, root, trans
+    t = np.arange(0.0, len(lrot) - 1 + 1e-9, speed)
+    # snap times within float noise of a frame onto it, so an exact ratio reproduces the frames exactly
+    t = np.where(np.abs(t - np.rint(t)) < 1e-9, np.rint(t), t)
+    i0 = np.clip(np.floor(t).astype(int), 0, max(len(lrot) - 2, 0))
+    u = t - i0
+    lr = rot.slerp_pairs(lrot[i0], lrot[i0 + 1], u)
+    rp = (1 - u[:, None]) * root[i0] + u[:, None] * root[i0 + 1]
+    tr = None if trans is None else (1 - u[:, None, None]) * trans[i0] + u[:, None, None] * trans[i0 + 1]
+    return lr, rp, tr

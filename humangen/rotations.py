@@ -157,6 +157,42 @@ def geodesic_angle(r0: np.ndarray, r1: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
+CANONICAL_UP = 1  # canonical frames are Y-up whatever the data's up axis, so one model or statistic serves both
+
+
+def facing_rotation(root_rot: np.ndarray, up_axis: int, forward_axis: int, target_axis: int = 2) -> np.ndarray:
+    """(..., 3, 3) root rotations -> (..., 3, 3) world-to-canonical rotations: the world's up axis onto +Y and
+    the root's horizontal forward direction (its local `forward_axis`) onto +`target_axis` (Z by default; X for
+    LaFAN1's metrics). For Y-up data this is a turn about Y.
+
+    A root whose forward axis points straight up (never in walking) falls back to its third axis, then to the
+    identity turn."""
+    root_rot = np.asarray(root_rot, dtype=np.float64)
+    if target_axis == CANONICAL_UP:
+        raise ValueError(f"facing: the target axis {target_axis} must be horizontal in the canonical (Y-up) frame")
+    eye = np.eye(3)
+
+    def horizontal(axis):
+        f = root_rot[..., :, axis].copy()
+        f[..., up_axis] = 0.0
+        return f, np.linalg.norm(f, axis=-1, keepdims=True)
+
+    f, n = horizontal(forward_axis)
+    alt, _ = horizontal(3 - up_axis - forward_axis) if forward_axis != up_axis else (f, n)
+    f = np.where(n < 1e-6, alt, f)
+    n = np.linalg.norm(f, axis=-1, keepdims=True)
+    # the world axis that the turn about up takes onto the target: a fallback for a vertical forward axis
+    fallback = eye[target_axis] if up_axis == CANONICAL_UP else eye[3 - up_axis - target_axis]
+    f = np.where(n < 1e-9, fallback, f / np.maximum(n, 1e-12))
+    up = np.broadcast_to(eye[up_axis], f.shape)
+    # right-handed frames (forward, up, forward x up) in the world and (target, Y, target x Y) in the canonical
+    # frame; R maps one onto the other
+    src = np.stack([f, up, np.cross(f, up)], axis=-1)
+    t, y = eye[target_axis], eye[CANONICAL_UP]
+    dst = np.broadcast_to(np.stack([t, y, np.cross(t, y)], axis=-1), src.shape)
+    return dst @ np.swapaxes(src, -1, -2)
+
+
 # --- torch -------------------------------------------------------------------------------------------------------
 # Imported lazily so the data pipeline runs without torch.
 

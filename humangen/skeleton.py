@@ -1,6 +1,7 @@
 """Skeleton (names, parents, offsets) and forward kinematics."""
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,6 +54,36 @@ class Skeleton:
 
     def matches(self, other: "Skeleton") -> bool:
         return self.names == other.names and np.array_equal(self.parents, other.parents)
+
+    def signature(self) -> dict:
+        """Names and parents as plain values: what a trained model records of the skeleton it fits."""
+        return {"names": list(self.names), "parents": [int(p) for p in self.parents]}
+
+
+# (pattern, replacement), first match wins: CMU (LeftArm, LHipJoint, LThumb), SMPL (left_knee), Blender (Arm.L).
+_SWAPS = [(r"Left", "Right"), (r"Right", "Left"), (r"left", "right"), (r"right", "left"),
+          (r"^L(?=[A-Z_])", "R"), (r"^R(?=[A-Z_])", "L"), (r"^l_", "r_"), (r"^r_", "l_"), (r"_L$", "_R"),
+          (r"_R$", "_L"), (r"_l$", "_r"), (r"_r$", "_l"), (r"\.L$", ".R"), (r"\.R$", ".L")]
+
+
+def mirror_permutation(names: list[str]) -> list[int] | None:
+    """Index of each joint's left/right twin (itself for centre joints); None if the names do not pair up."""
+    perm = []
+    for n in names:
+        twin = next((re.sub(pat, rep, n, count=1) for pat, rep in _SWAPS if re.search(pat, n)), n)
+        if twin not in names:
+            return None
+        perm.append(names.index(twin))
+    if sorted(perm) != list(range(len(names))) or all(p == i for i, p in enumerate(perm)):
+        return None
+    return perm
+
+
+def lateral_axis(offsets: np.ndarray, perm: list[int]) -> int:
+    """The skeleton's left-right axis: along it twin joints' rest offsets differ most."""
+    pairs = [(i, p) for i, p in enumerate(perm) if p != i]
+    d = np.abs(np.stack([offsets[i] - offsets[p] for i, p in pairs])).sum(0)
+    return int(np.argmax(d))
 
 
 def forward_kinematics(skeleton: Skeleton, lrot: np.ndarray, root_pos: np.ndarray,

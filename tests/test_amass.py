@@ -6,7 +6,8 @@ import pytest
 import scipy.sparse
 from scipy.spatial.transform import Rotation
 
-from humangen.io.amass import SMPL_BODY_JOINTS, SMPL_BODY_PARENTS, AMASSError, read_amass, smpl_rest_joints
+from humangen.io.amass import (SMPL_BODY_JOINTS, SMPL_BODY_PARENTS, AMASSError, convert_smpl_pickle, read_amass,
+                               smpl_rest_joints)
 
 N_FRAMES = 7
 ROOT_PARENT = 4294967295  # how SMPL-H model files store the root's parent (uint32 max)
@@ -232,11 +233,16 @@ def test_zero_pose_positions_are_rest_joints_plus_trans(tmp_path):
     np.testing.assert_allclose(m.positions(), _expected_joints(d["betas"])[None] + d["trans"][:, None], atol=1e-12)
 
 
-def test_sparse_regressor_matches_dense(tmp_path, motion_file):
+def test_sparse_regressor_is_refused_and_converts_on_purpose(tmp_path, motion_file):
     path, _ = motion_file
     dense = read_amass(path, body_model=_body_model(tmp_path / "dense.npz"))
-    sparse = read_amass(path, body_model=_body_model(tmp_path / "sparse.npz", sparse=True))
-    np.testing.assert_allclose(sparse.skeleton.offsets, dense.skeleton.offsets, atol=1e-15)
+    sparse = _body_model(tmp_path / "sparse.npz", sparse=True)  # np.savez pickles the scipy matrix
+    with pytest.raises(AMASSError, match=r"sparse\.npz: key 'J_regressor' holds pickled Python objects.*"
+                                         r"convert_smpl_pickle\(src, dst\)"):
+        read_amass(path, body_model=sparse)
+    converted = convert_smpl_pickle(sparse, tmp_path / "converted" / "model.npz")
+    m = read_amass(path, body_model=converted)
+    np.testing.assert_allclose(m.skeleton.offsets, dense.skeleton.offsets, atol=1e-15)
 
 
 def test_body_model_folder_by_gender(tmp_path, motion_file):
@@ -263,3 +269,181 @@ def test_body_model_errors(tmp_path, motion_file):
     _motion_npz(path, drop=["betas"])
     with pytest.raises(AMASSError, match=r"missing key 'betas', needed with body model"):
         read_amass(path, body_model=_body_model(tmp_path / "model.npz"))
+
+
+# --- hardening (issue 9): nothing a file names is unpickled; every bad key is named -------------------------------
+
+
+class _Payload:
+    """Unpickling this creates `marker`: proof that a file got code run."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def _evil_model(path, marker):
+    """A model file like _body_model's but whose J_regressor is a pickled object with a code payload."""
+    _body_model(path)
+    with np.load(path) as z:
+        d = {k: z[k] for k in z.files}
+    d["J_regressor"] = np.array([_Payload(marker)], dtype=object)
+    np.savez(path, **d)
+    return path
+
+
+def test_pickled_regressor_payload_never_runs(tmp_path, motion_file):
+    path, _ = motion_file
+    marker = tmp_path / "PWNED"
+    evil = _evil_model(tmp_path / "evil.npz", marker)
+    with pytest.raises(AMASSError, match=r"evil\.npz: key 'J_regressor' holds pickled Python objects.*never "
+                                         r"unpickles.*convert_smpl_pickle"):
+        read_amass(path, body_model=evil)
+    with pytest.raises(AMASSError, match="J_regressor"):
+        smpl_rest_joints(evil, np.zeros(16))
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("gender", ["../evil", "/ABS/evil", "male/../../evil", "Female2", ""])
+def test_gender_cannot_pick_a_file_outside_the_folder(tmp_path, gender):
+    marker = tmp_path / "PWNED"
+    (tmp_path / "evil").mkdir()
+    _evil_model(tmp_path / "evil" / "model.npz", marker)
+    (tmp_path / "smplh" / "male").mkdir(parents=True)
+    _body_model(tmp_path / "smplh" / "male" / "model.npz")
+    p = tmp_path / "g_poses.npz"
+    _motion_npz(p, gender=np.array(gender.replace("/ABS", str(tmp_path))))
+    with pytest.raises(AMASSError, match=r"g_poses\.npz: key 'gender' is .*expected one of male, female, neutral"):
+        read_amass(p, body_model=tmp_path / "smplh")
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("value", [np.array(b"male"), np.array("Male"), np.array(["male"])])
+def test_gender_spellings_that_pick_the_male_model(tmp_path, value):
+    (tmp_path / "smplh" / "male").mkdir(parents=True)
+    bm = _body_model(tmp_path / "smplh" / "male" / "model.npz")
+    p = tmp_path / "m_poses.npz"
+    _motion_npz(p, gender=value)
+    m = read_amass(p, body_model=tmp_path / "smplh")
+    assert m.source["gender"] == "male" and m.source["body_model"] == str(bm)
+
+
+def test_only_the_explicit_conversion_may_unpickle():
+    import inspect
+
+    import humangen.io.amass as amass
+
+    src = inspect.getsource(amass)
+    body = inspect.getsource(amass.convert_smpl_pickle)
+    assert src.count("allow_pickle=True") == 1 and "allow_pickle=True" in body
+    assert src.count("pickle.load(") == 1 and "pickle.load(" in body
+
+
+def test_convert_smpl_pickle_from_pkl(tmp_path, motion_file):
+    import pickle
+
+    path, _ = motion_file
+    _body_model(tmp_path / "dense.npz")
+    with np.load(tmp_path / "dense.npz") as z:
+        d = {k: z[k] for k in z.files}
+    d["J_regressor"] = scipy.sparse.csc_matrix(d["J_regressor"])
+    d["bs_style"] = "lbs"  # text entries of the .pkl are left out
+    with open(tmp_path / "SMPLH_female.pkl", "wb") as f:
+        pickle.dump(d, f)
+    out = convert_smpl_pickle(tmp_path / "SMPLH_female.pkl", tmp_path / "model.npz")
+    with np.load(out) as z:
+        assert "bs_style" not in z.files and z["J_regressor"].dtype == np.float64
+    want = read_amass(path, body_model=tmp_path / "dense.npz").skeleton.offsets
+    np.testing.assert_allclose(read_amass(path, body_model=out).skeleton.offsets, want, atol=1e-15)
+
+
+@pytest.mark.parametrize("value,what", [
+    (np.full((N_FRAMES, 156), "0.1"), r"text \(<U3"),
+    (np.zeros((N_FRAMES, 156), dtype=complex) + 1j, "complex numbers"),
+    (np.zeros((N_FRAMES, 156), dtype=bool), "booleans"),
+])
+def test_non_real_poses_name_file_and_key(tmp_path, value, what):
+    p = tmp_path / "s_poses.npz"
+    _motion_npz(p, poses=value)
+    with pytest.raises(AMASSError, match=rf"s_poses\.npz: key 'poses' holds {what}.*expected real numbers"):
+        read_amass(p)
+
+
+def _zip(path, members: dict[str, bytes]):
+    import zipfile
+
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    return path
+
+
+def _npy_bytes(a):
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, a)
+    return buf.getvalue()
+
+
+def _valid_members(**over):
+    d = {"poses.npy": _npy_bytes(np.zeros((3, 156))), "trans.npy": _npy_bytes(np.zeros((3, 3))),
+         "mocap_framerate.npy": _npy_bytes(np.array(60.0))}
+    d.update(over)
+    return d
+
+
+def test_non_npy_member_names_file_and_key(tmp_path):
+    p = _zip(tmp_path / "z_poses.npz", _valid_members(**{"poses.npy": b"not an array at all"}))
+    with pytest.raises(AMASSError, match=r"z_poses\.npz: key 'poses' is not a \.npy array"):
+        read_amass(p)
+    members = _valid_members()
+    members["trans"] = members.pop("trans.npy")[:20]  # no .npy suffix, and cut inside the header
+    with pytest.raises(AMASSError, match=r"z_poses\.npz: key 'trans' (has a bad \.npy header|is not a \.npy)"):
+        read_amass(_zip(p, members))
+
+
+def test_header_claiming_huge_shape_is_refused_before_allocating(tmp_path):
+    import io
+
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (10**10, 156)})
+    p = _zip(tmp_path / "h_poses.npz", _valid_members(**{"poses.npy": buf.getvalue() + bytes(8 * 156 * 3)}))
+    with pytest.raises(AMASSError, match=r"h_poses\.npz: key 'poses': its header says shape \(10000000000, 156\).*"
+                                         r"holds 3744 bytes"):
+        read_amass(p)
+
+
+def test_reads_a_minimal_hand_made_archive(tmp_path):
+    """The member reader agrees with np.savez's layout: positive control for the archive tests above."""
+    m = read_amass(_zip(tmp_path / "ok_poses.npz", _valid_members()))
+    assert m.n_frames == 3 and m.fps == 60.0 and m.source["gender"] is None
+
+
+def test_non_finite_betas_and_compressed_archive(tmp_path, motion_file):
+    path, d = motion_file
+    np.savez_compressed(path, **{**d, "betas": np.full(16, np.inf)})
+    with pytest.raises(AMASSError, match=r"01_01_poses\.npz: key 'betas' holds a non-finite value"):
+        read_amass(path)
+    np.savez_compressed(path, **d)
+    np.testing.assert_allclose(read_amass(path).root_pos, d["trans"])
+
+
+def test_huge_rotation_vector_is_refused(tmp_path):
+    p = tmp_path / "r_poses.npz"
+    poses = np.zeros((N_FRAMES, 156))
+    poses[2, :3] = 1e300  # finite, but its norm is not
+    _motion_npz(p, poses=poses)
+    with pytest.raises(AMASSError, match=r"r_poses\.npz: key 'poses' holds a rotation too large to convert at "
+                                         r"frame 2"):
+        read_amass(p)
+
+
+def test_header_that_breaks_numpys_parser_names_file_and_key(tmp_path):
+    """Found by the fuzzer: numpy's fallback header parser raises tokenize.TokenError on this one."""
+    npy = _npy_bytes(np.zeros((3, 156))).replace(b"{'descr'", b"<'descr'", 1)
+    p = _zip(tmp_path / "t_poses.npz", _valid_members(**{"poses.npy": npy}))
+    with pytest.raises(AMASSError, match=r"t_poses\.npz: key 'poses' has a bad \.npy header \(TokenError"):
+        read_amass(p)

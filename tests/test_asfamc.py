@@ -323,3 +323,45 @@ def test_asf_errors(tmp_path):
     asf.write_text(text.replace("0 0 0 XYZ", "0 0 0 XXY", 1))
     with pytest.raises(ASFAMCError, match=r"axis order must be a permutation of XYZ"):
         read_asfamc(asf, amc)
+
+
+# --- found by tests/test_fuzz.py ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("old,new", [("direction 0 1 0", "direction 0 nan 0"), ("length 3", "length inf"),
+                                     ("axis 0 0 0 XYZ", "axis 0 nan 0 XYZ"), ("position 0 0 0", "position 0 0 -inf")])
+def test_non_finite_asf_values_name_the_line(tmp_path, old, new):
+    asf, amc = _tiny(tmp_path, [_frame()])
+    text = TINY_ASF.format(length="1.0", angle="deg", axis="0 0 0 XYZ", dof="rx ry rz")
+    assert old in text
+    asf.write_text(text.replace(old, new, 1))
+    line = text.split("\n").index(next(ln for ln in text.split("\n") if old in ln)) + 1
+    with pytest.raises(ASFAMCError, match=rf"tiny\.asf:{line}: non-finite"):
+        read_asfamc(asf, amc)
+
+
+def test_non_finite_amc_value_names_the_line(tmp_path):
+    asf, amc = _tiny(tmp_path, [_frame(), _frame(upper=(0, "nan", 0))])
+    with pytest.raises(ASFAMCError, match=r"tiny\.amc:10: bone 'upper': non-finite value"):
+        read_asfamc(asf, amc)
+
+
+def test_unicode_digit_is_not_a_frame_number(tmp_path):
+    asf, amc = _tiny(tmp_path, [_frame()])
+    amc.write_text("1\nroot 0 0 0 0 0 0\nupper 0 0 0\nlower 0\n\u00b2\n")  # str.isdigit() is true for it
+    with pytest.raises(ASFAMCError, match=r"tiny\.amc:5: unknown bone '\u00b2'"):
+        read_asfamc(asf, amc)
+
+
+def test_bone_vector_overflow_names_the_bone(tmp_path):
+    asf, amc = _tiny(tmp_path, [_frame()])
+    text = TINY_ASF.format(length="1.0", angle="deg", axis="0 0 0 XYZ", dof="rx ry rz")
+    asf.write_text(text.replace("direction 1 0 0", "direction 1e308 0 0"))  # times length 3: inf
+    with pytest.raises(ASFAMCError, match=r"tiny\.asf:\d+: bone 'lower': direction \* length overflows"):
+        read_asfamc(asf, amc)
+
+
+def test_tiny_length_unit_is_refused(tmp_path):
+    asf, amc = _tiny(tmp_path, [_frame()], length="1e-320")  # 2.54 / 1e-320 cm per unit: inf
+    with pytest.raises(ASFAMCError, match=r"tiny\.asf:\d+: length unit must be positive \(and not tiny\)"):
+        read_asfamc(asf, amc)

@@ -62,3 +62,121 @@ def test_inpaint_errors_are_clear(tmp_path, capsys):
                      "-o", str(tmp_path / "o.bvh")]) == 2
     assert "none.pt" in capsys.readouterr().err
     assert not (tmp_path / "o.bvh").exists()
+
+
+# --- every user error: exit 2, one "humangen inpaint: error:" line, nothing written --------------------------------
+
+
+def _bad_models(tmp_path):
+    import pickle
+
+    import torch
+
+    good = cli.DEFAULT_MODEL
+    cases = {}
+    (tmp_path / "random.pt").write_bytes(np.random.default_rng(0).bytes(4096))
+    cases["random bytes"] = tmp_path / "random.pt"
+    if good.exists():
+        (tmp_path / "short.pt").write_bytes(good.read_bytes()[:5000])
+        cases["truncated"] = tmp_path / "short.pt"
+    (tmp_path / "empty.pt").write_bytes(b"")
+    cases["empty"] = tmp_path / "empty.pt"
+    (tmp_path / "folder.pt").mkdir()
+    cases["directory"] = tmp_path / "folder.pt"
+    cases["/dev/null"] = "/dev/null"
+    torch.save({"format": "humangen-inbetween-1", "config": {"arch": {}}, "model": {}}, tmp_path / "shape.pt")
+    cases["wrong shape"] = tmp_path / "shape.pt"
+    torch.save({"weights": torch.zeros(3)}, tmp_path / "other.pt")
+    cases["another program's"] = tmp_path / "other.pt"
+
+    class Evil:
+        def __reduce__(self):
+            return (open, (str(tmp_path / "PWNED"), "w"))
+
+    (tmp_path / "evil.pt").write_bytes(pickle.dumps({"format": "humangen-inbetween-1", "x": Evil()}))
+    cases["malicious pickle"] = tmp_path / "evil.pt"
+    return cases
+
+
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("humangen inpaint: error: "), err
+    assert "Traceback" not in err[0] and "weights_only" not in err[0]
+    return err[0]
+
+
+def test_bad_models_get_one_clear_line(tmp_path, capsys):
+    out = tmp_path / "o.bvh"
+    for what, model in _bad_models(tmp_path).items():
+        rc = cli.main(["inpaint", str(SHIPPED), "--frames", "100:140", "--model", str(model), "-o", str(out)])
+        assert rc == 2, what
+        line = _one_error_line(capsys)
+        assert str(model) in line, (what, line)
+        assert not out.exists()
+    assert not (tmp_path / "PWNED").exists()  # nothing a file names is ever unpickled
+
+
+def test_bad_outputs_are_refused(tmp_path, capsys):
+    (tmp_path / "afile").write_text("x")
+    for bad in [tmp_path, tmp_path / "afile" / "o.bvh"]:
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:140", "--method", "slerp", "-o", str(bad)]) == 2
+        assert str(bad) in _one_error_line(capsys)
+    copy = tmp_path / "in.bvh"
+    copy.write_bytes(SHIPPED.read_bytes())
+    assert cli.main(["inpaint", str(copy), "--frames", "100:140", "--method", "slerp", "-o", str(copy)]) == 2
+    assert "--force" in _one_error_line(capsys)
+    assert copy.read_bytes() == SHIPPED.read_bytes()
+    assert cli.main(["inpaint", str(copy), "--frames", "100:140", "--method", "slerp", "-o", str(copy),
+                     "--force"]) == 0
+    assert copy.read_bytes() != SHIPPED.read_bytes()
+
+
+def test_a_30_fps_file_is_resampled_to_the_models_rate_and_back(tmp_path):
+    from humangen.fills import InbetweenFill, fill_slerp
+    from humangen.io.bvh import write_bvh
+    from humangen.metrics import joint_position_error_cm
+    from humangen.motion import resample
+
+    if not cli.DEFAULT_MODEL.exists():
+        pytest.skip("no committed in-betweener")
+    m30 = resample(read_bvh(SHIPPED)[1:], 30.0)
+    write_bvh(m30, tmp_path / "in30.bvh")
+    m30 = read_bvh(tmp_path / "in30.bvh")
+    specs = [f"{a}:{a + 8}" for a in range(20, m30.n_frames - 20, 20)]
+    out = tmp_path / "out30.bvh"
+    assert cli.main(["inpaint", str(tmp_path / "in30.bvh"), "--frames", ",".join(specs), "-o", str(out)]) == 0
+    filled = read_bvh(out)
+    assert filled.fps == pytest.approx(30.0) and filled.n_frames == m30.n_frames
+    gaps = cli.parse_frames(specs, m30.n_frames)
+    gap_frames = np.concatenate([np.arange(a + 1, b) for a, b in gaps])
+    known = np.setdiff1d(np.arange(m30.n_frames), gap_frames)
+    np.testing.assert_allclose(filled.lrot[known], m30.lrot[known], atol=1e-5)
+    model_err = joint_position_error_cm(filled, m30, gap_frames)
+    slerp_err = joint_position_error_cm(fill_slerp(m30, gaps, root="lerp"), m30, gap_frames)
+    assert model_err < 0.9 * slerp_err  # 8 frames at 30 fps are 32 at the model's 120: it beats SLERP there
+    # run as if it were 120 fps (what the CLI did before): another, worse answer
+    naive = InbetweenFill.from_checkpoint(cli.DEFAULT_MODEL)._fill(m30, gaps, "lerp")
+    assert joint_position_error_cm(naive, m30, gap_frames) > model_err
+
+
+def test_user_errors_exit_2_without_a_traceback(tmp_path):
+    """As a user runs it: a separate process, so warnings and tracebacks would show on stderr."""
+    broken = tmp_path / "broken.bvh"
+    broken.write_text(SIX[:250])
+    (tmp_path / "random.pt").write_bytes(b"\x00\x01 not a checkpoint" * 50)
+    ok = ["--frames", "100:140", "-o", str(tmp_path / "o.bvh")]
+    cases = [[str(SHIPPED), "--frames", "0:10", "--method", "slerp", "-o", str(tmp_path / "o.bvh")],
+             [str(tmp_path / "missing.bvh"), *ok, "--method", "slerp"],
+             [str(broken), *ok, "--method", "slerp"],
+             [str(SHIPPED), *ok, "--model", str(tmp_path / "random.pt")],
+             [str(SHIPPED), *ok, "--model", str(tmp_path)],
+             [str(SHIPPED), "--frames", "100:140", "--method", "slerp", "-o", str(tmp_path)],
+             [str(SHIPPED), *ok, "--method", "slerp", "--device", "tpu"]]
+    for args in cases:
+        r = subprocess.run([sys.executable, "-m", "humangen", "inpaint", *args], capture_output=True, text=True,
+                           cwd=ROOT)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2, (args, r.stderr)
+        assert "Traceback" not in r.stderr and len(lines) == 1, (args, r.stderr)
+        assert lines[0].startswith("humangen inpaint: error: "), lines
+    assert not (tmp_path / "o.bvh").exists()

@@ -171,3 +171,32 @@ def test_amass_cmu_walk_protocol_on_synthetic_download(tmp_path, tmp_cache):
     (tmp_path / "39" / "39_12_poses.npz").unlink()
     with pytest.raises(DatasetError, match="1 of the report's 80 trials are missing"):
         load_dataset("amass-cmu-walk", root=tmp_path)
+
+
+def test_bad_folder_contents_and_parameters_are_named(tmp_path, tmp_cache):
+    root = tmp_path / "mixed"
+    root.mkdir()
+    (root / "a_01.bvh").write_text(SIX)
+    (root / "b_01.bvh").write_text(SIX.replace("JOINT Hips", "JOINT Pelvis"))
+    with pytest.raises(DatasetError, match=r"b_01\.bvh: another skeleton than .*a_01\.bvh"):
+        load_dataset("bvh-folder", root=root, test="b_*")
+    (root / "b_01.bvh").write_text(SIX.replace("Frame Time: 0.0333333", "Frame Time: 0.01"))
+    with pytest.raises(DatasetError, match=r"b_01\.bvh: 100 fps, but .*a_01\.bvh is at 30 fps"):
+        load_dataset("bvh-folder", root=root, test="b_*")
+    with pytest.raises(DatasetError, match="needs a group"):
+        load_dataset("bvh-folder", root=root, subject=r"\d+_")
+    with pytest.raises(DatasetError, match="not a valid regular expression"):
+        load_dataset("bvh-folder", root=root, subject=r"(\d+_")
+    with pytest.raises(DatasetError, match="takes no parameter 'tset'; it takes root, test"):
+        load_dataset("bvh-folder", root=root, tset="b_*")
+
+
+def test_hidden_files_are_never_trials(tmp_path, tmp_cache):
+    """A write killed mid-way leaves a hidden temporary file: globbing must not take it for a trial."""
+    for name in ("s_01", "s_02"):
+        (tmp_path / f"{name}.bvh").write_text(SIX)
+    (tmp_path / ".s_03.bvh.x1y2.bvh").write_text(SIX[:200])
+    (tmp_path / ".hidden").mkdir()
+    (tmp_path / ".hidden" / "s_04.bvh").write_text(SIX[:200])
+    ds = load_dataset("bvh-folder", root=tmp_path, test="s_02")
+    assert sorted(ds.motions) == ["s_01", "s_02"]

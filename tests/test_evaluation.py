@@ -3,8 +3,8 @@ import pandas as pd
 import pytest
 
 from humangen import evaluation as E
-from humangen.experiments import goal_table
-from humangen.inpaint import fill_hold, fill_slerp
+from humangen.evaluation import goal_table
+from humangen.fills import fill_hold, fill_slerp
 
 
 def test_gap_windows_do_not_overlap_and_fit():

@@ -5,12 +5,24 @@ import numpy as np
 import pytest
 import torch
 
+from humangen import checkpoints
 from humangen.evaluation import Window, visible
-from humangen.inpaint import fill_slerp
-from humangen.models.inbetween import WindowItem, build_windows, n_features
-from humangen.skeleton import Skeleton
-from humangen.train_inbetween import (CHECKPOINT, _batch, _clips, build_model, fill_from, load_checkpoint,
-                                      load_inbetween, losses, mirror_motion, mirror_permutation, train_inbetween)
+from humangen.fills import InbetweenFill, fill_slerp
+from humangen.motion import mirror_motion
+from humangen.skeleton import Skeleton, mirror_permutation
+from humangen.training import train_inbetween
+from humangen.training.inbetween import Sampler, _batch, _clips, _item, build_model, losses
+from humangen.training.scaffold import CHECKPOINT
+from humangen.windows import WindowItem, build_windows, n_features
+
+
+def load_checkpoint(path):
+    return checkpoints.load(path, "inbetween")
+
+
+def fill_from(model, ck_or_cfg, context):
+    """The fill of a model in memory (train_inbetween's return) with its checkpoint's config."""
+    return InbetweenFill(model=model, config=ck_or_cfg.get("config", ck_or_cfg), context=context)
 
 TINY = dict(batch_size=4, lr=3e-3, seed=0, max_gap=16, context=4, threads=1,
             arch={"d_model": 16, "n_layers": 1, "n_heads": 2, "d_ff": 32},
@@ -77,7 +89,7 @@ def test_trained_changes_gap_only_and_reads_only_allowed_frames(small, trained):
     _, _, out = trained
     m = small.motions["09_12"]
     for ctx in (1, 4):
-        fill = load_inbetween(out / CHECKPOINT, context=ctx)
+        fill = InbetweenFill.from_checkpoint(out / CHECKPOINT, context=ctx)
         w = Window("09_12", a=200, b=213, context=ctx)
         seen = visible(m, w)  # everything but frames a-ctx+1 .. a and b is NaN
         a, b = fill(seen, [w.gap]), fill(m, [w.gap])
@@ -88,9 +100,9 @@ def test_trained_changes_gap_only_and_reads_only_allowed_frames(small, trained):
         assert np.array_equal(b.lrot[:w.a + 1], m.lrot[:w.a + 1]) and np.array_equal(b.lrot[w.b:], m.lrot[w.b:])
         assert not np.array_equal(b.lrot[gap], fill_slerp(m, [w.gap]).lrot[gap])  # it learned something
     # a context-4 model under the keyframes protocol: the NaN context frames count as unknown
-    full = load_inbetween(out / CHECKPOINT, context=4)
+    full = InbetweenFill.from_checkpoint(out / CHECKPOINT, context=4)
     kf = Window("09_12", a=200, b=213, context=1)
-    one = load_inbetween(out / CHECKPOINT, context=1)
+    one = InbetweenFill.from_checkpoint(out / CHECKPOINT, context=1)
     assert np.array_equal(full(visible(m, kf), [kf.gap]).lrot, one(visible(m, kf), [kf.gap]).lrot, equal_nan=True)
 
 
@@ -122,7 +134,6 @@ def test_checkpoint_is_plain(trained):
 def test_smoke_training_reduces_loss(small, trained):
     model, _, out = trained
     cfg = load_checkpoint(out / CHECKPOINT)["config"]
-    from humangen.train_inbetween import Sampler
 
     clips = _clips(small, cfg["train_ids"], None, 0, 0)
     sampler = Sampler(clips, max_gap=16, context=4, hp=cfg["hp"])
@@ -137,7 +148,7 @@ def test_smoke_training_reduces_loss(small, trained):
 
 def test_wrong_skeleton_is_a_clear_error(small, trained):
     _, _, out = trained
-    fill = load_inbetween(out / CHECKPOINT)
+    fill = InbetweenFill.from_checkpoint(out / CHECKPOINT)
     m = small.motions["08_01"]
     sk = m.skeleton
     renamed = replace(m, skeleton=Skeleton(names=["Root"] + sk.names[1:], parents=sk.parents, offsets=sk.offsets))
@@ -164,8 +175,8 @@ def test_mirror_is_an_involution(small):
 @pytest.mark.parametrize("feet_root", [False, True])
 def test_fill_matches_the_training_path(small, trained, tmp_path, feet_root):
     """The fill (world frame, tokens interpolated to every frame) equals the canonical prediction the loss saw."""
-    from humangen.models.inbetween import predict_canonical, token_frames
-    from humangen.train_inbetween import _item
+    from humangen.models.inbetween import predict_canonical
+    from humangen.windows import token_frames
 
     model, _, out = trained
     if feet_root:
@@ -195,11 +206,20 @@ def test_fill_matches_the_training_path(small, trained, tmp_path, feet_root):
 
 
 def test_calibration_on_held_out_trials(small, tmp_path):
-    model, _ = train_inbetween(small, out_dir=tmp_path, steps=8, val_ids=["07_01"], **TINY)
+    # the held-out trial cut short: validation and calibration run the evaluation engine over it 2 x (2 + 11) times
+    short = replace(small, motions={**small.motions, "07_01": small.motions["07_01"][:160]})
+    model, hist = train_inbetween(short, out_dir=tmp_path, steps=8, val_ids=["07_01"], **TINY)
     ck = load_checkpoint(tmp_path / CHECKPOINT)
     cal = ck["config"]["calibration"]
     assert ck["config"]["train_ids"] == ["02_01"] and cal["val_ids"] == ["07_01"]
     assert model.shrink.shape == (2, len(cal["gaps"])) and (model.shrink >= 0).all() and (model.shrink <= 1.25).all()
+    # validated at the last step on the held-out trial: model / SLERP per protocol and gap, and their mean
+    assert {"val_ratio", "val_keyframes_g1", "val_context_g16"} <= set(hist.columns)
+    assert np.isfinite(hist["val_ratio"].iloc[-1]) and hist["val_ratio"].iloc[:-1].isna().all()
+    # a factor other than 0 only where it beat SLERP by the margin
+    for row in ("keyframes", "context"):
+        for sh, gain in zip(cal[f"shrink_{row}"], cal[f"val_ratio_{row}"]):
+            assert (sh == 0 and gain == 1) or gain < 0.99
     # shrink 0 everywhere: a trained model is plain SLERP again, exactly
     model.shrink.zero_()
     m = small.motions["08_01"]
@@ -222,11 +242,33 @@ def test_bandai_joint_trans_skeleton_when_present(small, tmp_path):
     m = ds.motions[ds.test_ids[0]]
     assert m.joint_trans is not None and m.fps == 30.0
     for ctx in (1, 4):
-        fill = load_inbetween(tmp_path / CHECKPOINT, context=ctx)
+        fill = InbetweenFill.from_checkpoint(tmp_path / CHECKPOINT, context=ctx)
         w = Window(m.name, a=8, b=8 + 13, context=ctx)
         got = fill(visible(m, w), [w.gap])
         gap = slice(w.a + 1, w.b)
         assert np.isfinite(got.lrot[gap]).all() and np.isfinite(got.joint_trans[gap]).all()
         assert np.allclose(got.joint_trans[gap], fill_slerp(m, [w.gap], root="lerp").joint_trans[gap])
     with pytest.raises(ValueError, match="not the one the model was trained on"):
-        load_inbetween(tmp_path / CHECKPOINT)(small.motions["08_01"], [(10, 20)])
+        InbetweenFill.from_checkpoint(tmp_path / CHECKPOINT)(small.motions["08_01"], [(10, 20)])
+
+
+def test_z_up_data_trains_as_y_up(small, tmp_path):
+    """The same motions in a Z-up world (root rotations and positions turned +90 deg about X, spec.up_axis=2, as
+    AMASS): the same root axes are found, and the first step's losses are the same to float rounding."""
+    from humangen.datasets import Dataset
+
+    turn = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # +90 deg about X: y -> z, z -> -y
+    motions = {}
+    for k, m in small.motions.items():
+        lrot = m.lrot.copy()
+        lrot[:, 0] = turn @ m.lrot[:, 0]
+        motions[k] = replace(m, lrot=lrot, root_pos=m.root_pos @ turn.T, up_axis=2)
+    zup = Dataset(spec=replace(small.spec, up_axis=2), motions=motions, normalizer=small.normalizer, rep=small.rep)
+    _, hy = train_inbetween(small, out_dir=tmp_path / "y", steps=1, **TINY)
+    _, hz = train_inbetween(zup, out_dir=tmp_path / "z", steps=1, **TINY)
+    cy, cz = (load_checkpoint(tmp_path / d / CHECKPOINT)["config"] for d in "yz")
+    assert (cy["up_axis"], cz["up_axis"]) == (1, 2)
+    assert (cz["forward_axis"], cz["lateral_axis"]) == (cy["forward_axis"], cy["lateral_axis"]) == (2, 0)
+    np.testing.assert_allclose(cz["s_pos"], cy["s_pos"], rtol=1e-6)
+    cols = ["loss", "pos_cm", "rot", "skate"]
+    np.testing.assert_allclose(hz[cols].to_numpy(), hy[cols].to_numpy(), rtol=1e-5)

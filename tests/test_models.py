@@ -4,7 +4,7 @@ import pytest
 import torch
 from torch import nn
 
-from humangen.models import MODELS, PAPER_HPARAMS, PoseAE, PoseVAE, build_model, count_parameters
+from humangen.models import MODELS, PoseAE, PoseVAE, build_model, count_parameters
 
 # (encoder sizes after the input, decoder sizes before the output) as the report's code built them
 SIZES = {"ae_large": ([1024, 64], [1024]), "ae_small": ([256, 256, 256, 256, 4], [256, 256, 256, 256]),
@@ -126,9 +126,15 @@ def test_loss_against_hand_computation():
 
 
 def test_paper_hparams():
-    assert PAPER_HPARAMS == {"ae_large": {"lr": 1e-5, "batch_size": 128, "epochs": 400},
-                             "ae_small": {"lr": 1e-5, "batch_size": 8, "epochs": 400},
-                             "vae": {"lr": 1e-5, "batch_size": 8, "epochs": 700}}
+    """The paper profile trains the pose models with the report's hyperparameters."""
+    import yaml
+
+    from humangen import paths
+
+    models = yaml.safe_load((paths.PROFILES / "paper.yaml").read_text())["models"]
+    assert models == {"ae_large": {"lr": 1e-5, "batch_size": 128, "epochs": 400},
+                      "ae_small": {"lr": 1e-5, "batch_size": 8, "epochs": 400},
+                      "vae": {"lr": 1e-5, "batch_size": 8, "epochs": 700}}
 
 
 def test_bad_arguments():

@@ -8,74 +8,72 @@ import nbformat
 import pandas as pd
 import pytest
 
-from humangen import artifacts, paths, report
-from humangen.notebooks import clean
+from humangen import paths
+from humangen.pipeline import profiles, runner
+from humangen.pipeline.artifacts import Outputs
+from humangen.pipeline.registry import RegistryError
+from humangen.pipeline.report_html import build_html
+from humangen.pipeline.store import clean
 
 
-def test_profiles_load_and_plan_every_notebook(tmp_path):
-    for name in ("smoke", "quick", "paper"):
-        prof = report.load_profile(name)
-        stages = report.plan(prof, tmp_path)
-        names = [s.notebook for st in stages for s in st]
-        assert names[:4] == ["00_data", "10_train", "10_train", "10_train"]
-        assert "40_evaluation" in names and "41_inbetweening" in names
-        for st in stages:
-            for s in st:
-                assert (paths.NOTEBOOKS / f"{s.notebook}.ipynb").exists()
-    paper = report.load_profile("paper")
-    assert paper["models"]["vae"] == {"epochs": 700, "batch_size": 8, "lr": 1e-5}
-    assert paper["models"]["ae_large"]["batch_size"] == 128
-    with pytest.raises(SystemExit, match="not found"):
-        report.load_profile("nope")
-
-
-def test_profiles_change_numbers_not_keys():
-    keys = [set(report.load_profile(n)) for n in ("smoke", "quick", "paper")]
-    assert keys[0] == keys[1] == keys[2]
-
-
-def test_notebooks_have_one_parameters_cell_of_plain_values():
-    for f in sorted(paths.NOTEBOOKS.glob("[0-9][0-9]_*.ipynb")):
-        nb = nbformat.read(f, as_version=4)
-        tagged = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
-        assert len(tagged) == 1, f.name
-        ns = {}
-        exec(tagged[0].source, ns)  # only assignments of literals
-        assert {"dataset", "seed", "out_dir", "models_dir"} <= set(ns), f.name
-        # stored clean: no timing metadata, no stderr, no embedded images
-        for c in nb.cells:
-            assert "execution" not in c.metadata and "papermill" not in c.metadata
-            for o in c.get("outputs", []):
-                assert not (o.output_type == "stream" and o.name == "stderr"), f.name
-                assert "image/png" not in o.get("data", {}), f.name
+def _figure():
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [1, 0])
+    return fig
 
 
 def test_manifest_tables_figures_and_html(tmp_path):
-    out = artifacts.out_dir(tmp_path / "r")
-    fig, ax = plt.subplots()
-    ax.plot([0, 1], [1, 0])
-    artifacts.save_figure(fig, out, "fig02_walking_snippet", "a caption", "00_data")
-    artifacts.save_table(pd.DataFrame({"step": [1, 2], "linear loss": [0.5, 0.25]}), out, "table1a_inpaint_ae_large",
-                         "Table 1a: caption", "30_inpainting")
-    m = json.loads((out / "manifest.json").read_text())
-    assert m["figure:fig02_walking_snippet"]["notebook"] == "00_data"
-    assert (out / "tables" / "table1a_inpaint_ae_large.md").read_text().startswith("| step | linear loss |")
-    html = report.build_html(out, report.load_profile("smoke")).read_text()
-    assert "figures/fig02_walking_snippet.png" in html and "Table 1a: caption" in html
-    assert html.index("fig02") < html.index("table1a")
-    problems = report.check(out, report.load_profile("smoke"))
+    data = Outputs(tmp_path / "r", "00_data")
+    data.save_figure(_figure(), "fig02_walking_snippet", step_s=0.0667, trial="02_01")
+    Outputs(data.dir, "30_inpainting").save_table(pd.DataFrame({"step": [1, 2], "linear loss": [0.5, 0.25]}),
+                                                  "inpaint_table", model="ae_large", trial="08_01")
+    m = json.loads((data.dir / "manifest.json").read_text())
+    assert m["fig02_walking_snippet"]["notebook"] == "00_data"
+    assert m["fig02_walking_snippet"]["caption"] == "Figure 2: ten frames (every 8th, 0.067 s apart) of training " \
+                                                    "trial 02_01."
+    assert m["table1a_inpaint_ae_large"]["caption"].startswith("Table 1a: in-painting test trial 08_01 with ae_large")
+    assert (data.dir / "tables" / "table1a_inpaint_ae_large.md").read_text().startswith("| step | linear loss |")
+    html = build_html(data.dir, profiles.resolve("smoke")).read_text()
+    assert "figures/fig02_walking_snippet.png" in html and "Table 1a: in-painting" in html
+    assert html.index("fig02") < html.index("table1a") < html.index("</body>")
+    problems = runner.check(data.dir, profiles.resolve("smoke"))
     assert any("fig03_diagram_vae" in p for p in problems)
     assert not any("fig02_walking_snippet" in p for p in problems)
+    assert not any("fig_eval_skate" in p for p in problems)  # optional: only datasets with feet have it
 
 
-def test_clean_strips_images_stderr_and_timings():
+def test_only_registered_artifacts_of_the_notebook_and_full_captions(tmp_path):
+    out = Outputs(tmp_path, "00_data")
+    with pytest.raises(RegistryError, match="register it"):
+        out.path("fig99_unregistered")
+    with pytest.raises(RegistryError, match="written by 10_train"):
+        out.path("loss", model="vae")
+    with pytest.raises(RegistryError, match="needs the value 'trial'"):
+        out.artifact("fig02_walking_snippet").full_caption(step_s=1.0)
+
+
+def test_clean_strips_images_stderr_timings_and_machine_paths():
     nb = nbformat.v4.new_notebook()
-    c = nbformat.v4.new_code_cell("x")
+    c = nbformat.v4.new_code_cell(f'out_dir = "{paths.ROOT}/reports"')
     c.metadata["execution"] = {"t": 1}
     c.outputs = [nbformat.v4.new_output("stream", name="stderr", text="/root/x.py: warning"),
-                 nbformat.v4.new_output("display_data", data={"image/png": "AAAA", "text/plain": "<IPython.core.display.Image object>"}),
+                 nbformat.v4.new_output("stream", name="stdout", text=f"wrote {paths.ROOT}/reports/x.png\n"),
+                 nbformat.v4.new_output("display_data", data={"image/png": "AAAA",
+                                                              "text/plain": "<IPython.core.display.Image object>"}),
                  nbformat.v4.new_output("execute_result", data={"text/plain": "42"}, execution_count=1)]
     nb.cells = [c]
     clean(nb)
-    assert [o.output_type for o in nb.cells[0].outputs] == ["execute_result"]
+    assert [o.output_type for o in nb.cells[0].outputs] == ["stream", "execute_result"]
+    assert nb.cells[0].outputs[0].text == "wrote reports/x.png\n"
+    assert nb.cells[0].source == 'out_dir = "reports"'
     assert "execution" not in nb.cells[0].metadata
+
+
+def test_stored_notebooks_are_clean():
+    for f in sorted(paths.NOTEBOOKS.glob("[0-9][0-9]_*.ipynb")):
+        nb = nbformat.read(f, as_version=4)
+        for c in nb.cells:
+            assert "execution" not in c.metadata and "papermill" not in c.metadata, f.name
+            for o in c.get("outputs", []):
+                assert not (o.output_type == "stream" and o.name == "stderr"), f.name
+                assert "image/png" not in o.get("data", {}), f.name

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 import torch
 
-import humangen.train as T
+import humangen.training.pose as T
 from humangen.models import build_model
 
 D = 27  # 3 joints x 9: small and quick; the engines do not care
@@ -263,3 +263,106 @@ def test_bad_inputs(tmp_path):
     with pytest.raises(TypeError, match="plain values"):
         _train(tmp_path, config={"when": object()})
     assert not (tmp_path / "checkpoint.pt").exists()
+
+
+# --- the scaffold: time limit, device, damaged checkpoints, resuming elsewhere ------------------------------------
+
+
+def test_time_limit_checkpoints_and_stops(tmp_path):
+    straight, h0 = _train(tmp_path / "a", checkpoint_every=3)
+    _, h1 = _train(tmp_path / "b", checkpoint_every=3, time_limit_s=0.0)  # out of time after the first epoch
+    assert len(h1) == 1 and torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=True)["epoch"] == 1
+    resumed, h2 = _train(tmp_path / "b", checkpoint_every=3)
+    for a, b in zip(straight.state_dict().values(), resumed.state_dict().values()):
+        assert torch.equal(a, b)
+    pd.testing.assert_frame_equal(h2.drop(columns="epoch_s"), h0.drop(columns="epoch_s"))
+
+
+def test_device_resolution(tmp_path, monkeypatch):
+    from humangen.training.scaffold import resolve_device
+
+    cpu = torch.device("cpu")
+    assert resolve_device("cpu") == cpu
+    if not torch.cuda.is_available():  # this machine and CI: "auto" is the CPU, and CUDA a clear error
+        assert resolve_device("auto") == cpu
+        with pytest.raises(ValueError, match="cuda"):
+            resolve_device("cuda")
+        with pytest.raises(ValueError, match="cuda"):
+            _train(tmp_path, engine="autograd", device="cuda")
+    _train(tmp_path / "auto", epochs=1, device="auto")
+    ck = torch.load(tmp_path / "auto" / "checkpoint.pt", weights_only=True)
+    assert ck["env"] == {"threads": 1, "engine": "fast", "device": resolve_device("auto", cpu_only="fast").type,
+                         "world_size": 1}
+    with pytest.raises(ValueError, match="device must be"):
+        resolve_device("tpu")
+    # where CUDA is present: "auto" is this process's GPU (its local rank's under torchrun), the fast engine the CPU
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    assert resolve_device("auto", local_rank=1) == torch.device("cuda", 1)
+    assert resolve_device("cuda", local_rank=1) == torch.device("cuda", 1)
+    assert resolve_device("cuda:0", local_rank=1) == torch.device("cuda", 0)
+    assert resolve_device("auto", cpu_only=T.FAST_CPU_ONLY) == cpu
+    with pytest.raises(ValueError, match="fast engine runs on the CPU"):
+        resolve_device("cuda", cpu_only=T.FAST_CPU_ONLY)
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "missing"])
+def test_damaged_latest_checkpoint_falls_back_to_the_previous_one(tmp_path, damage):
+    import re
+
+    straight, h0 = _train(tmp_path / "a", epochs=4)
+    _train(tmp_path / "b", epochs=3)  # a checkpoint every epoch: the latest at 3, the previous one at 2
+    latest, prev = tmp_path / "b" / "checkpoint.pt", tmp_path / "b" / "checkpoint.prev.pt"
+    assert torch.load(prev, weights_only=True)["epoch"] == 2
+    if damage == "truncated":
+        latest.write_bytes(latest.read_bytes()[:latest.stat().st_size // 2])
+    elif damage == "empty":
+        latest.write_bytes(b"")
+    else:  # a crash between keeping the previous one and writing the new one
+        latest.unlink()
+    with pytest.warns(UserWarning, match=f"{re.escape(str(latest))}.*resuming from .*{re.escape(str(prev))}"):
+        resumed, h1 = _train(tmp_path / "b", epochs=4)
+    for a, b in zip(straight.state_dict().values(), resumed.state_dict().values()):
+        assert torch.equal(a, b)
+    pd.testing.assert_frame_equal(h1.drop(columns="epoch_s"), h0.drop(columns="epoch_s"))
+    assert [torch.load(p, weights_only=True)["epoch"] for p in (latest, prev)] == [4, 3]
+
+
+def test_damaged_checkpoint_without_a_previous_one_is_an_error(tmp_path):
+    from humangen.checkpoints import CheckpointError
+
+    _train(tmp_path, epochs=1)  # one checkpoint: there is no previous one
+    latest = tmp_path / "checkpoint.pt"
+    assert not (tmp_path / "checkpoint.prev.pt").exists()
+    latest.write_bytes(latest.read_bytes()[:100])
+    with pytest.raises(CheckpointError, match=str(latest)):
+        _train(tmp_path, epochs=2)
+
+
+def test_a_fresh_start_drops_the_other_runs_previous_checkpoint(tmp_path):
+    _train(tmp_path, epochs=2)
+    assert (tmp_path / "checkpoint.prev.pt").exists()
+    _train(tmp_path, epochs=1, lr=1e-3, resume=False)
+    # never a fallback for this run: it belongs to the other one
+    assert not (tmp_path / "checkpoint.prev.pt").exists()
+
+
+def test_resume_with_another_thread_count_or_engine_warns(tmp_path):
+    _train(tmp_path, epochs=1, threads=1)
+    with pytest.warns(UserWarning, match=r"resuming with threads 2 \(it was written with threads 1\).*differ"):
+        _train(tmp_path, epochs=2, threads=2)
+    with pytest.warns(UserWarning, match=r"engine 'autograd' \(it was written with engine 'fast'\)"):
+        _, h = _train(tmp_path, epochs=3, threads=2, engine="autograd")
+    assert len(h) == 3
+
+
+def test_command_line(tmp_path, capsys):
+    from humangen.training.__main__ import main
+
+    out = tmp_path / "ae_large"
+    assert main(["--model", "ae_large", "--epochs", "1", "--batch-size", "2048", "--lr", "1e-4", "--out", str(out),
+                 "--device", "cpu"]) == 0
+    ck = torch.load(out / "checkpoint.pt", weights_only=True)
+    assert ck["epoch"] == 1 and ck["config"]["dataset"] == "cmu-walk" and ck["config"]["batch_size"] == 2048
+    assert "train_loss" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["--model", "inbetween", "--batch-size", "8", "--lr", "1e-3", "--out", str(tmp_path)])  # no --steps

@@ -13,17 +13,26 @@ Root convention: SMPL rotates the rest body about the rest pelvis J[0] and then 
 trans + J[0]. With a body model, root_pos = trans + J[0] (positions() then equals SMPL's posed joints) and
 offsets[0] = J[0]; without one, root_pos = trans and offsets[0] = 0. Either way trans = root_pos - offsets[0].
 
+Nothing a motion or model file holds is ever unpickled: archives are read member by member with numpy's .npy
+header reader, each header's shape checked against the member's size before anything is allocated, and object
+arrays refused. A body model whose J_regressor is a pickled scipy.sparse matrix (SMPL's original .pkl layout)
+must be converted once, on purpose, with `convert_smpl_pickle`.
+
 Nothing here imports humangen.datasets (datasets imports this module), so the SMPL joint table lives here.
 """
 from __future__ import annotations
 
 import os
+import pickle
+import struct
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from .. import rotations as rot
+from ..atomic import atomic_path
 from ..motion import Motion
 from ..skeleton import Skeleton
 
@@ -39,6 +48,7 @@ N_BODY = len(SMPL_BODY_JOINTS)
 POSE_WIDTHS = {156: "SMPL-H", 165: "SMPL-X", 72: "SMPL"}
 FPS_KEYS = ("mocap_framerate", "mocap_frame_rate")
 MODEL_KEYS = ("v_template", "shapedirs", "J_regressor", "kintree_table")
+GENDERS = ("male", "female", "neutral")  # the only folder names a motion file may pick a body model by
 
 
 class AMASSError(ValueError):
@@ -49,35 +59,131 @@ def _err(path, msg):
     return AMASSError(f"{path}: {msg}")
 
 
-def _open_npz(path: Path, what: str) -> np.lib.npyio.NpzFile:
-    if not path.exists():
-        raise _err(path, f"no such {what} file")
-    if path.is_dir():
-        raise _err(path, f"is a folder, not an {what} .npz file")
-    try:
-        z = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as e:
-        raise _err(path, f"not an npz archive ({type(e).__name__}: {e})") from None
-    if not isinstance(z, np.lib.npyio.NpzFile):
-        raise _err(path, "holds a single .npy array, not an npz archive of named arrays")
-    return z
+# What a corrupt zip archive or member raises, depending on where the damage is (directory, header, data).
+_ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, OSError, ValueError, struct.error,
+               NotImplementedError, RuntimeError, OverflowError)
+_MAX_DEFLATE_RATIO = 1100  # deflate cannot do better than about 1032:1, so a bigger claim is a lie
+_NUMERIC, _INTEGER, _TEXT = "fiu", "iu", "US"
+_PICKLE_HINT = ("humangen never unpickles files it reads (unpickling runs code named by the file). If this is a "
+                "licensed SMPL/SMPL-H model in its original pickled layout, convert it once, on purpose: "
+                "humangen.io.amass.convert_smpl_pickle(src, dst), then pass dst as body_model=")
 
 
-def _get(z, key: str, path) -> np.ndarray | None:
-    """The array under `key`, None when absent; object (pickled) arrays are refused, not unpickled."""
-    if key not in z.files:
+class _Npz:
+    """An npz archive read one member at a time: nothing unpickled, nothing allocated before its size is checked.
+
+    Keys are member names without `.npy`, as np.load gives them. Each member's .npy header (shape, dtype) must
+    describe exactly the bytes the member holds, so a header claiming 10^10 rows is an error, not a MemoryError.
+    """
+
+    def __init__(self, path: Path, what: str):
+        self.path = path
+        if not path.exists():
+            raise _err(path, f"no such {what} file")
+        if path.is_dir():
+            raise _err(path, f"is a folder, not an {what} .npz file")
+        self.size = path.stat().st_size
+        with open(path, "rb") as f:
+            if f.read(6) == b"\x93NUMPY":
+                raise _err(path, "holds a single .npy array, not an npz archive of named arrays")
+        try:
+            self.zip = zipfile.ZipFile(path)
+            infos = self.zip.infolist()
+        except _ZIP_ERRORS as e:
+            raise _err(path, f"not an npz archive ({type(e).__name__}: {e})") from None
+        self.members = {i.filename.removesuffix(".npy"): i for i in infos}
+        self.files = list(self.members)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.zip.close()
+
+    def get(self, key: str, kinds: str) -> np.ndarray | None:
+        """The array under `key` (None when absent); its dtype kind must be one of `kinds` (numpy kind letters)."""
+        info = self.members.get(key)
+        if info is None:
+            return None
+        try:
+            with self.zip.open(info) as f:
+                shape, fortran, dtype = self._header(f, key, info)
+                self._check(key, shape, dtype, kinds)
+                f.seek(0)
+                a = np.lib.format.read_array(f, allow_pickle=False)
+        except AMASSError:
+            raise
+        except _ZIP_ERRORS as e:
+            raise _err(self.path, f"key '{key}' cannot be read ({type(e).__name__}: {e})") from None
+        if a.shape != shape or a.dtype != dtype:  # read_array re-reads the header: it must say the same
+            raise _err(self.path, f"key '{key}' changed while it was read")
+        return a
+
+    def _header(self, f, key, info):
+        """(shape, fortran_order, dtype) from the member's .npy header, checked against the member's size."""
+        try:
+            version = np.lib.format.read_magic(f)
+        except _ZIP_ERRORS:
+            raise _err(self.path, f"key '{key}' is not a .npy array (zip member '{info.filename}')") from None
+        read = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+        if version not in read:
+            raise _err(self.path, f"key '{key}': .npy format version {version} is not supported (1.0 or 2.0)")
+        try:
+            shape, fortran, dtype = read[version](f)
+        except Exception as e:  # numpy parses the header with literal_eval, then tokenize: either raises anything
+            raise _err(self.path, f"key '{key}' has a bad .npy header ({type(e).__name__}: {e})") from None
+        if any(d < 0 for d in shape):
+            raise _err(self.path, f"key '{key}' has a negative dimension in shape {shape}")
+        if dtype.hasobject:
+            return shape, fortran, dtype  # refused by _check, with the reason
+        n_bytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
+        held = info.file_size - f.tell()
+        stored = info.compress_type == zipfile.ZIP_STORED
+        if n_bytes != held or info.compress_size > self.size or (
+                stored and info.file_size != info.compress_size) or (
+                info.file_size > _MAX_DEFLATE_RATIO * info.compress_size + 4096):
+            raise _err(self.path, f"key '{key}': its header says shape {shape} of {dtype} ({n_bytes} bytes), but "
+                                  f"the archive member holds {held} bytes ({info.compress_size} compressed) "
+                                  "(corrupt or truncated file?)")
+        return shape, fortran, dtype
+
+    def _check(self, key, shape, dtype, kinds):
+        if dtype.hasobject:
+            hint = _PICKLE_HINT if key == "J_regressor" else "humangen never unpickles files it reads"
+            raise _err(self.path, f"key '{key}' holds pickled Python objects, not an array of numbers; {hint}")
+        if dtype.kind not in kinds or dtype.itemsize == 0 or dtype.fields is not None:
+            what = {"c": "complex numbers", "U": "text", "S": "bytes", "b": "booleans"}.get(dtype.kind, str(dtype))
+            want = "text" if kinds == _TEXT else "integers" if kinds == _INTEGER else "real numbers"
+            raise _err(self.path, f"key '{key}' holds {what} ({dtype.str}, shape {shape}); expected {want}")
+
+
+def _numeric(z: _Npz, key: str, required: str | None = None) -> np.ndarray | None:
+    """A real-valued key as float64, finite; `required` says why when it is missing (None: optional)."""
+    a = z.get(key, _NUMERIC)
+    if a is None:
+        if required:
+            raise _err(z.path, f"missing key '{key}' {required}")
         return None
-    try:
-        return z[key]
-    except ValueError:
-        raise _err(path, f"key '{key}' holds pickled Python objects, not a numeric array") from None
+    a = np.asarray(a, dtype=np.float64)
+    if not np.isfinite(a).all():
+        at = np.argwhere(~np.isfinite(a))[0]
+        where = f" at frame {int(at[0])}" if key in ("poses", "trans") else f" at index {tuple(int(i) for i in at)}"
+        raise _err(z.path, f"key '{key}' holds a non-finite value{where}")
+    return a
 
 
-def _text(a) -> str | None:
+def _gender(z: _Npz) -> str | None:
+    """The file's gender, one of GENDERS (it names a folder, so nothing else may pass); None when absent."""
+    a = z.get("gender", _TEXT)
     if a is None:
         return None
-    v = np.asarray(a).reshape(-1)[0] if np.asarray(a).size else ""
-    return v.decode() if isinstance(v, bytes) else str(v)
+    v = a.reshape(-1)[0] if a.size == 1 else None
+    v = v.decode("utf-8", "replace") if isinstance(v, bytes) else None if v is None else str(v)
+    g = v.strip().lower() if v is not None else None
+    if g not in GENDERS:
+        shown = repr(v)[:80] if v is not None else f"an array of shape {a.shape}"
+        raise _err(z.path, f"key 'gender' is {shown}; expected one of {', '.join(GENDERS)}")
+    return g
 
 
 def read_amass(path: str | os.PathLike, body_model: str | os.PathLike | None = None,
@@ -85,49 +191,32 @@ def read_amass(path: str | os.PathLike, body_model: str | os.PathLike | None = N
     """Read an AMASS `*_poses.npz` file into a Motion of the 22 SMPL body joints (float64, metres).
 
     body_model: an SMPL-H `model.npz`, or a folder holding `<gender>/model.npz` (AMASS's body_models/smplh
-    layout; the file's `gender` picks one). None: rotations only, no joint positions.
+    layout; the file's `gender`, one of male, female, neutral, picks one). None: rotations only, no positions.
     """
     path = Path(path)
-    with _open_npz(path, "AMASS motion") as z:
-        poses = _get(z, "poses", path)
-        if poses is None:
+    with _Npz(path, "AMASS motion") as z:
+        if "poses" not in z.files:
             raise _err(path, f"missing key 'poses' (has {sorted(z.files)}; is this a *_poses.npz motion file? "
                              "AMASS folders also hold shape.npz, which has no motion)")
-        poses = np.asarray(poses, dtype=np.float64)
+        poses = _numeric(z, "poses")
         if poses.ndim != 2 or poses.shape[1] not in POSE_WIDTHS:
             widths = ", ".join(f"{w} ({m})" for w, m in POSE_WIDTHS.items())
             raise _err(path, f"key 'poses' has shape {poses.shape}; expected (N, W) with W one of {widths}")
         n = poses.shape[0]
         if n == 0:
             raise _err(path, "key 'poses' has no frames")
-        trans = _get(z, "trans", path)
-        if trans is None:
-            raise _err(path, "missing key 'trans' (root translation)")
-        trans = np.asarray(trans, dtype=np.float64)
+        trans = _numeric(z, "trans", "(root translation)")
         if trans.shape != (n, 3):
             raise _err(path, f"key 'trans' has shape {trans.shape} but 'poses' has {n} frames: expected ({n}, 3)")
-        for key, a in (("poses", poses), ("trans", trans)):
-            if not np.isfinite(a).all():
-                frame = int(np.argwhere(~np.isfinite(a))[0, 0])
-                raise _err(path, f"key '{key}' holds a non-finite value at frame {frame}")
-        fps_key = next((k for k in FPS_KEYS if k in z.files), None)
-        if fps_key is None:
-            raise _err(path, f"missing frame rate: neither '{FPS_KEYS[0]}' nor '{FPS_KEYS[1]}' is present")
-        fps_arr = np.asarray(_get(z, fps_key, path))
-        try:
-            fps = float(fps_arr.item())
-        except (ValueError, TypeError):
-            raise _err(path, f"key '{fps_key}' should be one number, got shape {fps_arr.shape}") from None
-        if not np.isfinite(fps) or fps <= 0:
-            raise _err(path, f"key '{fps_key}' is {fps}, not a positive frame rate")
-        betas = _get(z, "betas", path)
-        try:
-            gender = _text(_get(z, "gender", path))
-        except AMASSError:
-            gender = None  # only used to pick a model from a folder; an unreadable one is not fatal here
+        fps = _frame_rate(z)
+        betas = _numeric(z, "betas")
+        gender = _gender(z)
     model_name = POSE_WIDTHS[poses.shape[1]]
 
     lrot = rot.axis_angle_to_matrix(poses[:, : 3 * N_BODY].reshape(n, N_BODY, 3))  # (T, 22, 3, 3)
+    if not np.isfinite(lrot).all():  # a rotation vector too long for its norm to be a float
+        frame = int(np.argwhere(~np.isfinite(lrot))[0, 0])
+        raise _err(path, f"key 'poses' holds a rotation too large to convert at frame {frame}")
     offsets = np.zeros((N_BODY, 3))
     root_pos = trans.copy()
     bm_path = None
@@ -139,6 +228,8 @@ def read_amass(path: str | os.PathLike, body_model: str | os.PathLike | None = N
         offsets[0] = joints[0]
         offsets[1:] = joints[1:] - joints[SMPL_BODY_PARENTS[1:]]
         root_pos += joints[0]
+        if not np.isfinite(root_pos).all():
+            raise _err(path, f"key 'trans' plus the pelvis of body model {bm_path} overflows")
     skel = Skeleton(names=list(SMPL_BODY_JOINTS), parents=np.array(SMPL_BODY_PARENTS), offsets=offsets,
                     unit_cm=100.0, offsets_known=body_model is not None)
     # JSON-safe values only: datasets writes `source` into its cache metadata.
@@ -148,12 +239,25 @@ def read_amass(path: str | os.PathLike, body_model: str | os.PathLike | None = N
     return Motion(lrot=lrot, root_pos=root_pos, fps=fps, skeleton=skel, source=src)
 
 
+def _frame_rate(z: _Npz) -> float:
+    key = next((k for k in FPS_KEYS if k in z.files), None)
+    if key is None:
+        raise _err(z.path, f"missing frame rate: neither '{FPS_KEYS[0]}' nor '{FPS_KEYS[1]}' is present")
+    a = _numeric(z, key)
+    if a.size != 1:
+        raise _err(z.path, f"key '{key}' should be one number, got shape {a.shape}")
+    fps = float(a.reshape(-1)[0])
+    if fps <= 0:
+        raise _err(z.path, f"key '{key}' is {fps}, not a positive frame rate")
+    return fps
+
+
 def _model_file(bm: Path, gender: str | None, motion_path: Path) -> Path:
     if not bm.is_dir():
         return bm
-    if not gender:
-        raise _err(motion_path, f"no readable 'gender' to choose a body model from folder {bm}; pass a model file")
-    f = bm / gender / "model.npz"
+    if gender is None:
+        raise _err(motion_path, f"no 'gender' key to choose a body model from folder {bm}; pass a model file")
+    f = bm / gender / "model.npz"  # gender is one of GENDERS, never a path of the file's choosing
     if not f.exists():
         raise _err(f, f"no body model for gender '{gender}' (from {motion_path}) in folder {bm}")
     return f
@@ -166,20 +270,14 @@ def smpl_rest_joints(body_model: str | os.PathLike, betas: np.ndarray) -> np.nda
     stores 16; some model files have 10 shape directions), as SMPL-family code does.
     """
     path = Path(body_model)
-    with _open_npz(path, "SMPL-H body model") as z:
+    with _Npz(path, "SMPL-H body model") as z:
         missing = [k for k in MODEL_KEYS if k not in z.files]
         if missing:
             raise _err(path, f"body model lacks key(s) {missing}; an SMPL-H model.npz has {list(MODEL_KEYS)}")
-        v_template = np.asarray(_get(z, "v_template", path), dtype=np.float64)
-        shapedirs = np.asarray(_get(z, "shapedirs", path), dtype=np.float64)
-        kintree = np.asarray(_get(z, "kintree_table", path))
-        try:
-            j_reg = z["J_regressor"]
-        except ValueError:
-            j_reg = None
-    if j_reg is None:
-        j_reg = _pickled_regressor(path)
-    j_reg = np.asarray(j_reg, dtype=np.float64)
+        v_template = _numeric(z, "v_template")
+        shapedirs = _numeric(z, "shapedirs")
+        j_reg = _numeric(z, "J_regressor")
+        kintree = z.get("kintree_table", _INTEGER)
 
     if v_template.ndim != 2 or v_template.shape[1] != 3:
         raise _err(path, f"key 'v_template' has shape {v_template.shape}; expected (V, 3)")
@@ -198,23 +296,59 @@ def smpl_rest_joints(body_model: str | os.PathLike, betas: np.ndarray) -> np.nda
 
     b = np.asarray(betas, dtype=np.float64).reshape(-1)
     k = min(b.size, shapedirs.shape[2])
-    v_shaped = v_template + shapedirs[:, :, :k] @ b[:k]  # (V, 3)
-    return (j_reg @ v_shaped)[:N_BODY]
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow is caught just below, by value
+        joints = (j_reg @ (v_template + shapedirs[:, :, :k] @ b[:k]))[:N_BODY]  # (22, 3)
+    if not np.isfinite(joints).all():
+        raise _err(path, "body model and betas give non-finite rest joints (values out of float range)")
+    return joints
 
 
-def _pickled_regressor(path: Path) -> np.ndarray:
-    """SMPL's original .pkl stores J_regressor as a scipy sparse matrix, which np.savez keeps as a pickled object.
+# --- one-time conversion of pickled models ------------------------------------------------------------------------
 
-    Unpickling runs code from the file; that is accepted for a body model the caller named (the .pkl originals
-    are pickles anyway), and only for this one key.
+
+def convert_smpl_pickle(src: str | os.PathLike, dst: str | os.PathLike) -> Path:
+    """Convert a pickled SMPL / SMPL-H body model into a plain `model.npz` that read_amass accepts. Run it ONCE, on
+    purpose, on a model file you downloaded yourself from the SMPL / MANO website.
+
+    WARNING: this unpickles `src`, and unpickling runs whatever code the file names. It is the only place in
+    humangen that unpickles anything, and nothing calls it for you: read_amass and smpl_rest_joints refuse
+    pickled arrays and point here. Never run it on a file you did not get from the model's licensor.
+
+    Why it exists: SMPL's original `.pkl` files store J_regressor as a scipy.sparse matrix (and some arrays as
+    chumpy objects), and `.npz` files made from them with np.savez keep those as pickled object arrays.
+
+        python -c "from humangen.io.amass import convert_smpl_pickle as c; c('SMPLH_MALE.pkl', 'smplh/male/model.npz')"
+
+    src: a `.pkl` pickle (chumpy arrays need the `chumpy` package) or an `.npz` holding object arrays.
+    dst: written atomically: every key that is (or converts to) an array of numbers, sparse matrices made dense;
+    text and other objects are left out. Returns dst.
     """
-    with np.load(path, allow_pickle=True) as z:
-        obj = z["J_regressor"]
-    if obj.dtype == object and obj.ndim == 0:
-        obj = obj.item()
-    if hasattr(obj, "toarray"):  # scipy.sparse
-        return obj.toarray()
+    src, dst = Path(src), Path(dst)
+    if src.suffix == ".npz":
+        with np.load(src, allow_pickle=True) as z:  # deliberate: see the warning above
+            items = {k: z[k] for k in z.files}
+    else:
+        with open(src, "rb") as f:
+            items = pickle.load(f, encoding="latin1")  # deliberate; SMPL's .pkl files come from Python 2
+    if not isinstance(items, dict):
+        raise _err(src, f"holds a {type(items).__name__}, not a dict of model arrays")
+    out = {k: a for k, a in ((k, _plain_array(v)) for k, v in items.items()) if a is not None}
+    missing = [k for k in MODEL_KEYS if k not in out]
+    if missing:
+        raise _err(src, f"no numeric array for key(s) {missing} after conversion; has {sorted(items)}")
+    with atomic_path(dst) as tmp, open(tmp, "wb") as f:  # a file object: np.savez must not add ".npz"
+        np.savez(f, **out)
+    return dst
+
+
+def _plain_array(v) -> np.ndarray | None:
+    """A numeric ndarray for a model value (ndarray, 0-d object array, scipy.sparse, chumpy), else None."""
+    if isinstance(v, np.ndarray) and v.dtype == object and v.ndim == 0:
+        v = v.item()
+    if hasattr(v, "toarray"):  # scipy.sparse
+        v = v.toarray()
     try:
-        return np.asarray(obj, dtype=np.float64)
+        a = np.asarray(v)
     except (TypeError, ValueError):
-        raise _err(path, f"key 'J_regressor' holds a {type(obj).__name__}, not a matrix") from None
+        return None
+    return a if a.dtype.kind in "biuf" else None

@@ -29,6 +29,7 @@ conversion; tests check one bone against an independent computation and the real
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,7 @@ INCH_CM = 2.54
 _ROT_DOF = {"rx": "X", "ry": "Y", "rz": "Z"}
 _TRANS_DOF = {"tx", "ty", "tz", "l"}
 _ROOT_CH = {"TX", "TY", "TZ", "RX", "RY", "RZ"}
+_FRAME_NUMBER = re.compile(r"[0-9]+")  # not str.isdigit, which takes digits int() cannot read ("²")
 
 
 class ASFAMCError(ValueError):
@@ -67,9 +69,12 @@ def _floats(toks, n, path, ln, what):
     if len(toks) != n:
         raise _err(path, ln, f"{what} needs {n} value(s), got {len(toks)}")
     try:
-        return np.array([float(t) for t in toks])
+        v = np.array([float(t) for t in toks])
     except ValueError:
         raise _err(path, ln, f"bad {what} values {toks}") from None
+    if not np.isfinite(v).all():
+        raise _err(path, ln, f"non-finite {what} values {toks}")
+    return v
 
 
 def _axis_order(tok, path, ln) -> str:
@@ -104,8 +109,8 @@ def _parse_asf(text: str, path) -> dict:
         if section == "units":
             if key == "length":
                 v = _floats(toks[1:], 1, path, ln, "length unit")[0]
-                if not v > 0:
-                    raise _err(path, ln, f"length unit must be positive, got {v}")
+                if not v > 0 or not np.isfinite(INCH_CM / float(v)):  # a Python float: inf, no warning
+                    raise _err(path, ln, f"length unit must be positive (and not tiny), got {v}")
                 units["length"] = v
             elif key == "angle":
                 a = toks[1].lower() if len(toks) > 1 else ""
@@ -206,7 +211,11 @@ def _build(asf: dict, path, unit_cm: float | None) -> dict:
         raise _err(path, None, f"bone(s) {loose} are not reachable from the root in :hierarchy")
 
     deg = asf["units"]["angle"] == "deg"
-    vec = {b: bones[b]["direction"] * bones[b]["length"] for b in bones}  # rest bone vectors, world frame
+    with np.errstate(over="ignore"):  # checked just below, with the bone named
+        vec = {b: bones[b]["direction"] * bones[b]["length"] for b in bones}  # rest bone vectors, world frame
+    for b, v in vec.items():
+        if not np.isfinite(v).all():
+            raise _err(path, bones[b]["line"], f"bone '{b}': direction * length overflows ({v.tolist()})")
     offsets = np.zeros((len(names), 3))
     offsets[0] = root["position"]
     end_sites = {}
@@ -270,7 +279,7 @@ def _parse_amc(text: str, path, ndof: dict[str, int]) -> tuple[dict[str, np.ndar
             elif k == ":RADIANS":
                 angle = "rad"
             continue
-        if len(toks) == 1 and key.isdigit():
+        if len(toks) == 1 and _FRAME_NUMBER.fullmatch(key):
             num = int(key)
             if frame_nums and num != frame_nums[-1] + 1:
                 raise _err(path, ln, f"frame number {num} follows {frame_nums[-1]}; frames must be consecutive")
@@ -310,7 +319,11 @@ def _parse_amc(text: str, path, ndof: dict[str, int]) -> tuple[dict[str, np.ndar
                     [float(v) for v in chunk]
                 except ValueError:
                     raise _err(path, ln, f"bone '{name}': bad value(s) {chunk}") from None
-            raise
+            raise _err(path, None, f"bone '{name}': values that cannot be read as numbers") from None
+        bad = ~np.isfinite(out[name])
+        if bad.any():
+            i = int(np.argwhere(bad)[0, 0])
+            raise _err(path, lines_of[name][i], f"bone '{name}': non-finite value(s) {out[name][i].tolist()}")
     return out, angle, t
 
 

@@ -1,4 +1,4 @@
-"""The report's pose models."""
-from .pose_ae import MODELS, PAPER_HPARAMS, PoseAE, PoseVAE, build_model, count_parameters
+"""The networks: the report's pose models (pose_ae) and the sequence in-betweener (inbetween)."""
+from .pose_ae import MODELS, PoseAE, PoseVAE, build_model, count_parameters
 
-__all__ = ["MODELS", "PAPER_HPARAMS", "PoseAE", "PoseVAE", "build_model", "count_parameters"]
+__all__ = ["MODELS", "PoseAE", "PoseVAE", "build_model", "count_parameters"]

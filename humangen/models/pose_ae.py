@@ -10,20 +10,13 @@ plain Linear back to D. The VAE's heads are plain Linears. All GELUs are the exa
 code (nn.GELU()).
 
 Loss: MSE summed over batch and features; the VAE adds KLD = -0.5 * sum(1 + logvar - mu^2 - exp(logvar)) with
-weight 1.
+weight 1. Training (humangen.training.pose) is the report's: Adam, no weight decay, no scheduler, the last epoch's
+model kept; its hyperparameters are the paper profile's (notebooks/profiles/paper.yaml).
 """
 from __future__ import annotations
 
 import torch
 from torch import nn
-
-# The report's training profile (its code): Adam, no weight decay, no scheduler, the last epoch's model kept.
-PAPER_HPARAMS = {
-    "ae_large": {"lr": 1e-5, "batch_size": 128, "epochs": 400},
-    "ae_small": {"lr": 1e-5, "batch_size": 8, "epochs": 400},
-    "vae": {"lr": 1e-5, "batch_size": 8, "epochs": 700},
-}
-
 
 def _check_dims(input_dim, hidden, latent_dim):
     for what, v in [("input_dim", input_dim), ("latent_dim", latent_dim), *[("hidden", h) for h in hidden]]:

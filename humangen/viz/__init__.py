@@ -1,1 +1,2 @@
-"""Figures: stick-skeleton renders (`humangen.viz.poses`). Submodules import their heavy libraries lazily."""
+"""Drawing, with no knowledge of the report: stick-skeleton renders (`poses`), matplotlib plots (`plots`) and a
+model's layer diagram (`diagram`)."""

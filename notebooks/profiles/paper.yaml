@@ -1,7 +1,9 @@
 # The report's hyperparameters (PAPER-NOTES: Adam, lr 1e-5, batch 128 / 8 / 8, epochs about 400 / 400 / 700).
-# What `make report` runs and what reports/ holds.
+# What `make report` runs and what reports/ holds. The one place these numbers are set: the pipeline passes the
+# notebooks only this profile's name.
 name: paper
 dataset: cmu-walk
+dataset_args: {}
 seed: 0
 models:
   ae_large: {epochs: 400, batch_size: 128, lr: 1.0e-5}
@@ -12,4 +14,5 @@ out_dir: reports
 models_dir: build/models/paper
 gif_seconds: 3.0
 evaluation: {stride_scale: 2.0, n_boot: 1000}
+# threads: intra-op threads of the in-betweener's training (it holds that many cores of the schedule)
 inbetween: {steps: 6000, batch_size: 32, lr: 1.0e-3, max_gap: 128, context: 10, threads: 1, val_subjects: ["06"]}

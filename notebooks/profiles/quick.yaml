@@ -1,6 +1,7 @@
 # A few minutes in all: the same pipeline with short training.
 name: quick
 dataset: cmu-walk
+dataset_args: {}
 seed: 0
 models:
   ae_large: {epochs: 40, batch_size: 128, lr: 1.0e-4}

@@ -1,6 +1,7 @@
-# Seconds per notebook: the default of every notebook's parameters cell (nbval, a plain "run all", CI).
+# Seconds per notebook: what every notebook runs by default (nbval, a plain "run all", CI).
 name: smoke
 dataset: cmu-walk
+dataset_args: {}
 seed: 0
 models:
   ae_large: {epochs: 2, batch_size: 128, lr: 1.0e-4}
@@ -8,7 +9,7 @@ models:
   vae: {epochs: 1, batch_size: 8, lr: 1.0e-4}
 steps: [1, 2, 4, 8, 16, 32, 64, 128]
 out_dir: build/smoke
-gif_seconds: 0.5
 models_dir: build/models/smoke
+gif_seconds: 0.5
 evaluation: {gaps: [2, 8, 32, 128], stride_scale: 16.0, n_boot: 200}
 inbetween: {steps: 30, batch_size: 8, lr: 2.0e-3, max_gap: 16, context: 4, threads: 2, val_subjects: ["06"], arch: {d_model: 32, n_layers: 1, n_heads: 2, d_ff: 64}}

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 import torch
 
-from humangen import paper, rotations as rot
+from humangen import rotations as rot
 from humangen.features import Normalizer
-from humangen.inpaint import LatentFill, fill_hold, fill_lerp, fill_slerp, gap_frames, keyframe_gaps
+from humangen.fills import LatentFill, fill_hold, fill_lerp, fill_slerp, gap_frames, keyframe_gaps
 from humangen.metrics import report_mse
 
 
@@ -61,7 +61,7 @@ class _Identity(torch.nn.Module):
 def test_latent_fill_with_identity_model_equals_projected_lerp(cmu):
     m = cmu.motions["08_01"][:80]
     jidx = cmu.joint_idx(m)
-    fill = LatentFill(model=_Identity(), normalizer=cmu.normalizer, joint_idx=jidx)
+    fill = LatentFill(model=_Identity(), normalizer=cmu.normalizer, joints=cmu.joints)
     gaps = keyframe_gaps(m.n_frames, 16)
     out = fill(m, gaps)
     lerp = fill_lerp(m, gaps)
@@ -73,20 +73,20 @@ def test_latent_fill_with_identity_model_equals_projected_lerp(cmu):
     np.testing.assert_allclose(fill.autoencode(m).lrot, m.lrot, atol=1e-6)
 
 
-def test_inpainting_table_columns_and_difference(cmu):
-    m = cmu.motions["08_01"][:300]
-    jidx = cmu.joint_idx(m)
-    fill = LatentFill(model=_Identity(), normalizer=Normalizer.fit(cmu.split_features("train", False)),
-                      joint_idx=jidx)
-    t = paper.inpainting_table(m, fill, jidx, steps=[1, 8, 64])
-    assert list(t.columns) == ["step", "latent loss", "linear loss", "difference"]
-    # step 1 replaces nothing: both errors are zero
-    assert t.loc[0, "latent loss"] == 0 and t.loc[0, "linear loss"] == 0
-    np.testing.assert_allclose(t["difference"], t["linear loss"] - t["latent loss"])
-    lin = report_mse(fill_slerp(m, keyframe_gaps(m.n_frames, 64)), m, jidx)
-    assert t.loc[2, "linear loss"] == pytest.approx(lin)
-    assert (t["linear loss"].diff().dropna() > 0).all()  # longer gaps, larger errors
+def test_resample_keeps_the_frames_where_times_meet(cmu):
+    from humangen.motion import resample
 
-
-def test_published_table_is_the_reports():
-    assert paper.PUBLISHED.set_index("step").loc[32, "linear"] == 0.001255
+    m = cmu.motions["08_01"][:121]
+    m30 = resample(m, 30.0)
+    assert m30.fps == 30.0 and m30.n_frames == 31
+    np.testing.assert_allclose(m30.lrot, m.lrot[::4], atol=1e-12)
+    np.testing.assert_allclose(m30.root_pos, m.root_pos[::4], atol=1e-12)
+    back = resample(m30, 120.0)
+    assert back.n_frames == 121
+    np.testing.assert_allclose(back.lrot[::4], m30.lrot, atol=1e-12)
+    # between the kept frames: SLERP, so within the motion's own frame-to-frame change
+    assert rot.geodesic_angle(back.lrot[2], m.lrot[2]).max() < rot.geodesic_angle(m.lrot[0], m.lrot[4]).max()
+    m25 = resample(m, 25.0)  # a ratio that is not an integer
+    assert m25.n_frames == 26 and np.isfinite(m25.lrot).all()
+    with pytest.raises(ValueError, match="positive"):
+        resample(m, 0.0)

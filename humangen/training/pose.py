@@ -1,31 +1,35 @@
-"""Training of the pose models: the report's loop (Adam, shuffled batches, sum-MSE [+ KLD]) made fast and resumable.
+"""The pose models' part of training (humangen.models.pose_ae): engines, shuffled batches, loss, evaluation.
 
-Two engines compute the same math:
-- "autograd": the models' own forward, loss.backward() and torch.optim.Adam(fused=True); the reference.
-- "fast" (default): FastEngine, a hand-written forward/backward for these MLPs without autograd: every step is a
-  fixed list of out= calls on preallocated buffers, biases ride in the weight matrices (a ones column on each
-  input), the GELU derivatives of all small layers are formed in four calls, and all parameters, gradients and
-  Adam moments live in ONE flat vector so a single call of torch's fused Adam kernel updates the whole model. At
-  the report's batch size of 8 a step is then bound by the memory traffic of its matmuls and by Adam (one sqrt
-  and two divisions per parameter), not by Python: ~1,150 steps/s for ae_small and the VAE on one core here,
-  against ~240 for the report's code's way (benchmarks/bench_train.py measures it).
+The report's loop: Adam, every epoch the training poses shuffled into batches, loss = MSE summed over batch and
+features [+ the VAE's KLD]. Two engines compute the same math:
+- "autograd": the models' own forward, loss.backward() and torch.optim.Adam(fused=True); the reference, and the
+  engine for CUDA.
+- "fast" (default, CPU): FastEngine, a hand-written forward/backward for these MLPs without autograd: every step
+  is a fixed list of out= calls on preallocated buffers, biases ride in the weight matrices (a ones column on
+  each input), the GELU derivatives of all small layers are formed in four calls, and all parameters, gradients
+  and Adam moments live in ONE flat vector so a single call of torch's fused Adam kernel updates the whole model.
+  At the report's batch size of 8 a step is then bound by the memory traffic of its matmuls and by Adam (one
+  sqrt and two divisions per parameter), not by Python: ~1,150 steps/s for ae_small and the VAE on one core
+  here, against ~240 for the report's code's way (benchmarks/bench_train.py measures it).
 
-Checkpoints are plain dicts (torch.load(weights_only=True) works) holding the model's state_dict and a
-torch.optim.Adam state_dict, so either engine can resume either's run. Rerunning `train` with the same out_dir
-resumes from the last checkpoint and ends with bit-for-bit the weights of an uninterrupted run (same engine, seed
-and thread count): each epoch's shuffle and VAE noise come from one seeded generator whose state is checkpointed.
+Data-parallel (torchrun): both engines train each rank on its rows of every global batch; the loss is a sum over
+rows, so the ranks' gradients are summed (the fast engine all-reduces its flat gradient before Adam; the autograd
+engine runs in DistributedDataParallel with its loss scaled by the number of ranks).
 
-Logged losses follow the report: per-pose sums in normalised space, i.e. an epoch's summed loss / N. The train loss
-is the sum of the epoch's batch losses as they were trained (weights moving, VAE sampling); the test loss is one
-pass over the test set after the epoch, in eval mode (the VAE decodes mu).
+Checkpoints (humangen.checkpoints, kind "pose") hold the model's state_dict and a torch.optim.Adam state_dict, so
+either engine can resume either's run; the scaffold (humangen.training.scaffold) makes a resumed run end with
+bit-for-bit the weights of an uninterrupted one (same engine, seed and thread count): each epoch's shuffle and
+VAE noise come from its seeded generator, whose state is checkpointed.
+
+Logged losses follow the report: per-pose sums in normalised space, i.e. an epoch's summed loss / N. The train
+loss is the sum of the epoch's batch losses as they were trained (weights moving, VAE sampling); the test loss is
+one pass over the test set after the epoch, in eval mode (the VAE decodes mu).
 """
 from __future__ import annotations
 
 import functools
 import hashlib
-import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -33,19 +37,25 @@ import pandas as pd
 import torch
 from torch import nn
 
-from .atomic import atomic_path
-from .models.pose_ae import MODELS, build_model
-from .progress import bar
+from .. import checkpoints
+from ..models.pose_ae import MODELS, build_model
+from .scaffold import Run, World, check_choice, check_ints, check_lr, to_cpu
 
-CHECKPOINT = "checkpoint.pt"
-HISTORY = "history.csv"
-FORMAT = "humangen-checkpoint-1"
 ENGINES = ("fast", "autograd")
 ADAM_BETAS = (0.9, 0.999)
 ADAM_EPS = 1e-8
+FAST_CPU_ONLY = "the fast engine runs on the CPU; use engine='autograd' on CUDA"
 # A changed value of any of these makes a checkpoint belong to another run; epochs may grow (train further).
-_RUN_KEYS = ("model", "input_dim", "latent_dim", "batch_size", "lr", "seed", "betas", "adam_eps", "n_train",
-             "n_test", "train_sha", "test_sha")
+RUN_KEYS = ("model", "input_dim", "latent_dim", "batch_size", "lr", "seed", "betas", "adam_eps", "n_train",
+            "n_test", "train_sha", "test_sha")
+
+
+def _mine(rows, noise, world: World | None):
+    """This rank's rows of every batch (B_i, ...) and of its noise (or None); all of them in one process."""
+    if world is None:
+        return rows, noise
+    take = lambda batches: [b[world.shard(len(b))] for b in batches]  # noqa: E731
+    return take(rows), (take(noise) if noise is not None else None)
 
 
 def make_adam(model: nn.Module, lr: float, fused: bool = True) -> torch.optim.Adam:
@@ -57,31 +67,39 @@ def make_adam(model: nn.Module, lr: float, fused: bool = True) -> torch.optim.Ad
 
 
 class AutogradEngine:
-    """The models' own forward and loss, loss.backward(), torch.optim.Adam."""
+    """The models' own forward and loss, loss.backward(), torch.optim.Adam; on any device.
+
+    world: under torchrun, each batch is this rank's rows of the global batch and the model runs inside
+    DistributedDataParallel. DDP averages the ranks' gradients; the loss is a SUM over the rows, so each rank's
+    loss is scaled by the number of ranks and the averaged gradient is the single-process one.
+    """
 
     name = "autograd"
 
-    def __init__(self, model: nn.Module, lr: float, opt_state: dict | None = None, fused: bool = True):
+    def __init__(self, model: nn.Module, lr: float, opt_state: dict | None = None, fused: bool = True,
+                 world: World | None = None):
         self.model = model
+        self.world = world if world is not None and world.size > 1 else None
+        self.net = self.world.wrap(model) if self.world else model
         self.opt = make_adam(model, lr, fused=fused)
         if opt_state is not None:
             self.opt.load_state_dict(opt_state)
 
     def step(self, x: torch.Tensor, eps: torch.Tensor | None = None) -> tuple[float, float]:
         """One optimiser step on batch x (B, D); returns the batch's summed (mse, kld) before the update."""
-        self.model.train()
-        out = self.model(x, eps=eps)
+        self.net.train()
+        out = self.net(x, eps=eps)
         loss = self.model.loss(x, out)
         self.opt.zero_grad(set_to_none=True)
-        loss["total"].backward()
+        (loss["total"] * self.world.size if self.world else loss["total"]).backward()
         self.opt.step()
         return loss["mse"].item(), loss["kld"].item()
 
     def train_epoch(self, xs: torch.Tensor, eps: torch.Tensor | None, batch_size: int) -> tuple[float, float]:
         """xs (N, D) already in this epoch's order, eps (N, L) or None; returns the epoch's summed (mse, kld)."""
         mse = kld = 0.0
-        noise = eps.split(batch_size) if eps is not None else [None] * math.ceil(len(xs) / batch_size)
-        for xb, eb in zip(xs.split(batch_size), noise):
+        rows, noise = _mine(xs.split(batch_size), eps.split(batch_size) if eps is not None else None, self.world)
+        for xb, eb in zip(rows, noise or [None] * len(rows)):
             m, k = self.step(xb, eb)
             mse += m
             kld += k
@@ -157,6 +175,9 @@ class _Program:
     Per step the caller copies the batch into `x` (or, with its ones column, into `xa`), the VAE's noise into
     `eps`, and runs `ops`. The loss sums accumulate elementwise in float32 over an epoch (no per-step reduction or
     .item()); summed once at the end, they match per-step float64 sums to ~1e-6 relative.
+
+    __init__ is long on purpose: it writes out the step's calls in the order they run (forward, loss, backward,
+    Adam), each next to the buffers it reads and writes.
     """
 
     def __init__(self, eng: "FastEngine", b: int):
@@ -273,6 +294,8 @@ class _Program:
                 ops.append(P(mm, g, eng.Wt[i], out=gp[i - 1]))  # (B, n_in)
             else:
                 raise TypeError("fast engine: a plain Linear may only end the decoder or be the VAE's heads")
+        if eng.world is not None:  # data-parallel: the loss is a sum over rows, so the ranks' gradients add up
+            ops.append(P(eng.world.all_reduce_, eng.G))
         # Adam, as torch.optim.Adam(fused=True) does it: count the step, then one fused update of everything
         ops += [P(torch.Tensor.add_, eng.step_t, _K["one"].float()),
                 P(torch._fused_adam_, [eng.P], [eng.G], [eng.M], [eng.V], [], [eng.step_t], amsgrad=False,
@@ -299,12 +322,16 @@ class FastEngine:
     All parameters (and gradients, and Adam's moments) live in one flat vector, so one fused Adam call (torch's
     own kernel) updates the whole model. The layers are stored last-first: Adam sweeps the vector front to back,
     so the first layers' weights are the ones still in cache when the next forward pass starts.
+
+    CPU only. world: under torchrun each rank trains on its rows of every batch, and one all_reduce of the flat
+    gradient per step (before Adam) sums the ranks' gradients into the single-process one.
     """
 
     name = "fast"
 
-    def __init__(self, model: nn.Module, lr: float, opt_state: dict | None = None):
+    def __init__(self, model: nn.Module, lr: float, opt_state: dict | None = None, world: World | None = None):
         self.model, self.lr = model, float(lr)
+        self.world = world if world is not None and world.size > 1 else None
         self.variational = bool(getattr(model, "variational", False))
         enc = _linear_stack(model.encoder, "encoder")
         dec = _linear_stack(model.decoder, "decoder")
@@ -411,8 +438,7 @@ class FastEngine:
         n, d = xs.shape
         xa = torch.ones(n, d + 1, dtype=self.dtype)  # (N, D + 1): each batch then copies in one contiguous block
         xa[:, :d] = xs
-        rows = xa.split(batch_size)
-        noise = eps.split(batch_size) if eps is not None else None
+        rows, noise = _mine(xa.split(batch_size), eps.split(batch_size) if eps is not None else None, self.world)
         mse = kld = 0.0
         nfull = n // batch_size
         for lo, hi in [(0, nfull), (nfull, len(rows))]:  # the full batches, then the short last one
@@ -434,11 +460,12 @@ class FastEngine:
         return mse, kld
 
 
-def make_engine(engine: str, model: nn.Module, lr: float, opt_state: dict | None = None):
+def make_engine(engine: str, model: nn.Module, lr: float, opt_state: dict | None = None,
+                world: World | None = None):
     if engine == "fast":
-        return FastEngine(model, lr, opt_state)
+        return FastEngine(model, lr, opt_state, world=world)
     if engine == "autograd":
-        return AutogradEngine(model, lr, opt_state)
+        return AutogradEngine(model, lr, opt_state, world=world)
     raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
 
 
@@ -461,16 +488,7 @@ def evaluate(model: nn.Module, x: torch.Tensor, chunk: int = 4096) -> dict:
     return {"mse": mse, "kld": kld, "total": mse + kld}
 
 
-# --- checkpoints ---------------------------------------------------------------------------------------------------
-
-
-def _plain(v, where="config"):
-    """Check v is made of JSON-like values only (so the checkpoint loads with weights_only=True)."""
-    try:
-        json.dumps(v)
-    except (TypeError, ValueError) as e:
-        raise TypeError(f"{where} must hold only plain values (str, int, float, bool, None, lists, dicts): {e}")
-    return v
+# --- data and checkpoints ------------------------------------------------------------------------------------------
 
 
 def _normalizer_plain(normalizer: dict, d: int) -> dict:
@@ -484,30 +502,13 @@ def _normalizer_plain(normalizer: dict, d: int) -> dict:
         elif isinstance(v, (np.floating, np.integer)):
             out[k] = v.item()
         else:
-            out[k] = _plain(v, f"normalizer[{k!r}]")
+            out[k] = checkpoints.plain(v, f"normalizer[{k!r}]")
     return out
-
-
-def save_checkpoint(path: Path, model: nn.Module, opt_state: dict, config: dict, normalizer: dict, epoch: int,
-                    history: dict, generator: torch.Generator) -> None:
-    ck = {"format": FORMAT, "torch": str(torch.__version__), "model": model.state_dict(), "optimizer": opt_state,
-          "config": config, "normalizer": normalizer, "epoch": int(epoch), "history": history,
-          "rng": {"generator": generator.get_state()}}
-    with atomic_path(path) as tmp:
-        torch.save(ck, tmp)
-
-
-def load_checkpoint(path: str | Path) -> dict:
-    ck = torch.load(Path(path), map_location="cpu", weights_only=True)
-    fmt = ck.get("format") if isinstance(ck, dict) else None
-    if fmt != FORMAT:
-        raise ValueError(f"{path}: not a humangen pose-model checkpoint (format {fmt!r}, expected {FORMAT!r})")
-    return ck
 
 
 def load_model(path: str | Path) -> tuple[nn.Module, dict]:
     """The trained model (eval mode, float32) and the whole checkpoint dict."""
-    ck = load_checkpoint(path)
+    ck = checkpoints.load(path, "pose")
     cfg = ck["config"]
     model = build_model(cfg["model"], cfg["input_dim"])
     model.load_state_dict(ck["model"])
@@ -529,13 +530,20 @@ def _as_tensor(x, what: str) -> torch.Tensor:
     return t
 
 
-def _history_frame(hist: dict) -> pd.DataFrame:
-    return pd.DataFrame(hist)
-
-
-def _write_history(path: Path, hist: dict) -> None:
-    with atomic_path(path) as tmp:
-        _history_frame(hist).to_csv(tmp, index=False)
+def _config(name, model, xtr, xte, *, batch_size, lr, seed, epochs, engine, threads, checkpoint_every,
+            extra) -> dict:
+    n, d = xtr.shape
+    cfg = {"model": name, "input_dim": d, "latent_dim": model.latent_dim, "batch_size": int(batch_size),
+           "lr": float(lr), "seed": int(seed), "epochs": int(epochs), "betas": list(ADAM_BETAS),
+           "adam_eps": ADAM_EPS, "n_train": n, "n_test": int(xte.shape[0]), "train_sha": _sha(xtr),
+           "test_sha": _sha(xte), "engine": engine, "threads": int(threads), "dtype": "float32",
+           "checkpoint_every": int(checkpoint_every)}
+    # the caller's own entries (dataset name, profile, ...) sit beside ours, so config["dataset"] just works
+    extra = checkpoints.plain(dict(extra or {}))
+    clash = sorted(set(extra) & set(cfg))
+    if clash:
+        raise ValueError(f"config keys {clash} are reserved for the training parameters")
+    return {**cfg, **extra}
 
 
 # --- training ------------------------------------------------------------------------------------------------------
@@ -543,101 +551,72 @@ def _write_history(path: Path, hist: dict) -> None:
 
 def train(name: str, train_x, test_x, *, epochs: int, batch_size: int, lr: float, seed: int,
           out_dir: str | Path, normalizer: dict, config: dict | None = None, progress: bool | None = None,
-          checkpoint_every: int = 10, engine: str = "fast", threads: int = 1,
-          resume: bool = True) -> tuple[nn.Module, pd.DataFrame]:
+          checkpoint_every: int = 10, engine: str = "fast", threads: int = 1, resume: bool = True,
+          device: str = "auto", time_limit_s: float | None = None) -> tuple[nn.Module, pd.DataFrame]:
     """Train model `name` on normalised poses train_x (N, D); test_x (M, D) is evaluated after every epoch.
 
-    Writes out_dir/history.csv (after every epoch) and out_dir/checkpoint.pt (every `checkpoint_every` epochs and
-    at the end). With resume=True an existing checkpoint of the same run (model, data, batch size, lr, seed) is
-    continued; one of another run is an error. `threads`: torch's intra-op threads for this process (1: the
-    pipeline trains one model per core); bit-exact resumption needs the same engine and thread count.
-    Returns the model of the last epoch (eval mode) and the history (one row per epoch).
+    Writes out_dir/history.csv (after every epoch) and out_dir/checkpoint.pt (every `checkpoint_every` epochs,
+    at the end, and when time_limit_s runs out). With resume=True an existing checkpoint of the same run (model,
+    data, batch size, lr, seed) is continued; one of another run is an error. `threads`: torch's intra-op threads
+    for this process (1: the pipeline trains one model per core); bit-exact resumption needs the same engine and
+    thread count. device: "auto" (CUDA for the autograd engine when available; the fast engine is CPU code),
+    "cpu" or "cuda[:N]". Under torchrun every rank trains on its rows of each batch (see the module docstring).
+    Returns the model of the last epoch (eval mode, on the device) and the history (one row per epoch).
     """
     if name not in MODELS:
         raise ValueError(f"unknown model {name!r}; known: {sorted(MODELS)}")
-    for what, v, lo in [("epochs", epochs, 0), ("batch_size", batch_size, 1), ("seed", seed, 0),
-                        ("checkpoint_every", checkpoint_every, 1), ("threads", threads, 1)]:
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-            raise ValueError(f"{what} must be an int >= {lo}, got {v!r}")
-    if not (isinstance(lr, (int, float)) and math.isfinite(lr) and lr > 0):
-        raise ValueError(f"lr must be a positive finite number, got {lr!r}")
-    if engine not in ENGINES:
-        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    check_ints(("epochs", epochs, 0), ("batch_size", batch_size, 1), ("seed", seed, 0),
+               ("checkpoint_every", checkpoint_every, 1), ("threads", threads, 1))
+    lr = check_lr(lr)
+    check_choice("engine", engine, ENGINES)
     xtr, xte = _as_tensor(train_x, "train_x"), _as_tensor(test_x, "test_x")
     if xte.shape[1] != xtr.shape[1]:
         raise ValueError(f"test_x has {xte.shape[1]} features, train_x {xtr.shape[1]}")
     n, d = xtr.shape
     norm = _normalizer_plain(dict(normalizer), d)
-    out_dir = Path(out_dir)
-    ck_path, hist_path = out_dir / CHECKPOINT, out_dir / HISTORY
-
-    prev_threads = torch.get_num_threads()
-    torch.set_num_threads(int(threads))
-    try:
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)  # the init, without touching the caller's global RNG stream
-            model = build_model(name, d)
-        latent = model.latent_dim if model.variational else None
-        cfg = {"model": name, "input_dim": d, "latent_dim": model.latent_dim, "batch_size": int(batch_size),
-               "lr": float(lr), "seed": int(seed), "epochs": int(epochs), "betas": list(ADAM_BETAS),
-               "adam_eps": ADAM_EPS, "n_train": n, "n_test": int(xte.shape[0]), "train_sha": _sha(xtr),
-               "test_sha": _sha(xte), "engine": engine, "threads": int(threads), "dtype": "float32",
-               "checkpoint_every": int(checkpoint_every)}
-        # the caller's own entries (dataset name, profile, ...) sit beside ours, so config["dataset"] just works
-        extra = _plain(dict(config or {}))
-        clash = sorted(set(extra) & set(cfg))
-        if clash:
-            raise ValueError(f"config keys {clash} are reserved for the training parameters")
-        cfg.update(extra)
-        gen = torch.Generator().manual_seed(seed)
+    with Run(out_dir, "pose", count_key="epoch", seed=seed, threads=threads, engine=engine, device=device,
+             cpu_only=FAST_CPU_ONLY if engine == "fast" else None, progress=progress,
+             time_limit_s=time_limit_s) as run:
+        model = build_model(name, d)  # the run's seeded RNG: the same initialisation on every rank
+        cfg = _config(name, model, xtr, xte, batch_size=batch_size, lr=lr, seed=seed, epochs=epochs,
+                      engine=engine, threads=threads, checkpoint_every=checkpoint_every, extra=config)
+        ck = run.resume(cfg, RUN_KEYS, epochs, resume)
         cols = ["epoch", "train_loss", "test_loss"]
-        if model.variational:
-            cols += ["train_mse", "train_kld", "test_mse", "test_kld"]
-        cols += ["epoch_s"]
-        hist = {c: [] for c in cols}
-        start, opt_state = 0, None
-        if resume and ck_path.exists():
-            ck = load_checkpoint(ck_path)
-            old = ck["config"]
-            diff = [k for k in _RUN_KEYS if old.get(k) != cfg[k]]
-            if diff:
-                what = ", ".join(f"{k}: {old.get(k)!r} there, {cfg[k]!r} here" for k in diff)
-                raise ValueError(f"{ck_path} belongs to another run ({what}); use another out_dir or resume=False")
-            if ck["epoch"] > epochs:
-                raise ValueError(f"{ck_path} is already at epoch {ck['epoch']} > epochs={epochs}")
+        cols += ["train_mse", "train_kld", "test_mse", "test_kld"] if model.variational else []
+        start = run.start_history(cols + ["epoch_s"], ck)
+        run.start_rng(ck)
+        if ck is not None:
             model.load_state_dict(ck["model"])
-            opt_state = ck["optimizer"]
-            gen.set_state(ck["rng"]["generator"])
-            start = int(ck["epoch"])
-            hist = {c: list(ck["history"].get(c, []))[:start] for c in cols}
-        eng = make_engine(engine, model, lr, opt_state)
+        eng = make_engine(engine, model.to(run.device), lr, ck["optimizer"] if ck else None, run.world)
+        step = functools.partial(_epoch, eng, run, xtr, xte, batch_size=batch_size)
 
         def checkpoint(epoch):
-            save_checkpoint(ck_path, eng.sync_model(), eng.optimizer_state_dict(), cfg, norm, epoch, hist, gen)
+            run.save(epoch, lambda: {"model": to_cpu(eng.sync_model().state_dict()),
+                                     "optimizer": to_cpu(eng.optimizer_state_dict()), "config": cfg,
+                                     "normalizer": norm})
 
-        _write_history(hist_path, hist)
-        pbar = bar(range(start, epochs), desc=f"train {name}", total=epochs, initial=start, progress=progress)
-        for epoch in pbar:
-            t0 = time.perf_counter()
-            perm = torch.randperm(n, generator=gen)
-            eps = torch.randn(n, latent, generator=gen) if latent else None
-            mse, kld = eng.train_epoch(xtr[perm], eps, batch_size)
-            te = evaluate(eng.sync_model(), xte)
-            row = {"epoch": epoch + 1, "train_loss": (mse + kld) / n, "test_loss": te["total"] / len(xte)}
-            if model.variational:
-                row.update(train_mse=mse / n, train_kld=kld / n, test_mse=te["mse"] / len(xte),
-                           test_kld=te["kld"] / len(xte))
-            row["epoch_s"] = time.perf_counter() - t0
-            for c in cols:
-                hist[c].append(int(row[c]) if c == "epoch" else float(row[c]))
-            _write_history(hist_path, hist)
-            if (epoch + 1) % checkpoint_every == 0 or epoch + 1 == epochs:
-                checkpoint(epoch + 1)
-            pbar.set_postfix(train=f"{row['train_loss']:.3f}", test=f"{row['test_loss']:.3f}", refresh=False)
-        if not ck_path.exists():  # epochs=0: the initial model
-            checkpoint(epochs)
+        run.write_history()
+        done = run.loop(start, epochs, step, desc=f"train {name}", checkpoint=checkpoint,
+                        checkpoint_every=checkpoint_every, timing="epoch_s",
+                        postfix=lambda r: {"train": f"{r['train_loss']:.3f}", "test": f"{r['test_loss']:.3f}"})
+        run.finish(done, checkpoint)  # epochs=0: the initial model
         model = eng.sync_model()
         model.eval()
-        return model, _history_frame(hist)
-    finally:
-        torch.set_num_threads(prev_threads)
+        return model, run.frame()
+
+
+def _epoch(eng, run: Run, xtr: torch.Tensor, xte: torch.Tensor, epoch: int, *, batch_size: int) -> dict:
+    """One epoch: the shuffle and VAE noise from the run's generator (the same on every rank, on the CPU so
+    every device draws the same numbers), training, then the test loss; the history row."""
+    n, dev = len(xtr), run.device
+    latent = eng.model.latent_dim if eng.model.variational else None
+    perm = torch.randperm(n, generator=run.gen)
+    eps = torch.randn(n, latent, generator=run.gen).to(dev) if latent else None
+    mse, kld = run.world.sum(eng.train_epoch(xtr[perm].to(dev), eps, batch_size))
+    # each rank scores its rows of the test set: the losses are sums
+    te = evaluate(eng.sync_model(), xte[run.world.shard(len(xte))].to(dev))
+    te_mse, te_kld = run.world.sum([te["mse"], te["kld"]])
+    row = {"train_loss": (mse + kld) / n, "test_loss": (te_mse + te_kld) / len(xte)}
+    if latent:
+        row.update(train_mse=mse / n, train_kld=kld / n, test_mse=te_mse / len(xte), test_kld=te_kld / len(xte))
+    return row

@@ -1,0 +1,77 @@
+"""What a notebook gets from its one setup call: the resolved profile, the dataset, the output folder and the models.
+
+    run = pipeline.setup("30_inpainting", profile, dataset=dataset, dataset_args=dataset_args, out_dir=out_dir,
+                         overrides=overrides)
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from ..datasets import Dataset, load_dataset
+from . import figures, models
+from .artifacts import Outputs
+from .profiles import resolve
+
+
+@dataclass
+class Run:
+    notebook: str
+    prof: dict  # the profile with the notebook's overrides applied
+    ds: Dataset
+    outputs: Outputs
+
+    @property
+    def seed(self) -> int:
+        return int(self.prof["seed"])
+
+    @property
+    def models(self) -> dict:
+        """Pose model name -> hyperparameters (epochs, batch_size, lr)."""
+        return self.prof["models"]
+
+    @property
+    def steps(self) -> list[int]:
+        """The report's keyframe steps (Tables 1a, 1b, 2)."""
+        return list(self.prof["steps"])
+
+    @property
+    def evaluation(self) -> dict:
+        """gaps, stride_scale, n_boot of notebooks 40 and 41."""
+        return self.prof["evaluation"]
+
+    def pose_checkpoint(self, name: str) -> dict:
+        """Trained on this dataset with the profile's hyperparameters, or loaded when it was."""
+        return models.pose_checkpoint(self.ds, name, self.models[name], self.prof["models_dir"], self.seed)
+
+    def pose_fills(self, names=None) -> dict:
+        """name -> LatentFill of the profile's pose models (or of `names`), each with its own normaliser."""
+        return {m: models.pose_fill(self.ds, m, self.models[m], self.prof["models_dir"], self.seed)
+                for m in (names or self.models)}
+
+    def inbetween_checkpoint(self) -> dict:
+        return models.inbetween_checkpoint(self.ds, self.prof["inbetween"], self.prof["models_dir"], self.seed)
+
+    def gif_range(self, motion, start: int = 0) -> range:
+        return figures.gif_range(motion, start, float(self.prof["gif_seconds"]))
+
+    def pose_figure(self, role: str, layers, frames, gif: range | None = None, **values):
+        """A pose strip of `frames` and, for `gif` frames (see gif_range), an animation; recorded."""
+        return figures.pose_figure(self.outputs, self.ds, role, layers, frames, gif=gif, **values)
+
+    def gap_figure(self, role: str, ref, slerp, filled, label: str, a: int, b: int, **values):
+        return figures.gap_figure(self.outputs, self.ds, role, ref, slerp, filled, label, a, b,
+                                  float(self.prof["gif_seconds"]), **values)
+
+
+def setup(notebook: str, profile: str = "smoke", *, dataset: str | None = None, dataset_args: dict | None = None,
+          out_dir: str | None = None, overrides: dict | None = None) -> Run:
+    """Load the profile, apply the notebook's overrides (None: the profile's), load the dataset and open the output
+    folder. Also sets what every notebook wants: no progress bars unless asked for, six decimals in tables."""
+    import pandas as pd
+
+    os.environ.setdefault("HUMANGEN_PROGRESS", "0")  # a bar in a stored notebook is noise
+    pd.set_option("display.precision", 6)
+    prof = resolve(profile, dataset=dataset, dataset_args=dataset_args, out_dir=out_dir, overrides=overrides)
+    ds = load_dataset(prof["dataset"], **prof["dataset_args"])
+    return Run(notebook=notebook, prof=prof, ds=ds, outputs=Outputs(prof["out_dir"], notebook))

@@ -1,0 +1,158 @@
+"""The pipeline's steps, what each costs, and the order they run in on a few cores.
+
+Steps: one training per model (the three pose models and the in-betweener, each its own process) and the notebooks.
+A notebook that needs a model waits for its training; the in-betweener needs no pose model, so it trains beside
+them. Each step holds as many cores as it runs threads: a training one (the in-betweener the profile's `threads`),
+00_data and 10_train one (they run beside the trainings), and the evaluation notebooks 20-41 every core, alone,
+with the libraries' default threads, as they always ran (so their numbers do not change with the schedule).
+
+Whenever cores are free, the ready step with the longest expected path to the end of the run starts (a greedy
+longest-first list schedule); expected seconds come from the profile's sizes and the costs measured below.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+# Measured on this project's 2-core machine, paper profile from a clean clone: seconds per training sample
+# (optimiser steps x batch size), two trainings at a time.
+SECONDS_PER_SAMPLE = {
+    "vae": 2475 / (700 * 2023 * 8),  # 2,475 s for 700 epochs of 2,023 steps of 8 poses
+    "ae_small": 1695 / (400 * 2023 * 8),
+    "ae_large": 245 / (400 * 127 * 128),
+    "inbetween": 1118 / (6000 * 32),  # alone, the other core idle
+}
+PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
+NOTEBOOK_S = {"00_data": 17, "10_train": 10, "20_autoencoding": 26, "30_inpainting": 29, "40_evaluation": 66,
+              "41_inbetweening": 46}  # the same run (10_train: loading a trained model, drawing its figures)
+BESIDE_TRAINING = ("00_data", "10_train")  # one thread each; the other notebooks run alone
+
+
+@dataclass
+class Step:
+    name: str  # "train vae", "10_train vae", "40_evaluation"
+    kind: str  # "train" or "notebook"
+    target: str  # the model a training trains, or the notebook's name
+    cores: int  # cores held = intra-op threads; 0: every core, alone, the libraries' default threads
+    cost_s: float
+    needs: tuple[str, ...] = ()
+    model: str | None = None  # 10_train's `model` parameter
+
+    @property
+    def slug(self) -> str:
+        return self.name.replace(" ", "-")
+
+
+def training_samples(prof: dict, model: str, n_train: int) -> int:
+    """Optimiser steps x batch size of one training."""
+    if model == "inbetween":
+        hp = prof["inbetween"]
+        return int(hp["steps"]) * int(hp["batch_size"])
+    hp = prof["models"][model]
+    return int(hp["epochs"]) * math.ceil(n_train / int(hp["batch_size"])) * int(hp["batch_size"])
+
+
+def plan(prof: dict, n_train: int) -> list[Step]:
+    """Every step of a run of the profile; n_train: the dataset's training poses (sets the pose models' steps)."""
+    trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else [])]
+    steps = []
+    for m in trainings:
+        cores = int(prof["inbetween"].get("threads", 1)) if m == "inbetween" else 1
+        cost = PROCESS_S + training_samples(prof, m, n_train) * SECONDS_PER_SAMPLE.get(m, SECONDS_PER_SAMPLE["vae"])
+        steps.append(Step(f"train {m}", "train", m, cores, cost))
+    pose = tuple(f"train {m}" for m in prof["models"])
+    steps.append(Step("00_data", "notebook", "00_data", 1, NOTEBOOK_S["00_data"]))
+    steps += [Step(f"10_train {m}", "notebook", "10_train", 1, NOTEBOOK_S["10_train"], (f"train {m}",), model=m)
+              for m in prof["models"]]
+    steps.append(Step("20_autoencoding", "notebook", "20_autoencoding", 0, NOTEBOOK_S["20_autoencoding"], pose))
+    steps.append(Step("30_inpainting", "notebook", "30_inpainting", 0, NOTEBOOK_S["30_inpainting"], pose))
+    steps.append(Step("40_evaluation", "notebook", "40_evaluation", 0, NOTEBOOK_S["40_evaluation"], pose))
+    if "inbetween" in prof:  # 41 reuses 40's baseline rows
+        steps.append(Step("41_inbetweening", "notebook", "41_inbetweening", 0, NOTEBOOK_S["41_inbetweening"],
+                          ("train inbetween", "40_evaluation")))
+    return steps
+
+
+def select(steps: list[Step], only: list[str] | None) -> list[Step]:
+    """The steps named by `only` (step names, notebook names, or "train" for every training); needs on steps left
+    out are dropped (a notebook trains a missing model itself)."""
+    if not only:
+        return steps
+    kept = [s for s in steps if s.name in only or s.target in only or s.kind in only]
+    names = {s.name for s in kept}
+    return [Step(s.name, s.kind, s.target, s.cores, s.cost_s, tuple(n for n in s.needs if n in names), s.model)
+            for s in kept]
+
+
+def priorities(steps: list[Step]) -> dict[str, float]:
+    """Each step's expected seconds from its start to the end of the run (its own cost plus its longest chain of
+    dependants): the longest goes first."""
+    after = {s.name: [t for t in steps if s.name in t.needs] for s in steps}
+    memo: dict[str, float] = {}
+
+    def rank(s: Step) -> float:
+        if s.name not in memo:
+            memo[s.name] = s.cost_s + max((rank(t) for t in after[s.name]), default=0.0)
+        return memo[s.name]
+
+    return {s.name: rank(s) for s in steps}
+
+
+@dataclass
+class Scheduler:
+    """Which step starts next on `cores` cores; used both to plan (simulate) and to run."""
+
+    steps: list[Step]
+    cores: int
+    done: set = field(default_factory=set)
+    running: dict = field(default_factory=dict)  # name -> the lanes (core numbers) it holds
+
+    def __post_init__(self):
+        rank = priorities(self.steps)
+        order = {s.name: i for i, s in enumerate(self.steps)}
+        self.pending = sorted(self.steps, key=lambda s: (-rank[s.name], order[s.name]))
+
+    def held(self, step: Step) -> int:
+        return self.cores if step.cores == 0 else min(step.cores, self.cores)
+
+    def start_next(self) -> tuple[Step, list[int]] | None:
+        """The highest-priority ready step that fits the free cores (marked running), or None."""
+        busy = {lane for lanes in self.running.values() for lane in lanes}
+        free = [c for c in range(self.cores) if c not in busy]
+        for s in self.pending:
+            if all(n in self.done for n in s.needs) and self.held(s) <= len(free):
+                self.pending.remove(s)
+                self.running[s.name] = free[:self.held(s)]
+                return s, self.running[s.name]
+        return None
+
+    def finish(self, step: Step) -> None:
+        self.running.pop(step.name)
+        self.done.add(step.name)
+
+
+def simulate(steps: list[Step], cores: int) -> list[tuple[Step, list[int], float, float]]:
+    """The planned schedule from the expected costs: (step, lanes, start s, end s) in start order."""
+    sched, clock, ends, out = Scheduler(steps, cores), 0.0, {}, []
+    while sched.pending or sched.running:
+        while (started := sched.start_next()) is not None:
+            step, lanes = started
+            ends[step.name] = (clock + step.cost_s, step)
+            out.append((step, lanes, clock, clock + step.cost_s))
+        if not sched.running:
+            raise ValueError(f"steps {[s.name for s in sched.pending]} wait for steps that never run")
+        name = min(sched.running, key=lambda n: ends[n][0])
+        clock = ends[name][0]
+        sched.finish(ends[name][1])
+    return out
+
+
+def format_plan(schedule, cores: int) -> str:
+    lines = [f"planned schedule on {cores} cores (expected seconds: the profile's sizes x the costs measured on the "
+             "2-core machine, humangen/pipeline/schedule.py):"]
+    for step, lanes, start, end in schedule:
+        where = "all cores" if len(lanes) == cores and cores > 1 else f"core {','.join(map(str, lanes))}"
+        lines.append(f"  {start:7.0f} - {end:7.0f} s  {where:9s}  {step.name}")
+    total = max((end for *_, end in schedule), default=0.0)
+    lines.append(f"  projected wall time: {total:.0f} s ({total / 60:.1f} min)")
+    return "\n".join(lines)

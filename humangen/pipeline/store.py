@@ -1,0 +1,97 @@
+"""Notebooks stored clean: the executed copies the pipeline writes, and the source notebooks with the outputs of a
+smoke run (for nbval and for readers on the web).
+
+    python -m humangen.pipeline.store            # execute every notebooks/NN_*.ipynb with its own defaults, in place
+    python -m humangen.pipeline.store --clean reports/notebooks/*.ipynb   # clean executed copies again
+
+Clean means: no execution timings or papermill metadata, no stderr (warnings name machine paths), no progress bars
+or widgets, no embedded images (the figures are files under the output folder; the notebook shows them when run),
+and paths inside the project written relative to it, so the committed notebooks stay small and only change when a
+result does.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+import nbformat
+
+from .. import paths
+from ..atomic import atomic_path
+
+KEEP_MIME = ("text/plain", "text/html", "text/markdown")
+
+
+def _relative(text):
+    root = str(paths.ROOT) + os.sep
+    if isinstance(text, list):
+        return [t.replace(root, "") for t in text]
+    return text.replace(root, "")
+
+
+def _clean_output(out):
+    """The output as it is stored, or None to drop it."""
+    if out.output_type == "stream":
+        if out.name == "stderr":
+            return None
+        out.text = _relative(out.text)
+    elif out.output_type in ("display_data", "execute_result"):
+        data = {k: _relative(v) for k, v in out.data.items() if k in KEEP_MIME}
+        if not data or set(data) == {"text/plain"} and "<IPython.core.display" in str(data["text/plain"]):
+            return None
+        out.data = data
+        out.metadata = {}
+    return out
+
+
+def clean(nb) -> None:
+    nb.metadata.pop("papermill", None)
+    nb.metadata.pop("widgets", None)
+    for cell in nb.cells:
+        cell.metadata.pop("papermill", None)
+        cell.metadata.pop("execution", None)
+        cell.source = _relative(cell.source)  # papermill's injected parameters, when given absolute paths
+        if cell.cell_type == "code":
+            cell.outputs = [o for o in (_clean_output(o) for o in cell.get("outputs", [])) if o is not None]
+
+
+def store_clean(path: Path) -> None:
+    nb = nbformat.read(path, as_version=4)
+    clean(nb)
+    with atomic_path(path) as tmp:
+        nbformat.write(nb, tmp)
+
+
+def store(names: list[str] | None = None, timeout: int = 1800) -> None:
+    """Execute the source notebooks with their own defaults (the smoke profile) and store them clean, in place."""
+    from nbclient import NotebookClient
+
+    os.environ["HUMANGEN_PROGRESS"] = "0"
+    files = sorted(paths.NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))
+    for f in [f for f in files if not names or f.stem in names]:
+        print(f"executing {f.name} ...", flush=True)
+        nb = nbformat.read(f, as_version=4)
+        NotebookClient(nb, timeout=timeout, kernel_name="python3",
+                       resources={"metadata": {"path": str(paths.NOTEBOOKS)}}).execute()
+        clean(nb)
+        with atomic_path(f) as tmp:
+            nbformat.write(nb, tmp)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m humangen.pipeline.store", description=__doc__.splitlines()[0])
+    ap.add_argument("names", nargs="*", help="notebook stems (default: all)")
+    ap.add_argument("--clean", nargs="+", metavar="IPYNB", help="only clean these executed notebooks, in place")
+    args = ap.parse_args(argv)
+    if args.clean:
+        for f in args.clean:
+            store_clean(Path(f))
+    else:
+        store(args.names)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

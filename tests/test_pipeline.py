@@ -1,0 +1,238 @@
+import json
+import re
+import shutil
+
+import nbformat
+import pytest
+
+from humangen import checkpoints, paths
+from humangen.datasets import load_dataset
+from humangen.pipeline import models, profiles, registry, runner, schedule
+
+PROFILES = ("smoke", "quick", "paper")
+
+
+# --- profiles ------------------------------------------------------------------------------------------------------
+
+
+def test_profiles_change_numbers_not_keys():
+    keys = [set(profiles.load_profile(n)) for n in PROFILES]
+    assert keys[0] == keys[1] == keys[2]
+    paper = profiles.load_profile("paper")
+    assert paper["models"]["vae"] == {"epochs": 700, "batch_size": 8, "lr": 1e-5}
+    with pytest.raises(profiles.ProfileError, match="not found"):
+        profiles.load_profile("nope")
+
+
+def test_resolve_applies_a_notebooks_overrides():
+    p = profiles.resolve("smoke", dataset="bvh-folder", dataset_args={"root": "x"}, out_dir="build/t",
+                         overrides={"models": {"vae": {"epochs": 5}}, "inbetween": {"hp": {"w_rot": 1.0}}})
+    assert (p["dataset"], p["dataset_args"], p["out_dir"]) == ("bvh-folder", {"root": "x"}, "build/t")
+    assert p["models"]["vae"] == {"epochs": 5, "batch_size": 8, "lr": 1e-4}
+    assert p["models"]["ae_large"]["epochs"] == 2 and p["inbetween"]["hp"] == {"w_rot": 1.0}
+    assert p["evaluation"]["gaps"] == [2, 8, 32, 128]
+    assert profiles.resolve("paper")["evaluation"]["gaps"] == profiles.load_profile("paper")["steps"]
+    with pytest.raises(profiles.ProfileError, match="unknown profile entry 'epochs'"):
+        profiles.resolve("smoke", overrides={"epochs": 3})
+
+
+def test_notebooks_parameters_are_the_profile_and_neutral_overrides():
+    for f in sorted(paths.NOTEBOOKS.glob("[0-9][0-9]_*.ipynb")):
+        nb = nbformat.read(f, as_version=4)
+        tagged = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
+        assert len(tagged) == 1, f.name
+        ns = {}
+        exec(tagged[0].source, ns)  # only assignments of literals
+        params = {k: v for k, v in ns.items() if not k.startswith("__")}
+        expect = {"profile": "smoke", "dataset": None, "dataset_args": None, "out_dir": None, "overrides": {}}
+        if f.stem == "10_train":
+            expect["model"] = "ae_large"
+        assert params == expect, f.name
+        first_code = [c for c in nb.cells if c.cell_type == "code"][1].source
+        assert f'setup("{f.stem}", profile' in first_code, f.name
+
+
+# --- registry ------------------------------------------------------------------------------------------------------
+
+
+def test_registry_keys_are_unique_and_name_existing_notebooks():
+    keys = [a.key for a in registry.ARTIFACTS]
+    assert len(keys) == len(set(keys))
+    for a in registry.ARTIFACTS:
+        assert (paths.NOTEBOOKS / f"{a.notebook}.ipynb").exists(), a.key
+        assert a.section in registry.SECTIONS
+    assert registry.find("loss", model="vae").key == "fig10_loss_vae"
+    assert registry.find("inpaint_table", model="ae_small").number == "Table 1b"
+    assert registry.find("eval_figure", metric="pos_cm", protocol="context").key == "fig_eval_pos_cm_context"
+    assert registry.find("inbetween_gap", protocol="keyframes").key == "fig13_inpaint32_inbetween_keyframes"
+    with pytest.raises(registry.RegistryError, match="register it"):
+        registry.find("fig99_nothing")
+
+
+def test_every_role_a_notebook_saves_is_registered():
+    roles = {a.role for a in registry.ARTIFACTS}
+    for f in sorted(paths.NOTEBOOKS.glob("[0-9][0-9]_*.ipynb")):
+        src = "\n".join(c.source for c in nbformat.read(f, as_version=4).cells if c.cell_type == "code")
+        used = re.findall(r"(?:save_\w+|pose_figure|gap_figure|eval_figures)\([^\"]*\"(\w+)\"", src)
+        assert used, f.name
+        assert set(used) <= roles, (f.name, set(used) - roles)
+
+
+def test_expected_artifacts_follow_the_profile():
+    prof = profiles.resolve("smoke")
+    keys = {a.key for a in registry.expected(prof)}
+    assert {"fig10_loss_vae", "table1a_inpaint_ae_large", "table_inbetween_goal", "inbetween"} <= keys
+    del prof["inbetween"]
+    prof["models"] = {"vae": prof["models"]["vae"]}
+    keys = {a.key for a in registry.expected(prof)}
+    assert "fig10_loss_vae" in keys and "fig04a_loss_ae_large" not in keys and "table_inbetween_goal" not in keys
+
+
+# --- schedule ------------------------------------------------------------------------------------------------------
+
+
+def test_plan_has_every_notebook_and_trains_the_inbetweener_beside_the_pose_models():
+    for name in PROFILES:
+        steps = schedule.plan(profiles.resolve(name), n_train=16184)
+        by = {s.name: s for s in steps}
+        assert {s.target for s in steps if s.kind == "notebook"} == {
+            f.stem for f in paths.NOTEBOOKS.glob("[0-9][0-9]_*.ipynb")}
+        assert {"train vae", "train ae_small", "train ae_large", "train inbetween"} <= set(by)
+        assert by["train inbetween"].needs == ()  # not after the pose models
+        assert "train inbetween" in by["41_inbetweening"].needs
+        assert by["10_train vae"].needs == ("train vae",) and by["10_train vae"].model == "vae"
+        assert all(s.cores == 1 for s in steps if s.kind == "train" and s.target != "inbetween")
+
+
+def test_paper_schedule_balances_two_cores_longest_first():
+    steps = schedule.plan(profiles.resolve("paper"), n_train=16184)
+    plan = schedule.simulate(steps, cores=2)
+    first = {s.name: (lanes, start) for s, lanes, start, _ in plan}
+    assert first["train vae"][1] == 0 and first["train ae_small"][1] == 0  # the two longest start at once
+    assert first["train vae"][0] != first["train ae_small"][0]
+    trainings = [(s, lanes, a, b) for s, lanes, a, b in plan if s.kind == "train"]
+    busy = [sum(b - a for s, lanes, a, b in trainings if lanes == [c]) for c in (0, 1)]
+    assert abs(busy[0] - busy[1]) < 0.25 * max(busy)
+    total = max(end for *_, end in plan)
+    assert total < sum(s.cost_s for s in steps)  # the cores work in parallel
+    text = schedule.format_plan(plan, 2)
+    assert "projected wall time" in text and "train inbetween" in text
+
+
+def test_steps_that_hold_every_core_run_alone():
+    steps = schedule.plan(profiles.resolve("smoke"), n_train=16184)
+    plan = schedule.simulate(steps, cores=2)
+    for s, lanes, a, b in plan:
+        if s.cores == 0 or s.cores >= 2:
+            assert lanes == [0, 1]
+            assert not [t for t, _, c, d in plan if t is not s and c < b and d > a], s.name
+
+
+def test_select_keeps_named_steps_and_drops_needs_on_the_rest():
+    steps = schedule.select(schedule.plan(profiles.resolve("smoke"), 16184), ["30_inpainting", "train"])
+    assert {s.name for s in steps} == {"30_inpainting", "train vae", "train ae_small", "train ae_large",
+                                       "train inbetween"}
+    assert set(next(s for s in steps if s.name == "30_inpainting").needs) <= {s.name for s in steps}
+
+
+def test_step_environment_pins_threads():
+    steps = {s.name: s for s in schedule.plan(profiles.resolve("paper"), 16184)}
+    env = runner.step_env(steps["train vae"])
+    assert env["OMP_NUM_THREADS"] == env["MKL_NUM_THREADS"] == env["OPENBLAS_NUM_THREADS"] == "1"
+    assert env["HUMANGEN_PROGRESS"] == "0"
+    assert "OMP_NUM_THREADS" not in runner.step_env(steps["40_evaluation"])
+
+
+def test_a_failing_step_names_its_log(tmp_path):
+    step = schedule.Step("99_missing", "notebook", "99_missing", 1, 1.0)
+    log = tmp_path / "logs" / "99_missing.log"
+    with pytest.raises(RuntimeError, match="99_missing failed .*99_missing.log"):
+        runner.run_step(step, "smoke", tmp_path / "out", None, log)
+    assert "99_missing" in log.read_text()
+
+
+# --- the model cache -----------------------------------------------------------------------------------------------
+
+
+def _bvh_folder(tmp_path, name, trials):
+    root = tmp_path / name
+    root.mkdir()
+    for t in trials:
+        shutil.copy(paths.DATA / "cmu-walk" / t[:2] / f"{t}.bvh", root / f"{t}.bvh")
+    return load_dataset("bvh-folder", cache=False, root=root, test="08_*", joints=["Hips", "LeftUpLeg", "RightUpLeg"],
+                        drop_first_frame=True)
+
+
+HP = {"epochs": 1, "batch_size": 128, "lr": 1e-4}
+
+
+def test_a_model_trained_on_other_data_is_never_reused(tmp_path):
+    """Two datasets of the same name ("bvh-folder") but other files: each gets its own model, trained on it."""
+    a = _bvh_folder(tmp_path, "a", ["02_01", "08_01"])
+    b = _bvh_folder(tmp_path, "b", ["03_01", "08_02"])
+    assert a.name == b.name and a.key != b.key
+    ck_a = models.pose_checkpoint(a, "ae_large", HP, tmp_path / "models", seed=0, progress=False)
+    ck_b = models.pose_checkpoint(b, "ae_large", HP, tmp_path / "models", seed=0, progress=False)
+    assert ck_a["config"]["dataset_key"] == a.key and ck_b["config"]["dataset_key"] == b.key
+    fill = models.pose_fill(b, "ae_large", HP, tmp_path / "models", seed=0, progress=False)
+    assert (fill.normalizer.mean == b.normalizer.mean).all() and not (fill.normalizer.mean == a.normalizer.mean).all()
+    assert len(list((tmp_path / "models").iterdir())) == 2  # neither overwrote the other
+
+
+def test_a_finished_model_is_loaded_and_a_new_recipe_retrains(tmp_path, monkeypatch):
+    a = _bvh_folder(tmp_path, "a", ["02_01", "08_01"])
+    models.pose_checkpoint(a, "ae_large", HP, tmp_path / "m", seed=0, progress=False)
+    train, train_inbetween = models._trainers()
+    calls = []
+    monkeypatch.setattr(models, "_trainers", lambda: ((lambda *a, **k: calls.append(k) or train(*a, **k)),
+                                                      train_inbetween))
+    models.pose_checkpoint(a, "ae_large", HP, tmp_path / "m", seed=0, progress=False)
+    assert calls == []
+    models.pose_checkpoint(a, "ae_large", {**HP, "lr": 2e-4}, tmp_path / "m", seed=0, progress=False)
+    models.pose_checkpoint(a, "ae_large", HP, tmp_path / "m", seed=1, progress=False)
+    assert len(calls) == 2 and len(list((tmp_path / "m").iterdir())) == 3
+    record = json.loads(next((tmp_path / "m").iterdir()).joinpath(models.RECORD).read_text())
+    assert record["dataset_key"] == a.key and record["kind"] == "pose"
+
+
+def test_the_inbetweener_is_keyed_by_the_data_too(tmp_path, monkeypatch):
+    a = _bvh_folder(tmp_path, "a", ["02_01", "08_01"])
+    b = _bvh_folder(tmp_path, "b", ["03_01", "08_02"])
+    trained = []
+
+    def fake_train_inbetween(ds, *, out_dir, steps, **kw):
+        trained.append((ds.key, out_dir))
+        checkpoints.save(out_dir / "checkpoint.pt", "inbetween", {"config": {"calibration": {}}, "model": {},
+                                                                  "step": steps})
+
+    monkeypatch.setattr(models, "_trainers", lambda: (None, fake_train_inbetween))
+    hp = {"steps": 3, "batch_size": 2, "lr": 1e-3, "max_gap": 4, "context": 2, "threads": 1, "val_subjects": []}
+    for ds in (a, a, b):
+        assert models.inbetween_checkpoint(ds, hp, tmp_path / "m")["step"] == 3
+    models.inbetween_checkpoint(a, {**hp, "threads": 2}, tmp_path / "m")  # threads: how fast, not what
+    assert [k for k, _ in trained] == [a.key, b.key] and trained[0][1] != trained[1][1]
+
+
+# --- what a run writes ---------------------------------------------------------------------------------------------
+
+ABSOLUTE = re.compile(r"(?<![\w.~-])/(work|home|root|tmp)/")
+
+
+def test_timings_name_the_machine_but_no_path(tmp_path):
+    steps = schedule.plan(profiles.resolve("smoke"), 16184)
+    times = [(s, 1.0 * i, 2.0) for i, s in enumerate(steps)]
+    path = runner.write_timings(tmp_path, profiles.resolve("smoke"), times, 30.0, 2, None)
+    text = path.read_text()
+    assert "total (wall)" in text and "2 cores used" in text and "machine:" in text and "train vae" in text
+    assert not ABSOLUTE.search(text)
+
+
+def test_committed_outputs_carry_no_machine_paths():
+    found = []
+    for top in (paths.REPORTS, paths.NOTEBOOKS):
+        for f in sorted(top.rglob("*")):
+            if f.suffix in (".ipynb", ".txt", ".md", ".csv", ".html", ".json", ".yaml") and f.is_file():
+                for i, line in enumerate(f.read_text(errors="replace").splitlines(), 1):
+                    if ABSOLUTE.search(line):
+                        found.append(f"{f.relative_to(paths.ROOT)}:{i}: {line.strip()[:100]}")
+    assert not found, "absolute machine paths in committed outputs:\n" + "\n".join(found[:20])
