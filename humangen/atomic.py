@@ -13,14 +13,14 @@ TMP_SUFFIX = ".tmp"
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike, suffix: str | None = None):
+def atomic_path(path: str | os.PathLike):
     """Yield a temporary path beside `path`; on success fsync it, rename it over `path` and fsync the folder;
     on error remove it.
 
     The temporary file is named `.NAME.XXXXXXXX.tmp`: hidden, and ending in `.tmp` whatever the target's suffix,
     so a file left by a killed writer (SIGKILL skips the clean-up) never matches a data pattern like `**/*.bvh`.
     Writers that pick a format from the file name must therefore be told the format (savefig(format=...),
-    to_csv(compression=...), np.savez on an open file). `suffix` is accepted for older callers and ignored.
+    to_csv(compression=...), np.savez on an open file).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

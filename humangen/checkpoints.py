@@ -40,10 +40,8 @@ def save(path: str | os.PathLike, kind: str, ck: dict) -> Path:
     path = Path(path)
     ck = {"format": FORMATS[kind], "torch": str(torch.__version__), **ck}
     plain(ck.get("config", {}), f"{path}: config")
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp:  # fsynced before the rename: a crash never leaves a short checkpoint
         torch.save(ck, tmp)
-        with open(tmp, "rb+") as f:  # on disk before the rename: a crash never leaves a short checkpoint
-            os.fsync(f.fileno())
     return path
 
 

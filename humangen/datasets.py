@@ -334,7 +334,7 @@ def _save(path: Path, ds: "Dataset") -> None:
     for k, v in normalizer.to_dict().items():
         arrays[f"norm_{k}"] = np.asarray(v)
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-    with atomic_path(path, suffix=".npz") as tmp:
+    with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, **arrays)
 

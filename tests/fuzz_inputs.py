@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -239,10 +240,12 @@ def apply_array_ops(d: dict, ops) -> dict:
 
 
 def _astype(x, dtype):
-    try:
-        return x.astype(dtype)
-    except (TypeError, ValueError):
-        return x
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")  # lossy casts warn (complex to real, inf to int); the loss is the point
+        try:
+            return x.astype(dtype)
+        except (TypeError, ValueError):
+            return x
 
 
 def _reshape(x, b):

@@ -14,9 +14,9 @@ from humangen.atomic import atomic_path, write_text
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("name,suffix", [("walk.bvh", None), ("rows.csv.gz", ".gz"), ("cache.npz", ".npz")])
-def test_temp_name_is_hidden_and_ends_in_tmp(tmp_path, name, suffix):
-    with atomic_path(tmp_path / name, suffix=suffix) as tmp:
+@pytest.mark.parametrize("name", ["walk.bvh", "rows.csv.gz", "cache.npz"])
+def test_temp_name_is_hidden_and_ends_in_tmp(tmp_path, name):
+    with atomic_path(tmp_path / name) as tmp:
         assert tmp.parent == tmp_path
         assert tmp.name.startswith(f".{name}.") and tmp.name.endswith(".tmp")
         assert not tmp.match("*.bvh") and not tmp.match("*.npz") and not tmp.match("*.gz")

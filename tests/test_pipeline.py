@@ -3,6 +3,7 @@ import re
 import shutil
 
 import nbformat
+import pandas as pd
 import pytest
 
 from humangen import checkpoints, paths
@@ -236,3 +237,35 @@ def test_committed_outputs_carry_no_machine_paths():
                     if ABSOLUTE.search(line):
                         found.append(f"{f.relative_to(paths.ROOT)}:{i}: {line.strip()[:100]}")
     assert not found, "absolute machine paths in committed outputs:\n" + "\n".join(found[:20])
+
+
+def test_readme_results_are_what_reports_say():
+    """The README's numbers are written from reports/ by the pipeline; a stale or hand-edited block fails here."""
+    from humangen.pipeline import readme
+
+    text = (paths.ROOT / "README.md").read_text()
+    assert readme.BEGIN in text and readme.END in text
+    assert readme.block() in text
+
+
+def test_readme_block_reads_the_published_values_and_our_tables(tmp_path):
+    import shutil
+
+    from humangen.pipeline import readme
+
+    rep = tmp_path / "reports"
+    (rep / "tables").mkdir(parents=True)
+    for key in ("table1a_inpaint_ae_large", "table1b_inpaint_ae_small", "table2_inpaint_vae",
+                "table_inbetween_goal"):
+        shutil.copy(paths.REPORTS / "tables" / f"{key}.csv", rep / "tables")
+    (rep / "timings.txt").write_text("# 2026-01-01T00:00:00 profile paper; 2 cores used; machine: x\n"
+                                     "step cores planned start wall\ntrain vae 1 10 0 12\n"
+                                     "total (wall)                          1500\n\n"
+                                     "# 2026-01-02T00:00:00 profile paper only 30_inpainting; 2 cores\n"
+                                     "total (wall)                          20\n\n")
+    b = readme.block(rep)
+    assert "25.0 min (1500 s)" in b  # the last complete run, not the later partial one
+    # ae_large at step 2 in the 2020 report: 0.000004 / 0.000002
+    assert "| ae_large | 2 | 2 |" in b
+    t = pd.read_csv(rep / "tables" / "table1a_inpaint_ae_large.csv").set_index("step")
+    assert f"| {t.loc[128, 'latent loss'] / t.loc[128, 'linear loss']:.3g} |" in b

@@ -236,7 +236,7 @@ def read_amass(path: str | os.PathLike, body_model: str | os.PathLike | None = N
     src = {"path": str(path), "format": "amass", "model": model_name, "gender": gender,
            "body_model": str(bm_path) if bm_path else None}
     src.update(source or {})
-    return Motion(lrot=lrot, root_pos=root_pos, fps=fps, skeleton=skel, source=src)
+    return Motion(lrot=lrot, root_pos=root_pos, fps=fps, skeleton=skel, source=src, up_axis=2)  # AMASS is Z-up
 
 
 def _frame_rate(z: _Npz) -> float:

@@ -34,6 +34,18 @@ def _mlp(sizes: list[int], gelu_last: bool) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def _set_dims(model: nn.Module, input_dim: int, hidden, latent_dim: int) -> tuple[int, ...]:
+    hidden = tuple(hidden)
+    _check_dims(input_dim, hidden, latent_dim)
+    model.input_dim, model.hidden, model.latent_dim = input_dim, hidden, latent_dim
+    return hidden
+
+
+def _decoder(model: nn.Module) -> nn.Sequential:
+    # built after the encoder (and heads) by each model: the seeded init draws in creation order
+    return _mlp([model.latent_dim, *reversed(model.hidden), model.input_dim], gelu_last=False)
+
+
 class PoseAE(nn.Module):
     """Deterministic autoencoder of single poses."""
 
@@ -41,11 +53,9 @@ class PoseAE(nn.Module):
 
     def __init__(self, *, input_dim: int, hidden: tuple[int, ...], latent_dim: int):
         super().__init__()
-        hidden = tuple(hidden)
-        _check_dims(input_dim, hidden, latent_dim)
-        self.input_dim, self.hidden, self.latent_dim = input_dim, hidden, latent_dim
+        hidden = _set_dims(self, input_dim, hidden, latent_dim)
         self.encoder = _mlp([input_dim, *hidden, latent_dim], gelu_last=True)
-        self.decoder = _mlp([latent_dim, *reversed(hidden), input_dim], gelu_last=False)
+        self.decoder = _decoder(self)
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         return self.encoder(x)  # (B, D) -> (B, L)
@@ -71,13 +81,11 @@ class PoseVAE(nn.Module):
 
     def __init__(self, *, input_dim: int, hidden: tuple[int, ...], latent_dim: int):
         super().__init__()
-        hidden = tuple(hidden)
-        _check_dims(input_dim, hidden, latent_dim)
-        self.input_dim, self.hidden, self.latent_dim = input_dim, hidden, latent_dim
+        hidden = _set_dims(self, input_dim, hidden, latent_dim)
         self.encoder = _mlp([input_dim, *hidden], gelu_last=True)
         self.fc_mu = nn.Linear(hidden[-1], latent_dim)
         self.fc_logvar = nn.Linear(hidden[-1], latent_dim)
-        self.decoder = _mlp([latent_dim, *reversed(hidden), input_dim], gelu_last=False)
+        self.decoder = _decoder(self)
 
     def encode_stats(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.encoder(x)  # (B, H)

@@ -98,7 +98,7 @@ class Outputs:
         """Per-window evaluation rows as gzipped CSV (kept for anyone recomputing the summaries), recorded."""
         a = self.artifact(role, **values)
         path = self.dir / a.file
-        with atomic_path(path, suffix=".gz") as tmp:
+        with atomic_path(path) as tmp:
             rows.to_csv(tmp, index=False, compression="gzip", float_format="%.6g")
         self._record(a, values)
         return path

@@ -176,6 +176,10 @@ def run(profile: str, out: str | None = None, only: list[str] | None = None, cor
     finally:  # a failed run's timings too: what finished, and how long it took
         total_s = time.perf_counter() - t0
         write_timings(out_path, prof, times, total_s, cores, only, complete=len(times) == len(steps))
+    if not only and out_path.resolve() == paths.REPORTS.resolve():
+        from .readme import rewrite  # the README's results summary comes from the run that just wrote reports/
+
+        rewrite()
     print(f"report: {relative(out_path / 'report.html')} ({total_s:.0f} s in all)", flush=True)
     return out_path
 

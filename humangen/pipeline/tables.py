@@ -28,19 +28,10 @@ def history(ck: dict) -> pd.DataFrame:
 
 def inbetween_ratios(results: dict, n_boot: int, seed: int) -> pd.DataFrame:
     """In-betweener / SLERP per protocol and gap, with paired bootstrap intervals (results: protocol -> rows)."""
-    ratios = pd.concat([E.ratio_to(df, "SLERP", n_boot=n_boot, seed=seed).assign(protocol=p)
-                        for p, df in results.items()])
-    return ratios[ratios.method == "in-betweener"][["protocol", "gap", "ratio", "lo", "hi", "n"]]
+    table = E.ratio_table(results, "in-betweener", n_boot=n_boot, seed=seed)
+    return table[["protocol", "gap", "ratio", "lo", "hi", "n"]]
 
 
 def per_subject_ratios(results: dict, n_boot: int, seed: int) -> pd.DataFrame:
     """The same per test subject, with SLERP's own error in cm beside each ratio."""
-    parts = []
-    for p, df in results.items():
-        for subj, d in df.groupby("subject"):
-            r = E.ratio_to(d, "SLERP", n_boot=n_boot, seed=seed)
-            slerp = d[d.method == "SLERP"].groupby("gap")["pos_cm"].mean()
-            r = r[r.method == "in-betweener"].assign(protocol=p, subject=subj)
-            r["SLERP cm"] = r["gap"].map(slerp)
-            parts.append(r)
-    return pd.concat(parts)[["protocol", "subject", "gap", "SLERP cm", "ratio", "lo", "hi", "n"]]
+    return E.ratio_table(results, "in-betweener", by="subject", n_boot=n_boot, seed=seed)
