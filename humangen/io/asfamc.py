@@ -88,6 +88,8 @@ def _axis_order(tok, path, ln) -> str:
 
 
 def _parse_asf(text: str, path) -> dict:
+    """The ASF file as plain values. One pass over its lines with the section state in locals: long, because
+    splitting the keyword cases apart would only pass that state around."""
     units = {"length": 1.0, "angle": "deg"}
     root = {"order": ["TX", "TY", "TZ", "RX", "RY", "RZ"], "axis": "XYZ", "position": np.zeros(3),
             "orientation": np.zeros(3)}

@@ -181,6 +181,9 @@ class _Program:
     """
 
     def __init__(self, eng: "FastEngine", b: int):
+        """Build the step's buffers and call list. One long function on purpose: the forward, loss, backward and
+        Adam calls must be laid out in order on shared buffers, and splitting it would pass a dozen buffers
+        around."""
         P = functools.partial
         mm, mul, addcmul = torch.mm, torch.mul, torch.addcmul
         k = {n: v.to(eng.dtype) for n, v in _K.items()}

@@ -60,7 +60,8 @@ def _walk(model):
 
 def layer_diagram(model, path, title: str | None = None) -> Path:
     """Draw `model`'s layer diagram (a PoseAE or PoseVAE: encoder and decoder Sequentials of Linear + GELU, and
-    for a VAE the fc_mu / fc_logvar heads) to `path` (png, pdf or svg); returns the path."""
+    for a VAE the fc_mu / fc_logvar heads) to `path` (png, pdf or svg); returns the path. Long because it is one
+    drawing: the columns, boxes and arrows share one coordinate layout computed at its top."""
     from matplotlib.figure import Figure  # no pyplot: no global backend or figure state
     from matplotlib.patches import FancyBboxPatch, Polygon, Rectangle
 
