@@ -66,11 +66,13 @@ def load(path: str | os.PathLike, kind: str | tuple[str, ...]) -> dict:
         # weights_only refused an object: a pickle of arbitrary code, or a file of another program
         raise CheckpointError(f"{path}: not a humangen checkpoint (it holds objects other than tensors and plain "
                               "values, which are never loaded)") from None
+    except PermissionError:
+        raise CheckpointError(f"{path}: cannot be read (permission denied)") from None
     except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError, KeyError, IndexError) as e:
         raise CheckpointError(f"{path}: not a humangen checkpoint, or truncated ({type(e).__name__})") from None
     fmt = ck.get("format") if isinstance(ck, dict) else None
     by_format = {v: k for k, v in FORMATS.items()}
-    if fmt not in by_format:
+    if not isinstance(fmt, str) or fmt not in by_format:
         raise CheckpointError(f"{path}: not a humangen checkpoint (format {fmt!r})")
     if by_format[fmt] not in kinds:
         raise CheckpointError(f"{path}: a {by_format[fmt]} model checkpoint, expected {want}")
@@ -81,7 +83,11 @@ def load(path: str | os.PathLike, kind: str | tuple[str, ...]) -> dict:
 
 
 def kind_of(ck: dict) -> str:
-    return {v: k for k, v in FORMATS.items()}[ck["format"]]
+    by_format = {v: k for k, v in FORMATS.items()}
+    fmt = ck.get("format")
+    if not isinstance(fmt, str) or fmt not in by_format:
+        raise CheckpointError(f"not a humangen checkpoint (format {fmt!r})")
+    return by_format[fmt]
 
 
 @contextlib.contextmanager
@@ -94,5 +100,5 @@ def reading(source):
     except (KeyError, TypeError, ValueError, RuntimeError, IndexError) as e:
         if isinstance(e, CheckpointError):
             raise
-        what = f"missing {e}" if isinstance(e, KeyError) else str(e).splitlines()[0]
+        what = f"missing {e}" if isinstance(e, KeyError) else " ".join(str(e).split())[:300] or type(e).__name__
         raise CheckpointError(f"{where}: damaged or incompatible checkpoint ({what})") from None

@@ -58,6 +58,8 @@ def cmd_inpaint(args) -> int:
     motion = read_bvh(args.input)
     gaps = parse_frames(args.frames, motion.n_frames)
     if args.method == "slerp":
+        if args.model:
+            raise ValueError("--model and --method slerp exclude each other (SLERP uses no model)")
         out = fill_slerp(motion, gaps, root="lerp")
         used = "SLERP"
     else:
@@ -85,7 +87,8 @@ def main(argv=None) -> int:
     ip.add_argument("input", help="BVH file with the skeleton the model was trained on")
     ip.add_argument("--frames", action="append", required=True, metavar="START:STOP",
                     help="missing frames START .. STOP-1 (repeat or comma-separate for several gaps)")
-    ip.add_argument("--model", default=None, help=f"in-betweening checkpoint (default: {DEFAULT_MODEL})")
+    ip.add_argument("--model", default=None,
+                    help=f"in-betweening checkpoint (default: {DEFAULT_MODEL.relative_to(paths.ROOT)})")
     ip.add_argument("--method", choices=["model", "slerp"], default="model")
     ip.add_argument("-o", "--output", required=True, help="BVH file to write")
     ip.add_argument("--force", action="store_true", help="allow -o to be the input file (overwrites it)")
@@ -97,7 +100,7 @@ def main(argv=None) -> int:
         return report_main(args.rest)
     try:
         return cmd_inpaint(args)
-    except (ValueError, OSError, KeyError) as e:  # the readers' and checkpoints' errors name the file
+    except (ValueError, OSError, KeyError, RuntimeError) as e:  # the readers' and checkpoints' errors name the file
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
         print(f"humangen inpaint: error: {msg}", file=sys.stderr)
         return 2

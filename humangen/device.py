@@ -16,4 +16,6 @@ def resolve(device: str | None = "auto"):
         raise ValueError(f"device {device!r}: no CUDA device here (use 'auto' or 'cpu')")
     if dev.type not in ("cpu", "cuda"):
         raise ValueError(f"device must be 'auto', 'cpu' or 'cuda[:N]', got {device!r}")
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise ValueError(f"device {device!r}: there are only {torch.cuda.device_count()} CUDA device(s)")
     return dev

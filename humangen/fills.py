@@ -81,6 +81,8 @@ def fill_slerp(motion: Motion, gaps: list[Gap], root: str = "true") -> Motion:
 def fill_hold(motion: Motion, gaps: list[Gap], root: str = "true") -> Motion:
     """Zero velocity: the pose before the gap is held (translations too, with root="lerp")."""
     check_gaps(motion.n_frames, gaps)
+    if root not in ("true", "lerp"):
+        raise ValueError(f"root must be 'true' or 'lerp', got {root!r}")
     out = motion.copy()
     idx, ka, _, _ = gap_frames(gaps)
     out.lrot[idx] = motion.lrot[ka]
@@ -121,11 +123,12 @@ class LatentFill:
         from .models.pose_ae import build_model
 
         ck = ck_or_path if isinstance(ck_or_path, dict) else checkpoints.load(ck_or_path, "pose")
+        dev = resolve_device(device)
         with checkpoints.reading(ck_or_path):
             cfg = ck["config"]
             model = build_model(cfg["model"], cfg["input_dim"])
             model.load_state_dict(ck["model"])
-            fill = cls(model=model.to(resolve_device(device)).eval(), normalizer=Normalizer.from_dict(ck["normalizer"]),
+            fill = cls(model=model.to(dev).eval(), normalizer=Normalizer.from_dict(ck["normalizer"]),
                        joints=list(cfg["joints"]), rep=str(cfg.get("rep", "matrix")), name=name or str(cfg["model"]))
         return fill
 
@@ -355,14 +358,6 @@ class InbetweenFill:
         if motion.joint_trans is not None:
             ok = ok and np.isfinite(motion.joint_trans[f]).all()
         return bool(ok)
-
-
-def load_fill(path, context: int | None = None, name: str | None = None):
-    """The fill method of any humangen checkpoint: a pose model's latent interpolation or the in-betweener."""
-    ck = checkpoints.load(path, tuple(checkpoints.FORMATS))
-    if checkpoints.kind_of(ck) == "pose":
-        return LatentFill.from_checkpoint(ck, name=name)
-    return InbetweenFill.from_checkpoint(ck, context=context, name=name)
 
 
 class _ScaledFill:

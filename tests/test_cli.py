@@ -180,3 +180,22 @@ def test_user_errors_exit_2_without_a_traceback(tmp_path):
         assert "Traceback" not in r.stderr and len(lines) == 1, (args, r.stderr)
         assert lines[0].startswith("humangen inpaint: error: "), lines
     assert not (tmp_path / "o.bvh").exists()
+
+
+def test_checkpoint_errors_name_the_file_for_odd_contents(tmp_path):
+    import torch
+
+    from humangen import checkpoints
+    from humangen.fills import LatentFill
+
+    odd = tmp_path / "odd.pt"
+    torch.save({"format": ["a list"], "config": {}, "model": {}}, odd)
+    with pytest.raises(checkpoints.CheckpointError, match="odd.pt: not a humangen checkpoint"):
+        checkpoints.load(odd, "pose")
+    wrong = tmp_path / "wrong.pt"
+    torch.save({"format": checkpoints.FORMATS["pose"], "config": {"model": "vae", "input_dim": 189,
+                "joints": ["Hips"]}, "model": {"encoder.0.weight": torch.zeros(2, 2)}, "normalizer": {}}, wrong)
+    with pytest.raises(checkpoints.CheckpointError, match=r"wrong.pt: damaged or incompatible checkpoint \(.*encoder"):
+        LatentFill.from_checkpoint(wrong, device="cpu")
+    with pytest.raises(ValueError, match="device"):
+        LatentFill.from_checkpoint(wrong, device="tpu")

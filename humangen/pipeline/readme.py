@@ -46,8 +46,10 @@ def table_goal(reports: Path) -> str:
     goal = pd.read_csv(reports / "tables" / "table_inbetween_goal.csv")
     rows = ["| protocol | never worse than SLERP | worst ratio to SLERP, gaps >= 32 frames | goal | met |",
             "|---|---|---|---|---|"]
-    for r in goal.itertuples(index=False):
-        rows.append(f"| {r[0]} | {'yes' if r[3] else 'no'} | {r[4]:.3f} | {r[5]:.2f} | {'yes' if r[6] else 'no'} |")
+    for _, r in goal.iterrows():
+        rows.append(f"| {r['protocol']} | {'yes' if r['never worse than SLERP'] else 'no'} | "
+                    f"{r['worst ratio, gaps >= 32']:.3f} | {r['goal, gaps >= 32']:.2f} | "
+                    f"{'yes' if r['goal met'] else 'no'} |")
     return "\n".join(rows)
 
 

@@ -99,7 +99,7 @@ def execute(steps: list[schedule.Step], cores: int, profile: str, out: Path, ker
                 step, start = futures.pop(fut)
                 try:
                     dt = fut.result()
-                except RuntimeError as e:
+                except Exception as e:  # any failure stops the other steps' processes before it is reported
                     _stop_running()
                     raise SystemExit(f"humangen pipeline: {e}") from None
                 sched.finish(step)
