@@ -297,6 +297,7 @@ def test_device_resolution(tmp_path, monkeypatch):
         resolve_device("tpu")
     # where CUDA is present: "auto" is this process's GPU (its local rank's under torchrun), the fast engine the CPU
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
     assert resolve_device("auto", local_rank=1) == torch.device("cuda", 1)
     assert resolve_device("cuda", local_rank=1) == torch.device("cuda", 1)
     assert resolve_device("cuda:0", local_rank=1) == torch.device("cuda", 0)
