@@ -301,6 +301,8 @@ class InbetweenFill:
         if shared is not None:
             h = hashlib.blake2b(motion.lrot.tobytes(), digest_size=16)
             h.update(motion.root_pos.tobytes())
+            if motion.joint_trans is not None:
+                h.update(motion.joint_trans.tobytes())
             key = (h.digest(), tuple(gaps), self._reads)
             if key in shared:
                 return shared[key]

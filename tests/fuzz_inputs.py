@@ -151,12 +151,16 @@ def _swap_lines(d, a, b):
     return b"\n".join(ls)
 
 
-def _number(d, a, b):
-    found = list(_NUM.finditer(d))
-    if not found:
-        return d
-    m = found[a % len(found)]
-    return d[: m.start()] + NUMBERS[b % len(NUMBERS)] + d[m.end():]
+def _with_number(pool):
+    """A mutation that replaces one number of the file by one of `pool`."""
+    def mutate(d, a, b):
+        found = list(_NUM.finditer(d))
+        if not found:
+            return d
+        m = found[a % len(found)]
+        return d[: m.start()] + pool[b % len(pool)] + d[m.end():]
+
+    return mutate
 
 
 def _count(d, a, b):
@@ -177,17 +181,9 @@ def _space(d, a, b):
     return d[:i] + SPACES[b % len(SPACES)] + d[i:]
 
 
-def _good_number(d, a, b):
-    found = list(_NUM.finditer(d))
-    if not found:
-        return d
-    m = found[a % len(found)]
-    return d[: m.start()] + GOOD_NUMBERS[b % len(GOOD_NUMBERS)] + d[m.end():]
-
-
 _TEXT_OPS = {"truncate": _truncate, "flip": _flip, "insert": _insert, "delete_token": _delete_token,
-             "delete_line": _delete_line, "dup_line": _dup_line, "swap_lines": _swap_lines, "number": _number,
-             "count": _count, "space": _space, "good_number": _good_number}
+             "delete_line": _delete_line, "dup_line": _dup_line, "swap_lines": _swap_lines, "number": _with_number(NUMBERS),
+             "count": _count, "space": _space, "good_number": _with_number(GOOD_NUMBERS)}
 
 
 # --- npz mutations -----------------------------------------------------------------------------------------------
