@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 BENCH_STAMP := $(VENV)/.bench-installed
 PROFILE ?= paper
 
-.PHONY: report test smoke unit bench clean venv fuzz
+.PHONY: report test smoke unit bench clean venv fuzz book
 
 $(STAMP): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -17,7 +17,8 @@ $(STAMP): requirements.txt pyproject.toml
 
 venv: $(STAMP)
 
-# every model trained and every notebook executed under the profile; the planned schedule is printed first
+# every model trained and every notebook executed under the profile, then the book (reports/book/index.html);
+# the planned schedule is printed first
 report: $(STAMP)
 	$(BIN)/python -m humangen.pipeline --profile $(PROFILE)
 
@@ -27,8 +28,14 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q --nbval-lax notebooks/
 	$(MAKE) smoke
 
+# the whole pipeline with seconds-long trainings, its book in build/smoke/book/
 smoke: $(STAMP)
 	$(BIN)/python -m humangen.pipeline --profile smoke --out build/smoke --check
+
+# rebuild only the book from an existing run: make book OUT=reports
+OUT ?= build/smoke
+book: $(STAMP)
+	$(BIN)/python -m humangen.pipeline.book --out $(OUT)
 
 unit: $(STAMP)
 	$(BIN)/python -m pytest -q tests

@@ -283,17 +283,26 @@ def ratio_table(results: dict, method: str, baseline: str = "SLERP", by: str | N
     return pd.concat(parts, ignore_index=True)[cols]
 
 
-def method_table(summary, value: str = "mean", lower_is_better: bool = True, fmt: str = "{:.3f}"):
-    """method x gap, the best per column marked with **...**."""
+def method_table(summary, value: str = "mean"):
+    """method x gap of one metric's `value`, numeric (the best per column is for a renderer to mark, see
+    best_per_gap): a `method` column, then one column per gap named by the metric and the gap in frames, e.g.
+    "pos_cm gap 32" (the metric's name carries its unit)."""
+    metric = str(summary["metric"].iloc[0]) if "metric" in summary and len(summary) else value
     pv = summary.pivot(index="method", columns="gap", values=value)
     pv = pv.reindex(list(dict.fromkeys(summary["method"])))
-    best = pv.idxmin() if lower_is_better else pv.idxmax()
-    shown = pv.map(lambda v: fmt.format(v) if np.isfinite(v) else "")
-    for gap, m in best.items():
-        if isinstance(m, str):
-            shown.loc[m, gap] = f"**{shown.loc[m, gap]}**"
-    shown.columns = [f"gap {c}" for c in shown.columns]
-    return shown.reset_index()
+    pv.columns = [f"{metric} gap {c}" for c in pv.columns]
+    pv.columns.name = None
+    return pv.reset_index()
+
+
+def best_per_gap(table, lower_is_better: bool = True):
+    """For a method_table: a boolean frame of the same shape, True where a method is the best of its gap column
+    (ties all True); the `method` column is False. For renderers that bold the best value."""
+    values = table.drop(columns="method")
+    best = values.min() if lower_is_better else values.max()
+    marks = values.eq(best) & values.notna()
+    marks.insert(0, "method", False)
+    return marks
 
 
 GOALS = {"keyframes": 0.5, "context": 0.4}  # model / SLERP position error at gaps >= 32 frames (the issue's goal)

@@ -48,7 +48,12 @@ def test_evaluation_cannot_be_cheated_and_scores_slerp(cmu):
     r = E.ratio_to(df, "SLERP", n_boot=100)
     assert r.set_index(["method", "gap"]).loc[("SLERP", 4), "ratio"] == pytest.approx(1.0)
     t = E.method_table(s)
-    assert t.loc[t.method == "SLERP", "gap 32"].item().startswith("**")
+    assert list(t.columns) == ["method", "pos_cm gap 4", "pos_cm gap 32"]
+    assert t.drop(columns="method").dtypes.map(pd.api.types.is_float_dtype).all()  # numbers, no markup
+    assert t.loc[t.method == "SLERP", "pos_cm gap 32"].item() == pytest.approx(by["SLERP", 32])
+    best = E.best_per_gap(t)
+    assert best.loc[t.method == "SLERP", "pos_cm gap 32"].item() and not best["method"].any()
+    assert not best.loc[t.method == "hold", "pos_cm gap 32"].item()
 
 
 def test_protocol_refuses_a_method_that_reads_more_context(cmu):

@@ -64,10 +64,38 @@ def test_registry_keys_are_unique_and_name_existing_notebooks():
         assert a.section in registry.SECTIONS
     assert registry.find("loss", model="vae").key == "fig10_loss_vae"
     assert registry.find("inpaint_table", model="ae_small").number == "Table 1b"
-    assert registry.find("eval_figure", metric="pos_cm", protocol="context").key == "fig_eval_pos_cm_context"
+    assert registry.find("eval_figure", protocol="context").key == "fig_eval_metrics_context"
     assert registry.find("inbetween_gap", protocol="keyframes").key == "fig13_inpaint32_inbetween_keyframes"
     with pytest.raises(registry.RegistryError, match="register it"):
         registry.find("fig99_nothing")
+
+
+def test_every_figure_and_table_has_its_own_number_as_the_2020_report_numbers_them():
+    numbers = {a.key: a.number for a in registry.ARTIFACTS if a.kind in ("figure", "table")}
+    assert all(re.fullmatch(r"(Figure|Table) \d+[a-c]?", n) for n in numbers.values()), numbers
+    assert len(set(numbers.values())) == len(numbers)
+    assert all(numbers[k].startswith("Figure") == k.startswith("fig") for k in numbers)
+    # the report's own numbers: Figures 1-12 and Tables 1a, 1b, 2
+    report = {"fig01_latent_regularity": "Figure 1", "fig02_walking_snippet": "Figure 2",
+              "fig03_diagram_ae_small": "Figure 3b", "fig04a_loss_ae_large": "Figure 4a", "fig05_unlike_training":
+              "Figure 5", "fig06_autoencode_ae_large": "Figure 6", "fig07_autoencode_ae_small": "Figure 7",
+              "fig08_inpaint32_ae_large": "Figure 8", "fig09_inpaint32_ae_small": "Figure 9",
+              "fig10_loss_vae": "Figure 10", "fig11_autoencode_vae": "Figure 11", "fig12_inpaint32_vae": "Figure 12",
+              "table1a_inpaint_ae_large": "Table 1a", "table1b_inpaint_ae_small": "Table 1b",
+              "table2_inpaint_vae": "Table 2"}
+    assert {k: numbers[k] for k in report} == report
+    new = [int(re.match(r"Figure (\d+)", n).group(1)) for k, n in numbers.items() if k not in report
+           and n.startswith("Figure") and not k.startswith(("fig03", "fig04"))]
+    assert min(new) == 13
+    assert not [a.key for a in registry.ARTIFACTS if a.kind in ("rows", "model") and a.number]
+
+
+def test_animation_captions_say_what_they_show():
+    a = registry.BY_KEY["fig05_unlike_training"]
+    text = a.full_caption(trial="09_01", description="walk", seconds=16.0,
+                          animation="Animation (GIF beside the figure): frames 0..359, 0.00-2.99 s of 16.0 s.")
+    assert text.startswith("Figure 5: test trial 09_01") and text.endswith("0.00-2.99 s of 16.0 s.")
+    assert a.full_caption(trial="09_01", description="walk", seconds=16.0).endswith("over its 16.0 s.")
 
 
 def test_every_role_a_notebook_saves_is_registered():
@@ -269,3 +297,86 @@ def test_readme_block_reads_the_published_values_and_our_tables(tmp_path):
     assert "| ae_large | 2 | 2 |" in b
     t = pd.read_csv(rep / "tables" / "table1a_inpaint_ae_large.csv").set_index("step")
     assert f"| {t.loc[128, 'latent loss'] / t.loc[128, 'linear loss']:.3g} |" in b
+
+
+# --- figures -------------------------------------------------------------------------------------------------------
+
+
+def test_metric_figures_are_one_small_multiple_per_protocol(tmp_path):
+    import numpy as np
+
+    from humangen.pipeline import figures
+    from humangen.pipeline.artifacts import Outputs
+    from humangen.viz import plots
+
+    rng = np.random.default_rng(0)
+    rows = pd.DataFrame([{"method": m, "trial": "t", "gap": g, "gap_s": g / 120, "a": a,
+                          "pos_cm": g * (1.0 + 0.01 * k) + rng.random(), "pop": 5.0 + rng.random()}
+                         for k, m in enumerate(["lerp", "SLERP", "hold"]) for g in (2, 8, 32) for a in range(4)])
+    out = Outputs(tmp_path, "40_evaluation")
+    files = figures.eval_figures(out, "eval_figure", {"keyframes": rows, "context": rows}, n_boot=20, seed=0,
+                                 fps=120.0, dataset="toy")
+    assert [f.name for f in files] == ["fig_eval_metrics_keyframes.png", "fig_eval_metrics_context.png"]
+    m = json.loads((tmp_path / "manifest.json").read_text())
+    cap = m["fig_eval_metrics_keyframes"]["caption"]
+    assert cap.startswith("Figure 16: ") and "(pos_cm, pop)" in cap and "120 fps" in cap
+    # lerp and SLERP are told apart by line style and marker, not by colour alone
+    lerp, slerp = plots.method_style("lerp"), plots.method_style("SLERP")
+    assert lerp["ls"] != slerp["ls"] and lerp["marker"] != slerp["marker"] and lerp["zorder"] > slerp["zorder"]
+
+
+def test_consecutive_frames_sit_on_the_largest_jump():
+    import numpy as np
+
+    from humangen.pipeline import figures
+
+    err = pd.DataFrame({"a": np.full(100, 1.0), "b": np.full(100, 2.0)})
+    err.loc[60:, "b"] = 5.0  # b jumps between frames 59 and 60
+    assert figures.consecutive_frames(err, 10) == list(range(55, 65))
+    assert figures.consecutive_frames(err.iloc[:8], 10) == list(range(8))
+    note = figures.animation_note(range(12, 73), 4, 120.0, 240)
+    assert "frames 12..72" in note and "0.10-0.60 s" in note and "2.0 s" in note and "every 4th frame" in note
+
+
+def test_tables_have_labelled_rows_and_units(tmp_path, cmu):
+    from humangen.pipeline import tables
+    from humangen.pipeline.artifacts import Outputs
+
+    err = pd.DataFrame({"ae_small": [1.0, 3.0, 1.0, 3.0], "vae": [2.0, 2.5, 3.0, 3.5]})
+    j = tables.jumpiness(err)
+    assert j.index.name == "model" and j.loc["ae_small", "jumps per error"] == pytest.approx(2.0 / 2.0)
+    assert all("|" not in c for c in j.columns)  # a pipe would split a Markdown cell
+    out = Outputs(tmp_path, "20_autoencoding")
+    csv = out.save_table(j, "table_autoencode_jumpiness", index=True)
+    back = pd.read_csv(csv)
+    assert back.columns[0] == "model" and back.drop(columns="model").dtypes.map(pd.api.types.is_float_dtype).all()
+    stats = tables.normalisation_table(cmu)
+    assert stats.index.name == "row" and list(stats.index) == ["r0", "r1", "r2"]
+    csv = Outputs(tmp_path, "00_data").save_table(stats, "table_data_normalisation", floatfmt=".4f", index=True)
+    assert "Unnamed" not in csv.read_text() and csv.read_text().startswith("row,mean c0")
+    assert "e-0" not in csv.with_suffix(".md").read_text()
+
+
+def test_prune_forgets_unregistered_artefacts(tmp_path):
+    """A complete run drops what an earlier layout wrote (here the old per-metric plots), not what it shares."""
+    import json
+
+    from humangen.pipeline.artifacts import prune
+
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "tables").mkdir()
+    for f in ("figures/fig_eval_pop_context.png", "figures/fig01_latent_regularity.png", "tables/old.csv",
+              "tables/old.md"):
+        (tmp_path / f).write_text("x")
+    manifest = {
+        "fig_eval_pop_context": {"kind": "figure", "file": "figures/fig_eval_pop_context.png", "extra": []},
+        "figure:fig01_latent_regularity": {"kind": "figure", "file": "figures/fig01_latent_regularity.png"},
+        "fig01_latent_regularity": {"kind": "figure", "file": "figures/fig01_latent_regularity.png", "extra": []},
+        "old": {"kind": "table", "file": "tables/old.csv"},
+    }
+    (tmp_path / "manifest.json").write_text(json.dumps(manifest))
+    removed = prune(tmp_path)
+    assert sorted(removed) == ["figures/fig_eval_pop_context.png", "tables/old.csv", "tables/old.md"]
+    assert (tmp_path / "figures/fig01_latent_regularity.png").exists()
+    assert list(json.loads((tmp_path / "manifest.json").read_text())) == ["fig01_latent_regularity"]
+    assert prune(tmp_path) == []

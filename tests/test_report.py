@@ -12,7 +12,6 @@ from humangen import paths
 from humangen.pipeline import profiles, runner
 from humangen.pipeline.artifacts import Outputs
 from humangen.pipeline.registry import RegistryError
-from humangen.pipeline.report_html import build_html
 from humangen.pipeline.store import clean
 
 
@@ -22,7 +21,7 @@ def _figure():
     return fig
 
 
-def test_manifest_tables_figures_and_html(tmp_path):
+def test_manifest_tables_figures_and_check(tmp_path):
     data = Outputs(tmp_path / "r", "00_data")
     data.save_figure(_figure(), "fig02_walking_snippet", step_s=0.0667, trial="02_01")
     Outputs(data.dir, "30_inpainting").save_table(pd.DataFrame({"step": [1, 2], "linear loss": [0.5, 0.25]}),
@@ -33,13 +32,10 @@ def test_manifest_tables_figures_and_html(tmp_path):
                                                     "trial 02_01."
     assert m["table1a_inpaint_ae_large"]["caption"].startswith("Table 1a: in-painting test trial 08_01 with ae_large")
     assert (data.dir / "tables" / "table1a_inpaint_ae_large.md").read_text().startswith("| step | linear loss |")
-    html = build_html(data.dir, profiles.resolve("smoke")).read_text()
-    assert "figures/fig02_walking_snippet.png" in html and "Table 1a: in-painting" in html
-    assert html.index("fig02") < html.index("table1a") < html.index("</body>")
     problems = runner.check(data.dir, profiles.resolve("smoke"))
     assert any("fig03_diagram_vae" in p for p in problems)
     assert not any("fig02_walking_snippet" in p for p in problems)
-    assert not any("fig_eval_skate" in p for p in problems)  # optional: only datasets with feet have it
+    assert any("book/index.html" in p for p in problems)  # the book (tests/test_book.py) is built after the steps
 
 
 def test_only_registered_artifacts_of_the_notebook_and_full_captions(tmp_path):

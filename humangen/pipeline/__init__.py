@@ -10,8 +10,9 @@ methods      the fill methods the evaluation notebooks compare
 notebook     `setup`, the one call a notebook starts with, and the Run it returns
 schedule     the steps of a run, their costs and the longest-first schedule on a few cores
 step         one step (a training or a notebook) in a process of its own
-runner       the command line: plan, run the steps, timings.txt, report.html, --check
-report_html  report.html from the manifest, in the registry's sections and order
+runner       the command line: plan, run the steps, timings.txt, the book, --check
+numbers      the book's named numbers, each read from one CSV cell of the run (numbers.json)
+book         the Jupyter Book of a run (book/ filled from the registry, manifest and numbers) into <out>/book/
 store        notebooks stored clean (executed copies, and the source notebooks with smoke outputs)
 """
 

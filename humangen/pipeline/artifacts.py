@@ -1,6 +1,6 @@
 """Writing the registered artefacts of one notebook into an output folder, each recorded in the folder's manifest.
 
-The HTML report is assembled from the manifest, so every caption and file in it comes from the code that made it;
+The book is assembled from the manifest, so every caption and file in it comes from the code that made it;
 what a key may be, its caption and its number come from `registry`.
 """
 from __future__ import annotations
@@ -129,3 +129,28 @@ class Outputs:
             manifest = read_manifest(self.dir)
             manifest[a.key] = entry
             write_text(mpath, json.dumps(manifest, indent=1, sort_keys=True))
+
+
+def prune(out: Path) -> list[str]:
+    """Forget what a complete run no longer makes: manifest entries whose key the registry does not list (an
+    artefact renamed or merged since an earlier run) and their files, unless a listed entry records the same file.
+    Returns the files removed, relative to `out`."""
+    out = Path(out)
+    manifest = read_manifest(out)
+    live = {k: e for k, e in manifest.items() if k in registry.BY_KEY}
+    if len(live) == len(manifest):
+        return []
+    keep = {f for e in live.values() for f in [e["file"], *e.get("extra", [])]}
+    removed = []
+    for k, e in manifest.items():
+        if k in live:
+            continue
+        files = [e.get("file", ""), *e.get("extra", [])]
+        if e.get("kind") == "table" and files[0]:
+            files.append(str(Path(files[0]).with_suffix(".md")))
+        for f in files:
+            if f and f not in keep and (out / f).is_file():
+                (out / f).unlink()
+                removed.append(f)
+    write_text(out / MANIFEST, json.dumps(live, indent=1, sort_keys=True))
+    return removed

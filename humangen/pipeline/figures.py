@@ -25,9 +25,27 @@ def gif_range(motion: Motion, start: int, seconds: float) -> range:
     return range(start, min(motion.n_frames, start + max(2, int(round(seconds * motion.fps)))))
 
 
+def consecutive_frames(errors, count: int = 10) -> list[int]:
+    """`count` consecutive frames around the largest frame-to-frame change of any column's per-frame error (the
+    2020 report's Figures 6, 7, 11 show consecutive frames, so a jump is visible), inside the motion."""
+    change = errors.diff().abs().max(axis=1).to_numpy()
+    t = int(np.nanargmax(change)) if np.isfinite(change).any() else 0
+    start = min(max(0, t - count // 2), max(0, len(errors) - count))
+    return list(range(start, min(len(errors), start + count)))
+
+
+def animation_note(gif: range, step: int, fps: float, n_frames: int) -> str:
+    """The caption's sentence about an animation: which frames, which seconds of how long a motion, how played."""
+    last = list(gif)[::step][-1] if len(gif) else gif.start  # the last frame the GIF really shows
+    every = "every frame" if step == 1 else f"every {step}th frame"
+    return (f"Animation (GIF beside the figure): frames {gif.start}..{last}, {gif.start / fps:.2f}-{last / fps:.2f} s "
+            f"of the motion's {n_frames / fps:.1f} s, {every}, played in real time.")
+
+
 def pose_figure(out: Outputs, ds: Dataset, role: str, layers, frames, gif: range | None = None,
                 title: str | None = None, **values):
-    """A report-style strip of panels (five a row) and, for `gif` frames, an animated GIF beside it; recorded."""
+    """A report-style strip of panels (five a row) and, for `gif` frames, an animated GIF beside it whose frames and
+    seconds the caption states (the value `animation`); recorded."""
     from ..viz.poses import pose_animation, pose_strip
 
     first = next(iter(ds.motions.values()))
@@ -39,6 +57,8 @@ def pose_figure(out: Outputs, ds: Dataset, role: str, layers, frames, gif: range
         step = max(1, int(round(first.fps / 30)))  # ~30 fps animation keeps GIFs small
         extra.append(pose_animation(layers, png.with_suffix(".gif"), fps=first.fps, step=step, up=ds.spec.up,
                                     unit_cm=first.skeleton.unit_cm, frames=gif))
+        n_frames = min(len(lay.gpos) for lay in layers)
+        values = {**values, "animation": animation_note(gif, step, first.fps, n_frames)}
     return out.record_figure(png, role, extra=extra, **values)
 
 
@@ -75,22 +95,26 @@ def loss_figure(out: Outputs, model: str, history):
     return out.save_figure(fig, "loss", model=model, what=what, epochs=len(history))
 
 
-def eval_figures(out: Outputs, role: str, results: dict, n_boot: int, seed: int, fps: float,
-                 methods: list[str] | None = None) -> list:
-    """Error against gap length per metric and protocol, all methods, with intervals (results: protocol ->
-    per-window rows)."""
+def eval_figures(out: Outputs, role: str, results: dict, n_boot: int, seed: int, fps: float, dataset: str,
+                 methods: list[str] | None = None, what: str = "Every metric against gap length") -> list:
+    """One small-multiples figure per protocol (results: protocol -> per-window rows): a panel per metric the rows
+    have values for, every method with its bootstrap interval, gap length in seconds (frames on top)."""
     from .. import evaluation as E
     from ..viz import plots
 
     files = []
-    for metric, (label, unit) in E.METRICS.items():
-        for p, df in results.items():
+    for p, df in results.items():
+        panels = []
+        for metric, (label, unit) in E.METRICS.items():
             if metric not in df or not df[metric].notna().any():
-                continue
+                continue  # foot skating needs feet the dataset names
             s = E.summarize(df, metric, n_boot=n_boot, seed=seed)
-            fig = plots.error_vs_gap(s, metric, f"{label}, {p} protocol", f"{label} ({unit})" if unit else label,
-                                     log_y=bool((s["lo"] > 0).all()), methods=methods)
-            files.append(out.save_figure(fig, role, metric=metric, protocol=p, fps=fps))
+            panels.append({"summary": s, "label": label, "unit": unit, "log_y": bool((s["lo"] > 0).all()),
+                           "metric": metric})
+        number = out.artifact(role, protocol=p).number
+        fig = plots.metric_panels(panels, f"{number}: {what}, {p} protocol ({dataset})", fps, methods=methods)
+        files.append(out.save_figure(fig, role, protocol=p, fps=fps, dataset=dataset, what=what,
+                                     metrics=", ".join(x["metric"] for x in panels)))
     return files
 
 

@@ -1,16 +1,17 @@
 """The one list of every figure, table and data file the report is made of.
 
-Each artefact has a key (its file name), a kind, the 2020 report's number where it has one, the section of the
+Each artefact has a key (its file name), a kind, its number ("Figure 6", "Table 1a": the 2020 report's numbers
+where the report had the figure or table, new ones continuing from Figure 13 and Table 3), the section of the
 report it belongs to, its caption and the notebook that writes it. Notebooks save an artefact by its role (what it
 shows: "loss" with model="vae" is fig10_loss_vae) and caption values; an artefact that is not listed here cannot be
-saved. report.html takes its sections and order from this list, and `--check` checks that every artefact of the
-profile was written. Per-model and per-protocol keys are expanded from templates below.
+saved. The book (pipeline/book.py) takes its sections and order from this list, and `--check` checks that every
+artefact of the profile was written. Per-model and per-protocol keys are expanded from templates below.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..evaluation import METRICS, PROTOCOLS
+from ..evaluation import PROTOCOLS
 
 MODELS = ("ae_large", "ae_small", "vae")  # the report's three pose models, in the report's order
 
@@ -34,9 +35,10 @@ class Artifact:
     section: str
     notebook: str
     caption: str  # a format string; the notebook gives the values (the fields are given already)
-    number: str = ""  # the 2020 report's "Figure 4a", "Table 2"; "" for what the report did not have
+    number: str = ""  # "Figure 4a", "Table 2": the 2020 report's number, new ones continuing after its last
     fields: dict = field(default_factory=dict)  # model / protocol / metric this key was expanded for
     optional: bool = False  # written only when the data allows it (foot skating needs feet)
+    best: str = ""  # "min": the book bolds each numeric column's lowest value (the CSV stays plain numbers)
 
     @property
     def file(self) -> str:
@@ -44,18 +46,22 @@ class Artifact:
         return _KINDS[self.kind].format(key=self.key)
 
     def full_caption(self, **values) -> str:
+        """The number, the caption with its values, and for a pose figure with an animation the sentence that
+        says what the animation shows (the value `animation`, written by pipeline.figures.pose_figure)."""
         try:
             text = self.caption.format(**{**values, **self.fields})
         except KeyError as e:
             raise RegistryError(f"{self.key}: the caption needs the value {e.args[0]!r}") from None
+        if values.get("animation"):
+            text = f"{text} {values['animation']}"
         return f"{self.number}: {text}" if self.number else text
 
 
 ARTIFACTS: list[Artifact] = []
 
 
-def _add(key, kind, section, notebook, caption, number="", role=None, optional=False, **fields):
-    ARTIFACTS.append(Artifact(key, kind, role or key, section, notebook, caption, number, fields, optional))
+def _add(key, kind, section, notebook, caption, number="", role=None, optional=False, best="", **fields):
+    ARTIFACTS.append(Artifact(key, kind, role or key, section, notebook, caption, number, fields, optional, best))
 
 
 def _per_model(role, kind, section, notebook, caption, keys, numbers=("", "", "")):
@@ -65,30 +71,29 @@ def _per_model(role, kind, section, notebook, caption, keys, numbers=("", "", ""
         _add(key, kind, section, notebook, caption, number, role, model=model)
 
 
-def _per_protocol(role, key, kind, section, notebook, caption, figure_numbers=None):
-    """One artefact a protocol; figure_numbers: {protocol: n} where they are numbered figures ("{n}" in the key)."""
+def _per_protocol(role, key, kind, section, notebook, caption, numbers, best=""):
+    """One artefact a protocol; numbers: {protocol: "Figure 13"}; a key may hold the number's digits ("{n}")."""
     for p in PROTOCOLS:
-        n = (figure_numbers or {}).get(p)
-        _add(key.format(protocol=p, n=n), kind, section, notebook, caption, f"Figure {n}" if n else "", role,
-             protocol=p)
+        number = numbers[p]
+        _add(key.format(protocol=p, n=number.split()[-1]), kind, section, notebook, caption, number, role,
+             best=best, protocol=p)
 
 
-def _per_metric(role, prefix, section, notebook):
-    """Error against gap length, one figure per metric and protocol; foot skating only where the data names feet."""
-    for metric, (label, _) in METRICS.items():
-        for p in PROTOCOLS:
-            _add(f"{prefix}_{metric}_{p}", "figure", section, notebook, label + " against gap length ({protocol} "
-                 "protocol; gap in frames at {fps:g} fps), mean over gap placements in every test motion with a 95% "
-                 "bootstrap interval.", role=role, optional=metric == "skate", metric=metric, protocol=p)
+_METRICS_CAPTION = ("{what}, {protocol} protocol, every test motion of {dataset}: one panel per metric ({metrics}), "
+                    "each method's mean over the gap placements with a 95% bootstrap interval (shaded); gap length "
+                    "in seconds at the data's {fps:g} fps, in frames on the top axis.")
 
 
 DATA, TRAIN, AUTO, INPAINT, EVAL, SEQ = SECTIONS
 
 # --- 00_data ---------------------------------------------------------------------------------------------------
-_add("table_data_split", "table", DATA, "00_data", "Trials, frames and seconds per split; subjects in each.")
-_add("table_data_trials", "table", DATA, "00_data", "Every trial with its subject, split and frame count.")
+_add("table_data_split", "table", DATA, "00_data", "Trials, frames and seconds per split; subjects in each.",
+     "Table 3")
+_add("table_data_trials", "table", DATA, "00_data", "Every trial with its subject, split and frame count.",
+     "Table 4")
 _add("table_data_normalisation", "table", DATA, "00_data", "The shared 3x3 mean and std of the local rotation "
-     "matrices over all training frames and model joints.")
+     "matrices over all training frames and model joints, one row per matrix row (r0..r2), one column per matrix "
+     "column (c0..c2); unitless.", "Table 5")
 _add("fig02_walking_snippet", "figure", DATA, "00_data", "ten frames (every 8th, {step_s:.3f} s apart) of "
      "training trial {trial}.", "Figure 2")
 _add("fig05_unlike_training", "figure", DATA, "00_data", "test trial {trial} ({description}), ten frames spread "
@@ -96,22 +101,27 @@ _add("fig05_unlike_training", "figure", DATA, "00_data", "test trial {trial} ({d
 
 # --- 10_train (once per model) ---------------------------------------------------------------------------------
 _per_model("diagram", "figure", TRAIN, "10_train", "layer sizes and activations of the {model} model as "
-           "instantiated ({params:,} parameters).", "fig03_diagram_{model}", ("Figure 3",) * 3)
+           "instantiated ({params:,} parameters).", "fig03_diagram_{model}", ("Figure 3a", "Figure 3b", "Figure 3c"))
 _per_model("loss", "figure", TRAIN, "10_train", "{what} per pose (summed over the features, normalised space) "
            "over {epochs} epochs, train and test splits.",
            ("fig04a_loss_ae_large", "fig04b_loss_ae_small", "fig10_loss_vae"), ("Figure 4a", "Figure 4b", "Figure 10"))
-_per_model("history", "table", TRAIN, "10_train", "Per-epoch losses of {model}.", "train_history_{model}")
+_per_model("history", "table", TRAIN, "10_train", "Per-epoch losses of {model} (per pose, summed over the "
+           "features, normalised space).", "train_history_{model}", ("Table 6a", "Table 6b", "Table 6c"))
 
 # --- 20_autoencoding -------------------------------------------------------------------------------------------
 _per_model("autoencode", "figure", AUTO, "20_autoencoding", "{model} autoencoding every pose of test trial "
-           "{trial} (green) over the reference (white).",
+           "{trial} (green) over the reference (white), as in the 2020 report: {count} consecutive frames, "
+           "{first}..{last} ({t0:.3f}-{t1:.3f} s of {seconds:.1f} s), where the per-frame error (Figure 15) jumps "
+           "most from one frame to the next for any model, so a jump shows as a pose that leaves its neighbours.",
            ("fig06_autoencode_ae_large", "fig07_autoencode_ae_small", "fig11_autoencode_vae"),
            ("Figure 6", "Figure 7", "Figure 11"))
-_add("fig_autoencode_error", "figure", AUTO, "20_autoencoding", "Per-frame autoencoding error of each model on the "
-     "paper-table motion: a jumpy curve means consecutive poses decode to different places; a smooth offset means "
-     "a consistent bias.")
-_add("table_autoencode_jumpiness", "table", AUTO, "20_autoencoding", "Mean per-frame error, and the mean and "
-     "largest change of it between consecutive frames.")
+_add("fig_autoencode_error", "figure", AUTO, "20_autoencoding", "Per-frame autoencoding error (the report's local "
+     "4x4 MSE) of each model on test trial {trial}, over its {seconds:.1f} s: a jumpy curve means consecutive poses "
+     "decode to different places; a smooth offset means a consistent bias. The frames of Figures 6, 7 and 11 "
+     "({first}..{last}) are shaded.", "Figure 15")
+_add("table_autoencode_jumpiness", "table", AUTO, "20_autoencoding", "Per model: mean per-frame error (local 4x4 "
+     "MSE, raw units), and the mean and largest change of it between consecutive frames; jumps per error is their "
+     "ratio (mean change over mean error), the jumpiness that does not grow with the error itself.", "Table 7")
 
 # --- 30_inpainting ---------------------------------------------------------------------------------------------
 _per_model("inpaint_table", "table", INPAINT, "30_inpainting", "in-painting test trial {trial} with {model} latent "
@@ -119,39 +129,48 @@ _per_model("inpaint_table", "table", INPAINT, "30_inpainting", "in-painting test
            ("table1a_inpaint_ae_large", "table1b_inpaint_ae_small", "table2_inpaint_vae"),
            ("Table 1a", "Table 1b", "Table 2"))
 _per_model("inpaint_figure", "figure", INPAINT, "30_inpainting", "{model} latent in-painting of 32-frame gaps in "
-           "test trial {trial}: one gap from keyframe {a} to {b}; model green, reference white, SLERP blue.",
+           "test trial {trial}: ten frames from keyframe {a} to keyframe {b}, one gap; model green, reference "
+           "white, SLERP blue.",
            ("fig08_inpaint32_ae_large", "fig09_inpaint32_ae_small", "fig12_inpaint32_vae"),
            ("Figure 8", "Figure 9", "Figure 12"))
 
 # --- 40_evaluation ---------------------------------------------------------------------------------------------
 _per_protocol("eval_table", "table_eval_pos_{protocol}", "table", EVAL, "40_evaluation", "Mean global joint "
-              "position error (cm) in the gap, {protocol} protocol, every test motion of {dataset}; best per gap "
-              "length in bold.")
-_per_metric("eval_figure", "fig_eval", EVAL, "40_evaluation")
+              "position error (cm) in the gap per method (rows) and gap length in frames (columns), {protocol} "
+              "protocol, every test motion of {dataset}; the lowest per gap in bold.",
+              {"keyframes": "Table 8a", "context": "Table 8b"}, best="min")
+_per_protocol("eval_figure", "fig_eval_metrics_{protocol}", "figure", EVAL, "40_evaluation", _METRICS_CAPTION,
+              {"keyframes": "Figure 16", "context": "Figure 17"})
 _add("fig01_latent_regularity", "figure", EVAL, "40_evaluation", "measured instead of borrowed: training codes of "
      "the small autoencoder and the VAE (grey, 2D PCA), the codes of one real {gap}-frame stretch of a test motion "
      "(coloured by time) and the straight latent path between its end codes (dashed), which latent in-painting "
      "decodes.", "Figure 1")
 _add("table_eval_latent_regularity", "table", EVAL, "40_evaluation", "How far the codes of real {gap}-frame "
      "stretches of the test motions lie from the straight latent path between their end codes, relative to the "
-     "spread of the training codes (0: perfectly straight, what latent interpolation assumes).")
+     "spread of the training codes (0: perfectly straight, what latent interpolation assumes).", "Table 9")
 _add("eval_windows_baselines", "rows", EVAL, "40_evaluation", "Every gap placement's metrics for the baselines "
      "(notebook 41 reuses them).", role="eval_rows")
 
 # --- 41_inbetweening -------------------------------------------------------------------------------------------
 _add("table_inbetween_goal", "table", SEQ, "41_inbetweening", "The goal: never worse than SLERP; at gaps >= 32 "
-     "frames at most 0.5x SLERP (keyframes) and 0.4x (context).")
+     "frames at most 0.5x SLERP (keyframes) and 0.4x (context). Ratios are in-betweener / SLERP mean joint position "
+     "error; gaps in frames.", "Table 10")
 _per_protocol("inbetween_table", "table_inbetween_pos_{protocol}", "table", SEQ, "41_inbetweening", "Mean global "
-              "joint position error (cm) in the gap, {protocol} protocol, every method on every test motion of "
-              "{dataset}; best per gap length in bold.")
+              "joint position error (cm) in the gap per method (rows) and gap length in frames (columns), "
+              "{protocol} protocol, every test motion of {dataset}; the lowest per gap in bold.",
+              {"keyframes": "Table 11a", "context": "Table 11b"}, best="min")
 _add("table_inbetween_ratio", "table", SEQ, "41_inbetweening", "In-betweener / SLERP mean joint position error per "
-     "gap length and protocol, with a paired bootstrap 95% interval.")
+     "gap length (frames, and seconds) and protocol, with a paired bootstrap 95% interval (lo, hi) over n gap "
+     "placements.", "Table 12")
 _add("table_inbetween_subjects", "table", SEQ, "41_inbetweening", "In-betweener / SLERP position error per test "
-     "subject, gap length and protocol; SLERP's own error in cm.")
-_per_metric("inbetween_figure", "fig_inbetween", SEQ, "41_inbetweening")
+     "subject, gap length (frames) and protocol, with a paired bootstrap 95% interval; SLERP's own error in cm.",
+     "Table 13")
+_per_protocol("inbetween_figure", "fig_inbetween_metrics_{protocol}", "figure", SEQ, "41_inbetweening",
+              _METRICS_CAPTION, {"keyframes": "Figure 18", "context": "Figure 19"})
 _per_protocol("inbetween_gap", "fig{n}_inpaint32_inbetween_{protocol}", "figure", SEQ, "41_inbetweening",
               "the in-betweener ({protocol} protocol) filling a 32-frame gap (frames {first}..{last}) of test trial "
-              "{trial}: model green, reference white, SLERP blue.", {"keyframes": 13, "context": 14})
+              "{trial}: ten frames from keyframe {a} to keyframe {b}; model green, reference white, SLERP blue.",
+              {"keyframes": "Figure 13", "context": "Figure 14"})
 _add("eval_windows_inbetween", "rows", SEQ, "41_inbetweening", "Every gap placement's metrics for the in-betweener.",
      role="inbetween_rows")
 _add("inbetween", "model", SEQ, "41_inbetweening", "The in-betweener for `humangen inpaint` (weights and config, no "
@@ -159,6 +178,23 @@ _add("inbetween", "model", SEQ, "41_inbetweening", "The in-betweener for `humang
 
 
 BY_KEY = {a.key: a for a in ARTIFACTS}
+
+
+def _check_numbers() -> None:
+    """Every figure is "Figure N", every table "Table N", each number used once (a book's references resolve)."""
+    seen = {}
+    for a in ARTIFACTS:
+        if a.kind in ("figure", "table"):
+            word = a.kind.capitalize()
+            if not a.number.startswith(word + " ") or a.number in seen:
+                raise RegistryError(f"{a.key}: number {a.number!r} must be a unique '{word} N' "
+                                    f"({'also ' + seen[a.number] if a.number in seen else 'missing or wrong'})")
+            seen[a.number] = a.key
+        elif a.number:
+            raise RegistryError(f"{a.key}: a {a.kind} has no report number")
+
+
+_check_numbers()
 
 
 def find(role: str, **fields) -> Artifact:

@@ -1,4 +1,4 @@
-"""The report pipeline: train every model and execute every notebook under a profile, then assemble report.html.
+"""The report pipeline: train every model and execute every notebook under a profile, then build the book.
 
     python -m humangen.pipeline --profile paper            # what `make report` runs; writes reports/
     python -m humangen.pipeline --profile smoke --out build/smoke --check
@@ -6,7 +6,8 @@
 
 Each step runs in a process of its own with its thread settings (see `schedule`); executed notebooks go to
 <out>/notebooks/, never over the source notebooks, and each step's console output to build/logs/<profile>/.
-The run writes <out>/timings.txt: each step's planned and measured wall time, the whole run's, and the machine.
+The run writes <out>/timings.txt: each step's planned and measured wall time, the whole run's, and the machine,
+and, when it ran every step, the Jupyter Book of the run into <out>/book/ (`book`; index.html is its front page).
 """
 from __future__ import annotations
 
@@ -26,9 +27,8 @@ from pathlib import Path
 from .. import paths
 from ..atomic import write_text
 from . import registry, schedule
-from .artifacts import out_dir as make_out_dir
+from .artifacts import out_dir as make_out_dir, prune
 from .profiles import relative, resolve
-from .report_html import build_html
 
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 _RUNNING: dict[str, subprocess.Popen] = {}  # step name -> its process, while it runs
@@ -145,8 +145,8 @@ def check(out: Path, prof: dict) -> list[str]:
                 problems.append(f"missing: {relative(f)} ({a.key}, notebook {a.notebook})")
             elif f.exists() and f.stat().st_size == 0:
                 problems.append(f"empty: {relative(f)}")
-    if not (out / "report.html").exists():
-        problems.append(f"missing: {relative(out / 'report.html')}")
+    if not (out / "book" / "index.html").exists():
+        problems.append(f"missing: {relative(out / 'book' / 'index.html')}")
     return problems
 
 
@@ -172,15 +172,23 @@ def run(profile: str, out: str | None = None, only: list[str] | None = None, cor
     times = []
     try:
         execute(steps, cores, profile_arg(profile), out_path, kernel, paths.BUILD / "logs" / prof["name"], times)
-        build_html(out_path, prof)
     finally:  # a failed run's timings too: what finished, and how long it took
         total_s = time.perf_counter() - t0
         write_timings(out_path, prof, times, total_s, cores, only, complete=len(times) == len(steps))
+    if not only:  # the book quotes timings.txt, so it comes after it
+        from .book import build_book
+
+        for f in prune(out_path):
+            print(f"removed {relative(out_path / f)}: no longer an artefact of the registry", flush=True)
+
+        t_book = time.perf_counter()
+        index = build_book(out_path)
+        print(f"book: {relative(index)} ({time.perf_counter() - t_book:.0f} s)", flush=True)
     if not only and out_path.resolve() == paths.REPORTS.resolve():
         from .readme import rewrite  # the README's results summary comes from the run that just wrote reports/
 
         rewrite()
-    print(f"report: {relative(out_path / 'report.html')} ({total_s:.0f} s in all)", flush=True)
+    print(f"run: {relative(out_path)} ({total_s:.0f} s in all, the book not counted)", flush=True)
     return out_path
 
 

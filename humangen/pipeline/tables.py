@@ -9,15 +9,17 @@ from ..datasets import Dataset
 
 
 def normalisation_table(ds: Dataset) -> pd.DataFrame:
-    """The shared block statistics: rows r0..r2 of the 3x3 mean and std (6D: one row each)."""
+    """The shared block statistics (unitless rotation-matrix entries): rows r0..r2 of the 3x3 mean and std, in an
+    index named `row` (6D: one row per entry e0..e5). Save it with index=True so the rows keep their labels."""
     mean, std = ds.normalizer.block_stats()
     if mean.ndim == 1:
-        return pd.DataFrame({"mean": mean, "std": std})
+        return pd.DataFrame({"mean": mean, "std": std},
+                            index=pd.Index([f"e{k}" for k in range(len(mean))], name="entry"))
     cols = {}
     for name, a in (("mean", mean), ("std", std)):
         for c in range(3):
             cols[f"{name} c{c}"] = a[:, c]
-    return pd.DataFrame(cols, index=[f"r{r}" for r in range(3)])
+    return pd.DataFrame(cols, index=pd.Index([f"r{r}" for r in range(3)], name="row"))
 
 
 def history(ck: dict) -> pd.DataFrame:
@@ -29,9 +31,38 @@ def history(ck: dict) -> pd.DataFrame:
 def inbetween_ratios(results: dict, n_boot: int, seed: int) -> pd.DataFrame:
     """In-betweener / SLERP per protocol and gap, with paired bootstrap intervals (results: protocol -> rows)."""
     table = E.ratio_table(results, "in-betweener", n_boot=n_boot, seed=seed)
-    return table[["protocol", "gap", "ratio", "lo", "hi", "n"]]
+    seconds = pd.concat(results.values()).groupby("gap")["gap_s"].first()  # the data's frame rate, not a constant
+    table["gap_s"] = table["gap"].map(seconds)
+    return table[["protocol", "gap", "gap_s", "ratio", "lo", "hi", "n"]]
 
 
 def per_subject_ratios(results: dict, n_boot: int, seed: int) -> pd.DataFrame:
     """The same per test subject, with SLERP's own error in cm beside each ratio."""
     return E.ratio_table(results, "in-betweener", by="subject", n_boot=n_boot, seed=seed)
+
+
+def jumpiness(errors: pd.DataFrame) -> pd.DataFrame:
+    """protocol2020.jumpiness with labelled rows (index `model`), the unit in each header (the report's local 4x4
+    MSE, raw units) and `jumps per error`: the mean frame-to-frame change over the mean error, a jumpiness that does
+    not grow with the error itself."""
+    from .. import protocol2020
+
+    j = protocol2020.jumpiness(errors).rename_axis("model")
+    j.columns = ["mean error (MSE)", "mean abs change per frame (MSE)", "max abs change (MSE)"]
+    j["jumps per error"] = j["mean abs change per frame (MSE)"] / j["mean error (MSE)"]
+    return j
+
+
+def show_best(table: pd.DataFrame, precision: int = 3, uid: str = "t"):
+    """A method_table for display: fixed decimals, the best per gap in bold (evaluation.best_per_gap), no index;
+    a fixed uid keeps a stored notebook's HTML the same from run to run."""
+    best = E.best_per_gap(table)
+    return (table.style.format(precision=precision).hide(axis="index").set_uuid(uid)
+            .apply(lambda _: best.map(lambda b: "font-weight: bold" if b else ""), axis=None))
+
+
+def show(table: pd.DataFrame, precision: int = 6, uid: str = "t", index: bool = False):
+    """Any table for display with fixed decimals (never pandas' switch to scientific notation for small values);
+    index=True keeps labelled rows."""
+    style = table.style.format(precision=precision).set_uuid(uid)
+    return style if index else style.hide(axis="index")

@@ -60,106 +60,104 @@ def _walk(model):
 
 def layer_diagram(model, path, title: str | None = None) -> Path:
     """Draw `model`'s layer diagram (a PoseAE or PoseVAE: encoder and decoder Sequentials of Linear + GELU, and
-    for a VAE the fc_mu / fc_logvar heads) to `path` (png, pdf or svg); returns the path. Long because it is one
-    drawing: the columns, boxes and arrows share one coordinate layout computed at its top."""
+    for a VAE the fc_mu / fc_logvar heads) to `path` (png, pdf or svg); returns the path.
+
+    The layout is vertical (data flows down: input at the top, output at the bottom), one row per vector and a band
+    per Linear layer, so the figure keeps the same width whatever the depth and stays legible at page width (about
+    1,000 px at 150 dpi). Long because it is one drawing: the rows, boxes and arrows share one layout."""
     from matplotlib.figure import Figure  # no pyplot: no global backend or figure state
     from matplotlib.patches import FancyBboxPatch, Polygon, Rectangle
 
     cols, heads = _walk(model)
     vae = heads is not None
     biggest = max(c.size for c in cols)
+    lat = next(i for i, c in enumerate(cols) if c.role == "latent")
 
-    def height(n):  # log scale: 4 and 1024 both readable
-        return 0.55 + 3.0 * math.log2(n) / math.log2(max(biggest, 2))
+    def width(n):  # log scale: 4 and 1024 both readable
+        return 0.5 + 2.9 * math.log2(max(n, 2)) / math.log2(max(biggest, 2))
 
-    # x positions: one slot per column; the VAE gets an extra slot for its two heads before z
-    xs, x = [], 0.0
-    for i, c in enumerate(cols):
+    step, bar = 0.62, 0.24  # vertical distance between rows, a row's height (inches: the axes are 1:1)
+    ys, y = [], 0.0
+    for c in cols:
         if vae and c.role == "latent":
-            x += 1.35  # the heads' slot
-        xs.append(x)
-        x += 1.35
-    w = 0.34
-    fig = Figure(figsize=(1.05 * x + 1.2, 5.0), dpi=150)
-    ax = fig.add_axes([0.01, 0.02, 0.98, 0.86 if title else 0.93])
+            y -= step * 1.25  # the heads' row
+        ys.append(y)
+        y -= step
+    x_lo, x_hi = -3.0, 4.3
+    y_hi, y_lo = 0.75 + (0.35 if title else 0.0), ys[-1] - 0.75
+    fig = Figure(figsize=(x_hi - x_lo, y_hi - y_lo), dpi=150)
+    ax = fig.add_axes([0, 0, 1, 1])
     ax.set_axis_off()
-    top = height(biggest) / 2
+    ax.set_xlim(x_lo, x_hi)
+    ax.set_ylim(y_lo, y_hi)
 
-    def column(cx, n, role, cy=0.0, label=None):
-        h = height(n)
-        ax.add_patch(Rectangle((cx - w / 2, cy - h / 2), w, h, facecolor=COLORS[role], edgecolor=EDGES[role],
+    def row(cx, cy, n, role, w=None):
+        w = w or width(n)
+        ax.add_patch(Rectangle((cx - w / 2, cy - bar / 2), w, bar, facecolor=COLORS[role], edgecolor=EDGES[role],
                                lw=1.2, zorder=3))
         cells = min(n, 8)
         for k in range(1, cells):  # a vector drawn as cells, as in the report's figure
-            yy = cy - h / 2 + k * h / cells
-            ax.plot([cx - w / 2, cx + w / 2], [yy, yy], color=EDGES[role], lw=0.5, zorder=4)
-        ax.text(cx, cy - h / 2 - 0.12, f"{n}", ha="center", va="top", fontsize=8.5, zorder=5)
-        if label:
-            ax.text(cx, cy + h / 2 + 0.12, label, ha="center", va="bottom", fontsize=10, zorder=5,
-                    fontstyle="italic")
+            xx = cx - w / 2 + k * w / cells
+            ax.plot([xx, xx], [cy - bar / 2, cy + bar / 2], color=EDGES[role], lw=0.5, zorder=4)
+        return w
 
-    def band(x0, h0, y0, x1, h1, y1, text=None):
-        # a Linear layer: a band from one vector's column to the next
-        ax.add_patch(Polygon([(x0 + w / 2, y0 + h0 / 2), (x1 - w / 2, y1 + h1 / 2), (x1 - w / 2, y1 - h1 / 2),
-                              (x0 + w / 2, y0 - h0 / 2)], closed=True, facecolor="#e9e9e9", edgecolor="#b5b5b5",
+    def band(x0, w0, y0, x1, w1, y1, text=None, tx=None):
+        # a Linear layer: a band from one vector's row down to the next
+        ax.add_patch(Polygon([(x0 - w0 / 2, y0 - bar / 2), (x0 + w0 / 2, y0 - bar / 2), (x1 + w1 / 2, y1 + bar / 2),
+                              (x1 - w1 / 2, y1 + bar / 2)], closed=True, facecolor="#e9e9e9", edgecolor="#b5b5b5",
                              lw=0.6, alpha=0.85, zorder=1))
         if text:
-            ax.text((x0 + x1) / 2, (y0 + y1) / 2, text, ha="center", va="center", fontsize=7, color="#333333",
-                    zorder=2, rotation=90)
+            ax.text(tx if tx is not None else max(w0, w1) / 2 + 0.15, (y0 + y1) / 2, text, ha="left", va="center",
+                    fontsize=9, color="#333333", zorder=2)
 
-    hs = [height(c.size) for c in cols]
-    lat = next(i for i, c in enumerate(cols) if c.role == "latent")
-    hh = height(min(heads)) * 0.8 if vae else 0.0  # the heads, a little smaller so both fit beside the trunk
-    head_off = hh / 2 + 0.2
-    upper = max(top, head_off + hh / 2 + 0.55)  # room for the heads' labels
+    names = {"input": "x", "output": "x\u0302 = d(z)"}
     for i, c in enumerate(cols):
-        label = {"input": "x", "output": "x\u0302 = d(z)"}.get(c.role)
+        w = row(0.0, ys[i], c.size, c.role)
+        ax.text(-w / 2 - 0.12, ys[i], f"{c.size}", ha="right", va="center", fontsize=10, zorder=5)
+        label = names.get(c.role)
         if c.role == "latent":
             label = "z = \u03bc + \u03b5\u00b7\u03c3" if vae else "z = e(x)"
-        column(xs[i], c.size, c.role, label=label)
+        right = w / 2 + 0.12
         if c.act:  # the activation applied to this vector
-            ax.add_patch(FancyBboxPatch((xs[i] - 0.27, -top - 0.72), 0.54, 0.26, boxstyle="round,pad=0.02",
+            ax.add_patch(FancyBboxPatch((right, ys[i] - 0.11), 0.62, 0.22, boxstyle="round,pad=0.02",
                                         facecolor="#fff6d8", edgecolor="#b8a060", lw=0.7, zorder=3))
-            ax.text(xs[i], -top - 0.59, c.act, ha="center", va="center", fontsize=7, zorder=4)
+            ax.text(right + 0.31, ys[i], c.act, ha="center", va="center", fontsize=8.5, zorder=4)
+            right += 0.75
+        if label:
+            ax.text(right, ys[i], label, ha="left", va="center", fontsize=11, fontstyle="italic", zorder=5)
     for i in range(len(cols) - 1):
         a, b = cols[i], cols[i + 1]
         if vae and i + 1 == lat:
             # trunk -> mu and log-variance heads (two Linear layers) -> the sample z
-            hx = (xs[i] + xs[i + 1]) / 2
-            for sgn, n, name in ((1, heads[0], "\u03bc"), (-1, heads[1], "log \u03c3\u00b2")):
-                y = sgn * head_off
-                band(xs[i], hs[i], 0.0, hx, hh, y)
-                ax.add_patch(Rectangle((hx - w / 2, y - hh / 2), w, hh, facecolor=COLORS["latent"],
-                                       edgecolor=EDGES["latent"], lw=1.2, zorder=3))
-                for k in range(1, min(n, 8)):
-                    yy = y - hh / 2 + k * hh / min(n, 8)
-                    ax.plot([hx - w / 2, hx + w / 2], [yy, yy], color=EDGES["latent"], lw=0.5, zorder=4)
-                txt = f"{name}  ({n})\nLinear {a.size}\u2192{n}"
-                ax.text(hx, y + sgn * (hh / 2 + 0.08), txt, ha="center", va="bottom" if sgn > 0 else "top",
-                        fontsize=7.5, zorder=5)
-                ax.annotate("", xy=(xs[i + 1] - w / 2, 0.0), xytext=(hx + w / 2, y),
+            hy = (ys[i] + ys[i + 1]) / 2
+            hw = width(min(heads)) * 0.8
+            for sgn, n, name in ((-1, heads[0], "\u03bc"), (1, heads[1], "log \u03c3\u00b2")):
+                hx = sgn * (hw / 2 + 0.25)
+                band(sgn * width(a.size) / 4, width(a.size) / 2, ys[i], hx, hw, hy)  # each head from its half
+                row(hx, hy, n, "latent", hw)
+                ax.text(hx + sgn * (hw / 2 + 0.1), hy, f"{name} ({n})\nLinear {a.size}\u2192{n}",
+                        ha="left" if sgn > 0 else "right", va="center", fontsize=8.5, zorder=5)
+                ax.annotate("", xy=(0.0, ys[i + 1] + bar / 2), xytext=(hx, hy - bar / 2),
                             arrowprops=dict(arrowstyle="-|>", color=EDGES["latent"], lw=1.0), zorder=2)
-            ax.text((hx + xs[i + 1]) / 2 + 0.05, -head_off - 0.1, "\u03b5 ~ N(0, I)\neval: z = \u03bc",
-                    ha="center", va="top", fontsize=6.5, color="#333333")
+            ax.text(-width(b.size) / 2 - 0.55, ys[i + 1], "\u03b5 ~ N(0, I)\neval: z = \u03bc", ha="right",
+                    va="center", fontsize=8, color="#333333")
             continue
-        band(xs[i], hs[i], 0.0, xs[i + 1], hs[i + 1], 0.0, f"Linear {a.size}\u2192{b.size}")
+        band(0.0, width(a.size), ys[i], 0.0, width(b.size), ys[i + 1], f"Linear {a.size}\u2192{b.size}")
 
-    # encoder / decoder brackets
-    enc_x1 = xs[lat] if not vae else (xs[lat - 1] + xs[lat]) / 2
-    for x0, x1, text in ((xs[0], enc_x1, "Encoder e"), (xs[lat], xs[-1], "Decoder d")):
-        y = upper + 0.62
-        ax.plot([x0, x0, x1, x1], [y - 0.08, y, y, y - 0.08], color="#555555", lw=1.0)
-        ax.text((x0 + x1) / 2, y + 0.06, text, ha="center", va="bottom", fontsize=11)
+    # encoder / decoder brackets on the left
+    enc_y1 = ys[lat] if not vae else (ys[lat - 1] + ys[lat]) / 2
+    bx = x_lo + 0.55
+    for y0, y1, text in ((ys[0], enc_y1, "Encoder e"), (ys[lat], ys[-1], "Decoder d")):
+        ax.plot([bx + 0.08, bx, bx, bx + 0.08], [y0, y0, y1, y1], color="#555555", lw=1.0)
+        ax.text(bx - 0.08, (y0 + y1) / 2, text, ha="right", va="center", fontsize=11, rotation=90)
     n_par = sum(p.numel() for p in model.parameters())
     if title:
-        fig.suptitle(title, fontsize=12, y=0.985)
+        ax.text((x_lo + x_hi) / 2, y_hi - 0.2, title, ha="center", va="top", fontsize=13)
     note = f"{n_par:,} parameters; band = Linear layer"
     if any(c.act == "GELU" for c in cols):
         note += "; GELU = exact (erf) GELU"
-    ax.text(xs[-1] + w / 2, -top - 1.05, note, ha="right", va="top", fontsize=7.5, color="#555555")
-    ax.set_xlim(xs[0] - 0.6, xs[-1] + 0.6)
-    ax.set_ylim(-max(top, upper) - 1.45, upper + 1.15)
+    ax.text((x_lo + x_hi) / 2, y_lo + 0.25, note, ha="center", va="center", fontsize=8.5, color="#555555")
     path = Path(path)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", bbox_inches="tight", facecolor="white")
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", facecolor="white")
     return path

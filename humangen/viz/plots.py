@@ -1,4 +1,4 @@
-"""matplotlib figures: loss curves, per-frame error curves, error against gap length, latent-space maps."""
+"""matplotlib figures: loss curves, per-frame error curves, small multiples of error against gap length, latent maps."""
 from __future__ import annotations
 
 import matplotlib
@@ -29,10 +29,14 @@ def loss_curves(history: pd.DataFrame, panels: list[tuple[str, str, str]], title
     return fig
 
 
-def per_frame_errors(errors: pd.DataFrame, fps: float, title: str, ylabel: str):
+def per_frame_errors(errors: pd.DataFrame, fps: float, title: str, ylabel: str, shade: tuple[int, int] | None = None):
+    """One curve per model (column) over time; shade: the frames (first, last) a pose figure shows."""
     fig, ax = plt.subplots(figsize=(9, 3.6))
-    for col in errors.columns:
-        ax.plot(np.arange(len(errors)) / fps, errors[col], label=col, lw=1)
+    for k, col in enumerate(errors.columns):
+        style = method_style(f"latent {col}", k)
+        ax.plot(np.arange(len(errors)) / fps, errors[col], label=col, lw=1, color=style["color"])
+    if shade is not None:
+        ax.axvspan(shade[0] / fps, (shade[1] + 1) / fps, color="0.5", alpha=0.25, lw=0, label="frames shown")
     ax.set_yscale("log")
     ax.set_xlabel("time (s)")
     ax.set_ylabel(ylabel)
@@ -43,22 +47,88 @@ def per_frame_errors(errors: pd.DataFrame, fps: float, title: str, ylabel: str):
     return fig
 
 
-def error_vs_gap(df: pd.DataFrame, metric: str, title: str, ylabel: str, x: str = "gap", x_label: str = "gap (frames)",
-                 log_y: bool = True, methods: list[str] | None = None):
-    """df rows: method, gap, mean, lo, hi (one metric). Log-scale gap axis, shaded intervals."""
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for method in methods or list(dict.fromkeys(df["method"])):
-        d = df[df["method"] == method].sort_values(x)
-        ax.plot(d[x], d["mean"], marker="o", ms=3, label=method)
-        ax.fill_between(d[x], d["lo"], d["hi"], alpha=0.18)
+# Line styles that tell the methods apart even where their curves coincide (lerp, SLERP and a model close to it
+# nearly do): SLERP is a thick solid line drawn underneath, lerp a dashed line with large hollow squares over it, the
+# in-betweener a thin line with stars on top. Unknown methods cycle through the rest.
+METHOD_STYLES = {
+    "hold": dict(color="#7f7f7f", ls=":", marker="v"),
+    "SLERP": dict(color="#1f77b4", ls="-", marker="o", lw=3.4, ms=5, zorder=2),
+    "lerp": dict(color="#ff7f0e", ls="--", marker="s", mfc="none", mew=1.4, ms=9),
+    "latent ae_large": dict(color="#2ca02c", ls="-.", marker="^"),
+    "latent ae_small": dict(color="#9467bd", ls="-.", marker="D", ms=4),
+    "latent vae": dict(color="#8c564b", ls="-.", marker="P"),
+    "in-betweener": dict(color="#d62728", ls="-", marker="*", ms=6, lw=1.4),
+}
+_CYCLE = [dict(color=c, ls=ls, marker=m) for c, ls, m in
+          zip(("#e377c2", "#17becf", "#bcbd22", "#393b79"), ("--", "-.", ":", "-"), ("X", "h", "<", ">"))]
+
+
+def method_style(method: str, order: int = 0) -> dict:
+    """matplotlib keyword arguments for one method's line, the same in every panel and figure."""
+    style = dict(lw=1.5, ms=4.5, zorder=4 + order)
+    style.update(METHOD_STYLES.get(method) or _CYCLE[order % len(_CYCLE)])
+    return style
+
+
+def _gap_axis(ax, gaps: list[int], fps: float):
+    """x: gap length in seconds on a log2 axis with one tick per measured gap; the same gaps in frames on top."""
+    secs = [g / fps for g in gaps]
     ax.set_xscale("log", base=2)
-    if log_y:
-        ax.set_yscale("log")
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    ax.set_xticks(secs)
+    ax.set_xticklabels([f"{s:.2g}" if s < 1 else f"{s:.1f}" for s in secs], fontsize=8)
+    ax.minorticks_off()
+    ax.set_xlim(secs[0] / 1.3, secs[-1] * 1.3)
+    top = ax.secondary_xaxis("top", functions=(lambda s: s * fps, lambda f: f / fps))
+    top.set_xticks(gaps)
+    top.set_xticklabels([str(g) for g in gaps], fontsize=7, color="0.35")
+    top.minorticks_off()
+    top.tick_params(length=2, pad=1)
+    return top
+
+
+def metric_panels(panels: list[dict], title: str, fps: float, methods: list[str] | None = None, cols: int = 3):
+    """Small multiples of error against gap length: one panel per metric, every method in the same style in each.
+
+    panels: dicts with `summary` (rows method, gap, mean, lo, hi of one metric), `label` (the panel title), `unit`
+    (the y label) and `log_y`. x is the gap length in seconds (fps: the data's frame rate), frames on the top axis.
+    The legend takes the first free panel slot (below the grid when there is none). Returns the figure."""
+    import textwrap
+
+    if not panels:
+        raise ValueError("metric_panels: no metric to draw")
+    methods = methods or list(dict.fromkeys(m for p in panels for m in p["summary"]["method"]))
+    gaps = sorted({int(g) for p in panels for g in p["summary"]["gap"]})
+    rows = -(-len(panels) // cols)
+    spare = rows * cols > len(panels)
+    fig, axes = plt.subplots(rows + (0 if spare else 1), cols, figsize=(3.6 * cols, 3.05 * rows + (0 if spare else 1)),
+                             squeeze=False)
+    flat = list(axes.ravel())
+    handles = {}
+    for ax, p in zip(flat, panels):
+        df = p["summary"]
+        for k, method in enumerate(methods):
+            d = df[df["method"] == method].sort_values("gap")
+            if d.empty:
+                continue
+            style = method_style(method, k)
+            x = d["gap"].to_numpy(float) / fps
+            (line,) = ax.plot(x, d["mean"], label=method, **style)
+            ax.fill_between(x, d["lo"], d["hi"], color=style["color"], alpha=0.14, lw=0, zorder=1)
+            handles.setdefault(method, line)
+        if p.get("log_y"):
+            ax.set_yscale("log")
+        _gap_axis(ax, gaps, fps)
+        ax.set_title("\n".join(textwrap.wrap(p["label"], 34)), fontsize=9, pad=16)
+        ax.set_ylabel(p.get("unit") or "(unitless)", fontsize=8)
+        ax.set_xlabel("gap (s)", fontsize=8)
+        ax.tick_params(axis="y", labelsize=7.5)
+        ax.grid(alpha=0.3, which="major")
+    for ax in flat[len(panels):]:
+        ax.set_axis_off()
+    legend_ax = flat[len(panels)]
+    legend_ax.legend(list(handles.values()), list(handles), loc="center", fontsize=9, frameon=False,
+                     title="method (top axis: gap in frames)", title_fontsize=8.5)
+    fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     return fig
 

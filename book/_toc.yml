@@ -1,0 +1,11 @@
+# The chapters; the build adds each chapter's executed notebooks as its sections.
+format: jb-book
+root: index
+chapters:
+  - file: data
+  - file: models
+  - file: protocol2020
+  - file: evaluation
+  - file: inbetweener
+  - file: reproduces
+  - file: reproducing

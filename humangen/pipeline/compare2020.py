@@ -1,0 +1,694 @@
+"""The 2020 report beside this run: its published values next to ours, and a verdict for each of its claims.
+
+    from humangen.pipeline import compare2020
+    compare2020.published_vs_ours(Path("build/smoke"))   # one row per published value compared
+    compare2020.inpaint_side_by_side(Path("reports"))    # Tables 1a/1b/2, one row per model and step
+    compare2020.claims_table(Path("reports"))            # one row per claim of data/report2020/claims.csv
+
+Everything is read from files: the report's values and claims from `data/report2020/`, ours from an output
+folder's `tables/*.csv` (a pipeline run's `reports/` or `build/<profile>/`). Columns are found by name (cells'
+`**` bold markers stripped, unit suffixes such as "gap 32 (cm)" accepted, a named or unnamed first column), so
+the tables may gain units or index names without breaking this module. The DataFrames stay numeric: a ratio over
+one of the report's printed zeros is NaN, and the renderer (`to_markdown` here, or the book) decides how to show
+it. Every verdict comes from a rule stated in the `rule` column; no number in `ours` is typed by hand.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from .. import paths
+
+MODELS = ("ae_large", "ae_small", "vae")
+INPAINT = {"ae_large": ("table1a", "table1a_inpaint_ae_large", "Table 1a"),
+           "ae_small": ("table1b", "table1b_inpaint_ae_small", "Table 1b"),
+           "vae": ("table2", "table2_inpaint_vae", "Table 2")}
+FIGURE = {"ae_large": "Figure 4a", "ae_small": "Figure 4b", "vae": "Figure 10"}
+PROTOCOLS = ("keyframes", "context")
+
+# Rule parameters (stated in each rule's text).
+NEAR_IDENTICAL = 0.10  # c11: |latent - linear| / linear at most this is "almost identical"
+NEAR_PERFECT = 0.05  # c08: linear loss at steps <= 4 under this fraction of its loss at 32 frames
+SIMILAR = 2.0  # c18: "similar" values are within this factor of each other
+LARGE_GAP = 2.0  # c13: a "large" train/test gap: final test MSE at least this many times the train MSE
+MOST = 0.75  # c27: "partly" when the table motion's conclusion holds in at least this share of the cells
+
+# The jumpiness table's per-frame change column, by the names it has had.
+CHANGE = ("mean abs change per frame", "mean |change| per frame")
+
+NOT_TESTED = "not tested here"
+VERDICTS = ("reproduces", "partly", "does not reproduce", NOT_TESTED)
+
+
+# --- reading ---------------------------------------------------------------------------------------------------------
+
+
+class Missing(KeyError):
+    """A table, a column or a row that a rule needs is not in the output folder; `why(e)` says which."""
+
+
+def why(e: Exception) -> str:
+    return str(e.args[0]) if e.args else str(e)
+
+
+def _norm(name) -> str:
+    """Column/row key: lower case, no bold markers or surrounding spaces, no trailing unit "(cm)"/"[cm]"."""
+    s = str(name).replace("*", "").strip().lower()
+    s = re.sub(r"\s*[\(\[][^\)\]]*[\)\]]\s*$", "", s)
+    return re.sub(r"\s+", " ", s)
+
+
+def _numeric(s: pd.Series) -> pd.Series:
+    """Cells as numbers where every non-empty cell is one (bold markers stripped), else the stripped strings."""
+    if s.dtype != object and not pd.api.types.is_string_dtype(s):
+        return s
+    txt = s.astype("string").str.replace("*", "", regex=False).str.strip()
+    low = txt.str.lower()
+    if low.dropna().isin(["true", "false"]).all() and low.notna().any():
+        return low.map({"true": True, "false": False}).astype(object)
+    num = pd.to_numeric(txt, errors="coerce")
+    if num.notna().sum() == txt.replace("", pd.NA).notna().sum():
+        return num
+    return txt.astype(object)
+
+
+@dataclass
+class Table:
+    name: str
+    df: pd.DataFrame
+
+    def col(self, *names: str) -> pd.Series:
+        """The first column found by one of its names (compared as `_norm`, so aliases of a renamed column may be
+        given); Missing names the table and the columns it has."""
+        for name in names:
+            want = _norm(name)
+            for c in self.df.columns:
+                if _norm(c) == want:
+                    return self.df[c]
+        raise Missing(f"table {self.name} has no column {' or '.join(map(repr, names))} (it has "
+                      f"{list(self.df.columns)})")
+
+    def has(self, *names: str) -> bool:
+        return any(_norm(c) == _norm(n) for c in self.df.columns for n in names)
+
+    def row(self, key_col: str, key) -> pd.Series:
+        """The one row whose `key_col` equals key (strings compared as `_norm`, numbers as numbers)."""
+        keys = self.col(key_col)
+        hit = keys.map(_norm) == _norm(key) if isinstance(key, str) else pd.to_numeric(keys, errors="coerce") == key
+        if not hit.any():
+            raise Missing(f"table {self.name} has no row {key_col}={key!r}")
+        return self.df[hit.to_numpy()].iloc[0]
+
+    def value(self, key_col: str, key, col: str) -> float:
+        r = self.row(key_col, key)
+        want = _norm(col)
+        for c in r.index:
+            if _norm(c) == want:
+                return float(r[c])
+        raise Missing(f"table {self.name} has no column {col!r} (it has {list(self.df.columns)})")
+
+
+def read_table(out: Path, name: str, first_col: str | None = None) -> Table:
+    """out/tables/<name>.csv (or .csv.gz), cleaned: column names and cells without `**`, numbers as numbers; an
+    unnamed first column (a written index) is called `first_col` (default "index")."""
+    base = Path(out) / "tables"
+    path = next((p for p in (base / f"{name}.csv", base / f"{name}.csv.gz") if p.exists()), None)
+    if path is None:
+        raise Missing(f"table {name} missing")
+    df = pd.read_csv(path, dtype=str, keep_default_na=False, na_values=["", "nan", "NaN"])
+    cols = [str(c).replace("*", "").strip() for c in df.columns]
+    if cols and (cols[0] == "" or cols[0].startswith("Unnamed")):
+        cols[0] = first_col or "index"
+    df.columns = cols
+    for c in df.columns:
+        df[c] = _numeric(df[c])
+    return Table(name, df)
+
+
+def _published() -> pd.DataFrame:
+    return pd.read_csv(paths.DATA / "report2020" / "published.csv", dtype={"value": str, "step": str})
+
+
+def _claims() -> pd.DataFrame:
+    return pd.read_csv(paths.DATA / "report2020" / "claims.csv", dtype=str, keep_default_na=False)
+
+
+def _ratio(a, b) -> float:
+    """a / b; NaN where either is missing or b is zero (the report prints zeros at step 1)."""
+    if a is None or b is None or not np.isfinite(a) or not np.isfinite(b) or b == 0:
+        return float("nan")
+    return float(a) / float(b)
+
+
+# --- published values beside ours ------------------------------------------------------------------------------------
+
+_TABLE_KEY = re.compile(r"^(table1a|table1b|table2)_(\w+?)_step_(\d+)$")
+# published.csv key suffix of a loss-curve reading -> (quantity, history column kind, statistic)
+_CURVES = {"_train_mse_final": ("train MSE, last epoch", "train", "last"),
+           "_test_mse_final": ("test MSE, last epoch", "test", "last"),
+           "_train_kld_final": ("train KLD, last epoch", "train_kld", "last"),
+           "_test_kld_final": ("test KLD, last epoch", "test_kld", "last"),
+           "_test_mse_min": ("test MSE, minimum", "test", "min"),
+           "_test_mse_min_epoch": ("epoch of the test MSE minimum", "test", "argmin"),
+           "_epochs": ("training epochs", "test", "epochs")}
+
+
+def history(out: Path, model: str) -> Table:
+    return read_table(out, f"train_history_{model}")
+
+
+def _history_series(h: Table, kind: str) -> pd.Series:
+    """The reconstruction-MSE curve: a VAE's `train_mse`/`test_mse` (its loss adds the KLD), else `*_loss`."""
+    if kind in ("train_kld", "test_kld"):
+        return h.col(kind)
+    return h.col(f"{kind}_mse") if h.has(f"{kind}_mse") else h.col(f"{kind}_loss")
+
+
+def _history_stat(h: Table, kind: str, stat: str) -> float:
+    s = pd.to_numeric(_history_series(h, kind), errors="coerce")
+    epochs = pd.to_numeric(h.col("epoch"), errors="coerce") if h.has("epoch") else pd.Series(np.arange(1, len(s) + 1))
+    if stat == "last":
+        return float(s.iloc[-1])
+    if stat == "min":
+        return float(s.min())
+    if stat == "argmin":
+        return float(epochs.iloc[int(np.nanargmin(s.to_numpy()))])
+    return float(epochs.max())
+
+
+def published_vs_ours(out: Path) -> pd.DataFrame:
+    """One row per published value a run can be compared with: Tables 1a/1b/2 (latent loss, linear loss,
+    difference at every printed step) and the loss-curve readings of Figures 4a/4b/10, beside ours.
+
+    Columns: source (the report's table or figure), key (published.csv), model, step (Int64, <NA> for curves),
+    quantity, published (float), published_text (as printed), ours (float, NaN where our table lacks it),
+    ours_from (our file and column), ours/published (NaN where the report printed 0 or ours is missing).
+    """
+    pub = _published()
+    rows = []
+    cache: dict[str, Table | None] = {}
+
+    def table(name):
+        if name not in cache:
+            try:
+                cache[name] = read_table(out, name)
+            except Missing:
+                cache[name] = None
+        return cache[name]
+
+    for _, p in pub.iterrows():
+        key, text = p["key"], p["value"]
+        m = _TABLE_KEY.match(key)
+        ours, frm = float("nan"), ""
+        if m:
+            prefix, which, step = m.group(1), m.group(2), int(m.group(3))
+            model = next(k for k, v in INPAINT.items() if v[0] == prefix)
+            quantity, col = {"linear": ("linear loss", "linear loss"),
+                             "difference": ("difference", "difference")}.get(which, ("latent loss", "latent loss"))
+            name = INPAINT[model][1]
+            t = table(name)
+            frm = f"tables/{name}.csv: {col!r} at step {step}"
+            if t is not None:
+                try:
+                    ours = t.value("step", step, col)
+                except Missing:
+                    pass
+            rows.append(dict(source=p["table_or_figure"], key=key, model=model, step=step, quantity=quantity,
+                             published=float(text), published_text=text, ours=ours, ours_from=frm))
+            continue
+        suffix = next((s for s in sorted(_CURVES, key=len, reverse=True) if key.endswith(s)), None)
+        if suffix is None or p["model"] not in MODELS or not str(p["table_or_figure"]).startswith("Figure"):
+            continue
+        quantity, kind, stat = _CURVES[suffix]
+        model = p["model"]
+        t = table(f"train_history_{model}")
+        frm = f"tables/train_history_{model}.csv"
+        if t is not None:
+            try:
+                ours = _history_stat(t, kind, stat)
+                frm += ": last 'epoch'" if stat == "epochs" else f": {_history_series(t, kind).name!r} ({stat})"
+            except Missing:
+                pass
+        rows.append(dict(source=p["table_or_figure"], key=key, model=model, step=pd.NA, quantity=quantity,
+                         published=float(text), published_text=text, ours=ours, ours_from=frm))
+    df = pd.DataFrame(rows)
+    df["step"] = df["step"].astype("Int64")
+    df["ours/published"] = [_ratio(o, p) for o, p in zip(df["ours"], df["published"])]
+    return df
+
+
+def inpaint_side_by_side(out: Path) -> pd.DataFrame:
+    """Tables 1a/1b/2 wide: per model and step the report's latent, linear and difference beside ours, ours over
+    theirs, and latent / linear for each (the ratio that carries over between datasets). NaN, never text."""
+    long = published_vs_ours(out)
+    long = long[long["step"].notna()]
+    wide = long.pivot_table(index=["model", "step"], columns="quantity", values=["published", "ours"],
+                            aggfunc="first", dropna=False)
+    res = pd.DataFrame(index=wide.index)
+    for q in ("latent loss", "linear loss", "difference"):
+        res[f"{q}, 2020"] = wide[("published", q)]
+        res[f"{q}, ours"] = wide[("ours", q)]
+        res[f"{q}, ours / 2020"] = [_ratio(a, b) for a, b in zip(res[f"{q}, ours"], res[f"{q}, 2020"])]
+    for who in ("2020", "ours"):
+        res[f"latent / linear, {who}"] = [_ratio(a, b) for a, b in
+                                          zip(res[f"latent loss, {who}"], res[f"linear loss, {who}"])]
+    order = {m: i for i, m in enumerate(MODELS)}
+    res = res.reset_index()
+    res = res.sort_values(["model", "step"], key=lambda s: s.map(order) if s.name == "model" else s)
+    return res.reset_index(drop=True)
+
+
+def to_markdown(df: pd.DataFrame, digits: int = 3, missing: str = "—") -> str:
+    """A pipe table: numbers to `digits` significant digits, NaN/NA as `missing`, booleans as yes/no."""
+    def fmt(v):
+        if v is None or (not isinstance(v, str) and pd.isna(v)):
+            return missing
+        if isinstance(v, (bool, np.bool_)):
+            return "yes" if v else "no"
+        if isinstance(v, (int, np.integer)):
+            return str(int(v))
+        if isinstance(v, (float, np.floating)):
+            return f"{v:.{digits}g}"
+        return str(v).replace("|", "\\|").replace("\n", " ")
+    head = "| " + " | ".join(str(c).replace("|", "\\|") for c in df.columns) + " |"
+    lines = [head, "|" + "---|" * len(df.columns)]
+    lines += ["| " + " | ".join(fmt(v) for v in r) + " |" for r in df.itertuples(index=False)]
+    return "\n".join(lines)
+
+
+# --- claims ----------------------------------------------------------------------------------------------------------
+
+
+class _Run:
+    """Lazy access to an output folder's tables for the rules; a missing one raises Missing."""
+
+    def __init__(self, out: Path):
+        self.out = Path(out)
+        self._t: dict[str, Table] = {}
+
+    def t(self, name: str, first_col: str | None = None) -> Table:
+        if name not in self._t:
+            self._t[name] = read_table(self.out, name, first_col)
+        return self._t[name]
+
+    def inpaint(self, model: str) -> pd.DataFrame:
+        """Our Table 1a/1b/2 for `model`: columns step, latent, linear, difference (numeric, by step)."""
+        t = self.t(INPAINT[model][1])
+        df = pd.DataFrame({"step": t.col("step").astype(int), "latent": t.col("latent loss").astype(float),
+                           "linear": t.col("linear loss").astype(float), "difference": t.col("difference")
+                           .astype(float)})
+        return df.set_index("step").sort_index()
+
+    def final(self, model: str, kind: str) -> float:
+        return _history_stat(self.t(f"train_history_{model}"), kind, "last")
+
+    def jumpiness(self) -> pd.DataFrame:
+        """Per model (index): mean error, mean change (per frame), jumps per error."""
+        t = self.t("table_autoencode_jumpiness", first_col="model")
+        first = t.df.columns[0]
+        names = t.df[first].map(_norm)
+        err = t.col("mean error").astype(float).to_numpy()
+        chg = t.col(*CHANGE).astype(float).to_numpy()
+        jpe = t.col("jumps per error").astype(float).to_numpy() if t.has("jumps per error") else chg / err
+        return pd.DataFrame({"error": err, "change": chg, "jumps per error": jpe}, index=names.to_numpy())
+
+    def regularity(self) -> pd.Series:
+        t = self.t("table_eval_latent_regularity")
+        return pd.Series(t.col("mean deviation / spread").astype(float).to_numpy(),
+                         index=t.col("model").map(_norm).to_numpy())
+
+    def method_by_gap(self, name: str) -> pd.DataFrame:
+        """A method x gap table (rows: methods by `_norm`; columns: gap lengths as ints)."""
+        t = self.t(name)
+        gaps = {}
+        for c in t.df.columns:
+            m = re.search(r"(?:^|[\s_])gap (\d+)$", _norm(c))  # "gap 32", "gap 32 (cm)", "pos_cm gap 32"
+            if m:
+                gaps[int(m.group(1))] = pd.to_numeric(t.df[c], errors="coerce").to_numpy()
+        if not gaps:
+            raise Missing(f"table {name} has no 'gap N' columns (it has {list(t.df.columns)})")
+        return pd.DataFrame(gaps, index=t.col("method").map(_norm).to_numpy())
+
+
+def _pub() -> pd.Series:
+    return _published().set_index("key")["value"].astype(float)
+
+
+def _g(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f}%"
+
+
+def _n(k: int, word: str) -> str:
+    """'1 step', '2 steps' (word given in the singular)."""
+    return f"{k} {word}" + ("" if k == 1 else "s")
+
+
+def _steps(steps) -> str:
+    steps = list(steps)
+    return ", ".join(str(s) for s in steps) if steps else "none"
+
+
+def _grade(n_ok: int, n: int) -> str:
+    return "reproduces" if n_ok == n else ("partly" if n_ok > 0 else "does not reproduce")
+
+
+_RULES: dict[str, tuple[str, Callable[[_Run], tuple[str, str]]]] = {}
+
+
+def rule(cid: str, text: str):
+    def deco(fn):
+        _RULES[cid] = (text, fn)
+        return fn
+    return deco
+
+
+# Claims that need an experiment this project does not run: the reason.
+NOT_RUN = {
+    "c04_normalisation_small_trainset": "no normalisation ablation (training-set vs all-data statistics) and no "
+                                        "nearest-training-pose distances are computed",
+    "c05_ae_like_pca": "no PCA baseline of the same latent sizes is fitted",
+    "c06_lower_lr_better": "no learning-rate sweep is run (every model trains at the report's 1e-5)",
+    "c07_smaller_batch_better": "no batch-size sweep is run (every model trains at the report's batch size)",
+    "c14_more_data_helps": "no training on more walking trials or more data sets is run",
+    "c17_ae_small_inpaint_diverges": "no table gives the per-frame distance of the ae_small fill to the reference "
+                                     "and to the SLERP fill (Figure 9 only shows it)",
+    "c20_vae_legs_closer_to_real": "no per-joint-group (legs) error of the fills is tabulated",
+    "c21_vae_arm_artefacts": "no per-joint-group (arms) error or arm motion of the fills is tabulated",
+    "c23_better_vae_would_work": "no higher-accuracy VAE (bigger, longer, more data) is trained",
+    "c24_vqvae_less_overfitting": "no VQ-VAE is trained",
+}
+
+
+@rule("c01_ae_latent_not_regular", "table_eval_latent_regularity, 'mean deviation / spread': reproduces if ae_small's "
+      "real latent paths deviate more from the straight path between their end codes than the vae's, else does "
+      "not reproduce")
+def _c01(r: _Run):
+    reg = r.regularity()
+    a, v = reg["ae_small"], reg["vae"]
+    ours = (f"Real test-motion latent paths deviate from the straight interpolation by {_g(a)} (ae_small) and "
+            f"{_g(v)} (vae) of the training codes' spread.")
+    return ours, "reproduces" if a > v else "does not reproduce"
+
+
+@rule("c02_vae_latent_regular", "table_eval_latent_regularity, 'mean deviation / spread': partly if the vae's latent "
+      "paths deviate less than ae_small's (random-sample plausibility is not measured, so never more than "
+      "partly), else does not reproduce")
+def _c02(r: _Run):
+    reg = r.regularity()
+    a, v = reg["ae_small"], reg["vae"]
+    ours = (f"The vae's real latent paths deviate by {_g(v)} of the codes' spread against ae_small's {_g(a)}; "
+            f"poses decoded from random N(0, I) samples are not scored.")
+    return ours, "partly" if v < a else "does not reproduce"
+
+
+@rule("c03_no_temporal_long_gaps", "Tables 1a/1b/2 'latent loss' at steps 32, 64, 128, and table_inbetween_pos_"
+      "{keyframes,context} rows 'in-betweener' and 'latent *' at gaps >= 32: two checks, latent loss rising with "
+      "the step from 32 to 128 for every model, and the time-aware in-betweener below every latent method at every "
+      "gap >= 32 in both protocols; reproduces if both hold, partly if one, else does not reproduce")
+def _c03(r: _Run):
+    grow = []
+    for m in MODELS:
+        lat = r.inpaint(m)["latent"]
+        s = [k for k in lat.index if k >= 32]
+        grow.append(bool(np.all(np.diff(lat.loc[s].to_numpy()) > 0)) and len(s) > 1)
+    beat, worst = [], []
+    for p in PROTOCOLS:
+        tab = r.method_by_gap(f"table_inbetween_pos_{p}")
+        if "in-betweener" not in tab.index:
+            raise Missing(f"table table_inbetween_pos_{p} has no row 'in-betweener'")
+        lat = tab.loc[[i for i in tab.index if i.startswith("latent")]]
+        if lat.empty:
+            raise Missing(f"table table_inbetween_pos_{p} has no 'latent ...' rows")
+        for g in [g for g in tab.columns if g >= 32]:
+            beat.append(tab.loc["in-betweener", g] < lat[g].min())
+            worst.append(tab.loc["in-betweener", g] / lat[g].min())
+    ok = int(all(grow)) + int(all(beat) and len(beat) > 0)
+    ours = (f"Latent loss rises from step 32 to 128 for {sum(grow)} of {len(MODELS)} models; the in-betweener is "
+            f"below every latent method in {sum(beat)} of {len(beat)} protocol-gap cells at gaps >= 32 (at most "
+            f"{_g(max(worst))}x the best latent method's error).")
+    return ours, _grade(ok, 2)
+
+
+@rule("c08_linear_near_perfect_small_gaps", f"Tables 1a/1b/2 'linear loss': reproduces if the largest linear loss at "
+      f"steps 1-4 is under {NEAR_PERFECT:.0%} of the linear loss at step 32, else does not reproduce (the 2020 "
+      f"values are shown for comparison)")
+def _c08(r: _Run):
+    lin = r.inpaint("ae_large")["linear"]
+    small = lin.loc[[s for s in lin.index if s <= 4]].max()
+    frac = _ratio(small, lin.loc[32])
+    pub = _pub()
+    theirs = _ratio(max(pub[f"table1a_linear_step_{s}"] for s in (1, 2, 4)), pub["table1a_linear_step_32"])
+    ours = (f"SLERP's loss at steps 1-4 is at most {_pct(frac)} of its loss at step 32 ({_g(small)} vs "
+            f"{_g(lin.loc[32])}; the 2020 table: {_pct(theirs)}).")
+    return ours, "reproduces" if frac < NEAR_PERFECT else "does not reproduce"
+
+
+@rule("c09_ae_large_autoencodes_well", "train_history_{ae_large,ae_small,vae} final 'train_loss'/'test_loss' (the "
+      "vae's 'train_mse'/'test_mse'): reproduces if ae_large has the lowest final train and test MSE of the three "
+      "models, partly if one of the two, else does not reproduce; beside the published Figure 4a readings")
+def _c09(r: _Run):
+    tr = {m: r.final(m, "train") for m in MODELS}
+    te = {m: r.final(m, "test") for m in MODELS}
+    ok = int(min(tr, key=tr.get) == "ae_large") + int(min(te, key=te.get) == "ae_large")
+    pub = _pub()
+    ours = (f"ae_large ends at train {_g(tr['ae_large'])} / test {_g(te['ae_large'])} (Figure 4a: "
+            f"{_g(pub['fig4a_ae_large_train_mse_final'])} / {_g(pub['fig4a_ae_large_test_mse_final'])}); ae_small "
+            f"{_g(tr['ae_small'])} / {_g(te['ae_small'])}, vae {_g(tr['vae'])} / {_g(te['vae'])}.")
+    return ours, _grade(ok, 2)
+
+
+@rule("c10_ae_large_smooth", "table_autoencode_jumpiness, 'mean error' and 'mean abs change per frame': reproduces if "
+      "ae_large has the lowest of both among the three models, partly if one, else does not reproduce")
+def _c10(r: _Run):
+    j = r.jumpiness()
+    ok = int(j["error"].idxmin() == "ae_large") + int(j["change"].idxmin() == "ae_large")
+    ours = (f"Autoencoding the test motion, ae_large's mean error is {_g(j.loc['ae_large', 'error'])} and its mean "
+            f"change per frame {_g(j.loc['ae_large', 'change'])} (lowest: {j['error'].idxmin()} and "
+            f"{j['change'].idxmin()}).")
+    return ours, _grade(ok, 2)
+
+
+@rule("c11_ae_large_latent_equals_linear", f"Table 1a 'latent loss' vs 'linear loss': at the steps where the 2020 "
+      f"table's own |latent - linear| / linear is at most {NEAR_IDENTICAL:.0%}, reproduces if ours is too at all of "
+      f"them, partly if at half or more, else does not reproduce")
+def _c11(r: _Run):
+    t = r.inpaint("ae_large")
+    pub = _pub()
+    steps = [s for s in t.index if f"table1a_linear_step_{s}" in pub.index and pub[f"table1a_linear_step_{s}"] > 0
+             and abs(pub[f"table1a_ae_large_step_{s}"] - pub[f"table1a_linear_step_{s}"])
+             / pub[f"table1a_linear_step_{s}"] <= NEAR_IDENTICAL]
+    if not steps:
+        raise Missing("no step where the 2020 Table 1a is within the threshold")
+    rel = {s: abs(t.loc[s, "latent"] - t.loc[s, "linear"]) / t.loc[s, "linear"] for s in steps}
+    ok = [s for s in steps if rel[s] <= NEAR_IDENTICAL]
+    verdict = "reproduces" if len(ok) == len(steps) else ("partly" if 2 * len(ok) >= len(steps) else
+                                                           "does not reproduce")
+    ours = (f"At steps {_steps(steps)} ae_large's latent loss differs from SLERP's by "
+            + ", ".join(_pct(rel[s]) for s in steps) + f" (within {NEAR_IDENTICAL:.0%} at {_steps(ok)}).")
+    return ours, verdict
+
+
+@rule("c12_ae_small_less_accurate", "train_history_{ae_small,ae_large} final 'train_loss' and 'test_loss': "
+      "reproduces if ae_small's final train and test MSE are both above ae_large's, partly if one, else does not "
+      "reproduce")
+def _c12(r: _Run):
+    s_tr, s_te = r.final("ae_small", "train"), r.final("ae_small", "test")
+    l_tr, l_te = r.final("ae_large", "train"), r.final("ae_large", "test")
+    ok = int(s_tr > l_tr) + int(s_te > l_te)
+    ours = (f"Final MSE train / test: ae_small {_g(s_tr)} / {_g(s_te)}, ae_large {_g(l_tr)} / {_g(l_te)} "
+            f"({_g(_ratio(s_te, l_te))}x on test).")
+    return ours, _grade(ok, 2)
+
+
+@rule("c13_train_test_gap_far_poses", f"train_history_ae_small final 'test_loss' / 'train_loss': partly if at least "
+      f"{LARGE_GAP:g} (a large gap; the explanation, distance of test poses to the training poses, is not "
+      f"measured, so never more than partly), else does not reproduce")
+def _c13(r: _Run):
+    tr, te = r.final("ae_small", "train"), r.final("ae_small", "test")
+    pub = _pub()
+    gap = _ratio(te, tr)
+    theirs = _ratio(pub["fig4b_ae_small_test_mse_final"], pub["fig4b_ae_small_train_mse_final"])
+    ours = (f"ae_small ends at test {_g(te)} vs train {_g(tr)}, {_g(gap)}x (Figure 4b: {_g(theirs)}x); nearest-"
+            f"training-pose distances are not computed.")
+    return ours, "partly" if gap >= LARGE_GAP else "does not reproduce"
+
+
+@rule("c15_ae_small_worse_inpainting", "Tables 1b vs 1a 'latent loss' at every step >= 2, and "
+      "table_autoencode_jumpiness 'mean error': two checks, ae_small's latent loss above ae_large's at every step, "
+      "and ae_small's autoencoding error above ae_large's (the explanation offered); reproduces if both, partly if "
+      "one, else does not reproduce")
+def _c15(r: _Run):
+    s, l = r.inpaint("ae_small")["latent"], r.inpaint("ae_large")["latent"]
+    steps = [k for k in s.index if k >= 2 and k in l.index]
+    worse = [k for k in steps if s.loc[k] > l.loc[k]]
+    j = r.jumpiness()
+    ae = j.loc["ae_small", "error"] > j.loc["ae_large", "error"]
+    ok = int(len(worse) == len(steps) and steps != []) + int(ae)
+    ours = (f"ae_small's latent loss is above ae_large's at {len(worse)} of {len(steps)} steps (at 32: "
+            f"{_g(s.loc[32])} vs {_g(l.loc[32])}); its autoencoding error is {_g(j.loc['ae_small', 'error'])} vs "
+            f"{_g(j.loc['ae_large', 'error'])}.")
+    return ours, _grade(ok, 2)
+
+
+@rule("c16_ae_small_jittery", "table_autoencode_jumpiness 'mean abs change per frame': reproduces if ae_small's is "
+      "the highest of the three models, partly if above ae_large's only, else does not reproduce")
+def _c16(r: _Run):
+    j = r.jumpiness()["change"]
+    verdict = ("reproduces" if j.idxmax() == "ae_small" else
+               "partly" if j["ae_small"] > j["ae_large"] else "does not reproduce")
+    ours = (f"Mean change of the autoencoding error per frame: ae_small {_g(j['ae_small'])}, ae_large "
+            f"{_g(j['ae_large'])}, vae {_g(j['vae'])}.")
+    return ours, verdict
+
+
+@rule("c18_vae_similar_to_ae_small", f"train_history_{{vae,ae_small}} final train and test MSE ('train_mse'/"
+      f"'test_mse' for the vae, 'train_loss'/'test_loss' for ae_small) and their test/train ratios: three checks, "
+      f"each 'similar' when within a factor {SIMILAR:g}; reproduces if all three, partly if one or two, else does "
+      f"not reproduce")
+def _c18(r: _Run):
+    v_tr, v_te = r.final("vae", "train"), r.final("vae", "test")
+    s_tr, s_te = r.final("ae_small", "train"), r.final("ae_small", "test")
+
+    def close(a, b):
+        q = _ratio(a, b)
+        return bool(np.isfinite(q) and 1 / SIMILAR <= q <= SIMILAR)
+    ok = int(close(v_tr, s_tr)) + int(close(v_te, s_te)) + int(close(_ratio(v_te, v_tr), _ratio(s_te, s_tr)))
+    ours = (f"Final MSE train / test: vae {_g(v_tr)} / {_g(v_te)} ({_g(_ratio(v_te, v_tr))}x), ae_small "
+            f"{_g(s_tr)} / {_g(s_te)} ({_g(_ratio(s_te, s_tr))}x).")
+    return ours, _grade(ok, 3)
+
+
+@rule("c19_vae_blends_without_jitter", "table_autoencode_jumpiness 'mean abs change per frame' / 'mean error' (its "
+      "'jumps per error' column where present): reproduces if the vae's ratio is below ae_small's and its mean "
+      "change per frame too, partly if one, else does not reproduce")
+def _c19(r: _Run):
+    j = r.jumpiness()
+    ok = int(j.loc["vae", "jumps per error"] < j.loc["ae_small", "jumps per error"]) + \
+        int(j.loc["vae", "change"] < j.loc["ae_small", "change"])
+    ours = (f"Mean change per frame over mean error: vae {_g(j.loc['vae', 'jumps per error'])}, ae_small "
+            f"{_g(j.loc['ae_small', 'jumps per error'])}; mean change per frame {_g(j.loc['vae', 'change'])} vs "
+            f"{_g(j.loc['ae_small', 'change'])}.")
+    return ours, _grade(ok, 2)
+
+
+@rule("c22_vae_not_better_than_linear", "Table 2 'difference' (linear - latent) at every step >= 2 (step 1 has no "
+      "gap): reproduces if it is negative (vae worse than SLERP) at every step, partly if at more than half, else "
+      "does not reproduce")
+def _c22(r: _Run):
+    t = r.inpaint("vae")
+    steps = [s for s in t.index if s >= 2]
+    worse = [s for s in steps if t.loc[s, "difference"] < 0]
+    verdict = ("reproduces" if len(worse) == len(steps) else
+               "partly" if 2 * len(worse) > len(steps) else "does not reproduce")
+    ratio = t.loc[steps, "latent"] / t.loc[steps, "linear"]
+    ours = (f"The vae's latent loss is above SLERP's at {len(worse)} of {len(steps)} steps ({_g(ratio.min())}x to "
+            f"{_g(ratio.max())}x SLERP's loss).")
+    return ours, verdict
+
+
+@rule("c25_vae_combats_ae_problems", "three checks, vae against ae_small: table_eval_latent_regularity 'mean "
+      "deviation / spread' lower; table_autoencode_jumpiness jumps per error ('mean abs change per frame' / 'mean "
+      "error') lower; Table 2 'difference' positive (vae beats SLERP) at some step (joint groups are not "
+      "tabulated); reproduces if all three, partly if one or two, else does not reproduce")
+def _c25(r: _Run):
+    reg, j, t = r.regularity(), r.jumpiness(), r.inpaint("vae")
+    checks = [reg["vae"] < reg["ae_small"],
+              j.loc["vae", "jumps per error"] < j.loc["ae_small", "jumps per error"],
+              bool((t.loc[[s for s in t.index if s >= 2], "difference"] > 0).any())]
+    ours = (f"vae vs ae_small: latent path deviation {_g(reg['vae'])} vs {_g(reg['ae_small'])}, jumps per error "
+            f"{_g(j.loc['vae', 'jumps per error'])} vs {_g(j.loc['ae_small', 'jumps per error'])}; the vae beats "
+            f"SLERP at {_n(int((t['difference'] > 0).sum()), 'step')} of Table 2.")
+    return ours, _grade(sum(map(bool, checks)), 3)
+
+
+@rule("c26_no_model_beats_linear", "Tables 1a/1b/2 'difference' (linear - latent) at every step >= 2, every model: "
+      "reproduces if no cell is positive or every positive cell is also positive in the 2020 tables (their own "
+      "exception), else does not reproduce")
+def _c26(r: _Run):
+    pub = _pub()
+    ours_pos, theirs_pos = set(), set()
+    for m in MODELS:
+        prefix = INPAINT[m][0]
+        t = r.inpaint(m)
+        for s in t.index:
+            if s < 2:
+                continue
+            if t.loc[s, "difference"] > 0:
+                ours_pos.add((m, int(s)))
+            k = f"{prefix}_difference_step_{s}"
+            if k in pub.index and pub[k] > 0:
+                theirs_pos.add((m, int(s)))
+    cells = ", ".join(f"{m} step {s}" for m, s in sorted(ours_pos)) or "none"
+    verdict = "reproduces" if ours_pos <= theirs_pos else "does not reproduce"
+    ours = (f"Latent in-painting beats SLERP in {_n(len(ours_pos), 'cell')} of (model, step): {cells} (the 2020 "
+            f"tables: "
+            + (", ".join(f"{m} step {s}" for m, s in sorted(theirs_pos)) or "none") + ").")
+    return ours, verdict
+
+
+@rule("c27_one_test_motion_representative", f"eval_windows_baselines 'report_mse' per test trial, keyframes protocol: "
+      f"in each (latent model, gap, trial) cell, is the trial's mean latent loss above SLERP's, as on the table "
+      f"motion in Tables 1a/1b/2? reproduces if in every cell, partly if in at least {MOST:.0%}, else does not "
+      f"reproduce")
+def _c27(r: _Run):
+    t = r.t("eval_windows_baselines")
+    df = pd.DataFrame({"method": t.col("method").map(_norm), "protocol": t.col("protocol").map(_norm),
+                       "trial": t.col("trial").astype(str), "gap": t.col("gap").astype(int),
+                       "mse": t.col("report_mse").astype(float)})
+    df = df[df["protocol"] == "keyframes"]
+    mean = df.groupby(["method", "gap", "trial"])["mse"].mean().unstack("method")
+    if "slerp" not in mean.columns:
+        raise Missing("table eval_windows_baselines has no SLERP rows")
+    lat = [c for c in mean.columns if c.startswith("latent")]
+    if not lat:
+        raise Missing("table eval_windows_baselines has no 'latent ...' rows")
+    ratio = mean[lat].div(mean["slerp"], axis=0)
+    cells = ratio.stack().dropna()
+    share = float((cells > 1).mean())
+    g32 = ratio.xs(32, level="gap") if 32 in ratio.index.get_level_values("gap") else ratio
+    ours = (f"Over {mean.index.get_level_values('trial').nunique()} test trials, latent in-painting is worse than "
+            f"SLERP in {_pct(share)} of {len(cells)} (model, gap, trial) cells; at gap "
+            f"{32 if g32 is not ratio else 'any'} its per-trial ratio to SLERP spans {_g(g32.min().min())}x to "
+            f"{_g(g32.max().max())}x.")
+    verdict = "reproduces" if share == 1 else ("partly" if share >= MOST else "does not reproduce")
+    return ours, verdict
+
+
+def claims_table(out: Path) -> pd.DataFrame:
+    """One row per claim of data/report2020/claims.csv: id, claim, section, evidence_2020, check (what claims.csv
+    asks), ours (a sentence from this run's tables), verdict (one of VERDICTS, or "not tested here (...)" naming
+    what is missing), rule (what was compared and how the verdict follows)."""
+    run = _Run(out)
+    rows = []
+    for _, c in _claims().iterrows():
+        cid = c["id"]
+        if cid in _RULES:
+            text, fn = _RULES[cid]
+            try:
+                ours, verdict = fn(run)
+            except Missing as e:
+                ours = f"Not computed: {why(e)}."
+                verdict = f"{NOT_TESTED} ({why(e)})"
+        elif cid in NOT_RUN:
+            text, ours, verdict = "no rule: the experiment is not run", f"Not run here: {NOT_RUN[cid]}.", NOT_TESTED
+        else:
+            text, ours, verdict = ("no rule for this claim in humangen.pipeline.compare2020",
+                                   "No rule is defined for this claim.", NOT_TESTED)
+        rows.append(dict(id=cid, claim=c["claim"], section=c["section"], evidence_2020=c["evidence"],
+                         check=c["check"], ours=ours, verdict=verdict, rule=text))
+    return pd.DataFrame(rows)
+
+
+def verdict_counts(claims: pd.DataFrame) -> pd.Series:
+    """How many claims got each verdict ("not tested here (...)" counted as "not tested here")."""
+    v = claims["verdict"].where(~claims["verdict"].str.startswith(NOT_TESTED), NOT_TESTED)
+    return v.value_counts().reindex(list(VERDICTS), fill_value=0)

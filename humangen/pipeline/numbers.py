@@ -1,0 +1,263 @@
+"""The book's numbers: each one named, read from one cell (or the ratio of two cells of one row) of a CSV the run
+wrote, and written to <out>/numbers.json, so the book's prose never carries a number typed by hand.
+
+    numbers.json: {name: {"value": float, "text": "3.62", "source": "tables/x.csv", "row": {...}, "column": "..."}}
+
+`row` selects one row: {column: value as written in the CSV} (all must match), {"#": i} the i-th row (negative from
+the end), or {"": value} for the first column whatever its header. `column` is a header (matched without a trailing
+unit, so "gap 32 (cm)" is still "gap 32"), or "a / b" for the ratio of two columns of that row; numbers.json records
+the header as the CSV has it. A number whose file or row a run does not have is left out (the book then says "not
+in this run"); one whose column is missing is reported too (a table's layout changed). tests/test_book.py reads every
+number back from its cell.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from ..atomic import write_text
+from ..evaluation import PROTOCOLS
+from . import registry
+
+NUMBERS = "numbers.json"
+GAPS = (1, 2, 4, 8, 16, 32, 64, 128)
+STEPS = (2, 8, 32, 128)
+MISSING = "(not in this run)"
+
+
+@dataclass(frozen=True)
+class Number:
+    name: str
+    source: str  # a CSV under the output folder
+    row: dict
+    column: str
+    fmt: str = ".3g"  # a format spec, or "yes/no" / "met/not met" for booleans
+    what: str = ""
+
+    def read(self, out: Path) -> tuple[float, str]:
+        """The value and its header, from the CSV; KeyError / FileNotFoundError when the run does not have it."""
+        return locate(Path(out) / self.source, self.row, self.column)
+
+    def text(self, value: float) -> str:
+        if "/" in self.fmt and not self.fmt.startswith("."):
+            yes, no = self.fmt.split("/")
+            return yes if value else no
+        return format(int(round(value)), ",d") if self.fmt == "d" else format(value, self.fmt)
+
+
+def _clean(v: str) -> str:
+    return str(v).strip().strip("*").strip()
+
+
+def _float(v: str) -> float:
+    v = _clean(v)
+    if v in ("True", "False"):
+        return float(v == "True")
+    return float(v)
+
+
+def _same(a: str, b) -> bool:
+    a, b = _clean(a), _clean(str(b))
+    if a == b:
+        return True
+    try:  # 2 and 2.0 are the same step; "09" and "9" are not the same subject, so only when both are numbers
+        return "." in a + b and float(a) == float(b)
+    except ValueError:
+        return False
+
+
+class RowNotFound(KeyError):
+    """The table has no such row (a profile with fewer gaps, models or steps): not a changed layout."""
+
+
+def select_row(df: pd.DataFrame, row: dict) -> pd.Series:
+    if "#" in row:
+        return df.iloc[int(row["#"])]
+    mask = pd.Series(True, index=df.index)
+    for col, val in row.items():
+        c = df.columns[0] if col == "" else column_of(df, col)
+        mask &= df[c].map(lambda v: _same(v, val))
+    hits = df[mask]
+    if len(hits) != 1:
+        raise (RowNotFound if not len(hits) else KeyError)(f"{len(hits)} rows match {row}")
+    return hits.iloc[0]
+
+
+def _norm(name: str) -> str:
+    """A header as matched: lower case, no bold markers, no trailing unit ("(cm)", "[MSE]"), |x| read as abs x."""
+    n = re.sub(r"\s*[(\[][^()\[\]]*[)\]]\s*$", "", str(name).strip().strip("*").strip().lower())
+    return re.sub(r"\|([^|]+)\|", r"abs \1", n).strip()
+
+
+def column_of(df: pd.DataFrame, name: str) -> str:
+    """The header of `df` that is `name`, exactly or as _norm matches it (a unit added to a header keeps it)."""
+    if name in df.columns:
+        return name
+    hits = [c for c in df.columns if _norm(c) == _norm(name)]
+    if len(hits) != 1:
+        raise KeyError(f"no column {name!r} (the table has {list(df.columns)})")
+    return hits[0]
+
+
+def locate(csv: Path, row: dict, column: str) -> tuple[float, str]:
+    """The value and the header(s) it was read from ("a / b" for a ratio of two columns)."""
+    df = pd.read_csv(csv, dtype=str, keep_default_na=False)
+    r = select_row(df, row)
+    try:
+        c = column_of(df, column)
+        return _float(r[c]), c
+    except KeyError:
+        if " / " not in column:
+            raise
+    a, b = (column_of(df, x) for x in column.split(" / "))
+    return _float(r[a]) / _float(r[b]), f"{a} / {b}"
+
+
+def cell_value(csv: Path, row: dict, column: str) -> float:
+    return locate(csv, row, column)[0]
+
+
+def _file(key: str) -> str:
+    a = registry.BY_KEY.get(key)
+    return a.file if a else f"tables/{key}.csv"
+
+
+def specs() -> list[Number]:
+    """Every named number; the files come from the registry (by role where the report's keys may change)."""
+    out: list[Number] = []
+    split = _file("table_data_split")
+    for s in ("train", "test"):
+        out += [Number(f"data_{s}_trials", split, {"split": s}, "trials", "d", f"{s} trials"),
+                Number(f"data_{s}_frames", split, {"split": s}, "frames", "d", f"{s} frames"),
+                Number(f"data_{s}_seconds", split, {"split": s}, "seconds", ".1f", f"{s} seconds")]
+    for m in registry.MODELS:
+        try:
+            table = registry.find("inpaint_table", model=m).file
+        except registry.RegistryError:
+            continue
+        for step in STEPS:
+            out.append(Number(f"ratio_{m}_step{step}", table, {"step": step}, "latent loss / linear loss", ".3f",
+                              f"{m} latent / SLERP loss at step {step}"))
+        out.append(Number(f"difference_{m}_step2", table, {"step": 2}, "difference", ".2e",
+                          f"{m} linear - latent loss at step 2"))
+        out.append(Number(f"jumpiness_{m}", _file("table_autoencode_jumpiness"), {"": m},
+                          "mean abs change per frame", ".2e", f"{m} mean change of autoencoding error per frame"))
+    for m in ("ae_small", "vae"):
+        out.append(Number(f"regularity_{m}", _file("table_eval_latent_regularity"), {"model": m},
+                          "mean deviation / spread", ".3f", f"{m} latent path deviation / spread"))
+    ratio, goal, subjects = (_file(k) for k in ("table_inbetween_ratio", "table_inbetween_goal",
+                                                "table_inbetween_subjects"))
+    out += [Number("gap_min", ratio, {"#": 0}, "gap", "d", "shortest gap"),
+            Number("gap_max", ratio, {"#": -1}, "gap", "d", "longest gap")]
+    for p in PROTOCOLS:
+        for g in GAPS:
+            out.append(Number(f"inbetween_ratio_{p}_gap{g}", ratio, {"protocol": p, "gap": g}, "ratio", ".3f",
+                              f"in-betweener / SLERP, {p}, gap {g}"))
+        out += [Number(f"inbetween_worst_{p}", goal, {"protocol": p}, "worst ratio, gaps >= 32", ".3f",
+                       f"worst in-betweener / SLERP at long gaps, {p}"),
+                Number(f"inbetween_goal_{p}", goal, {"protocol": p}, "goal, gaps >= 32", ".2f", f"goal, {p}"),
+                Number(f"inbetween_met_{p}", goal, {"protocol": p}, "goal met", "met/not met", f"goal met, {p}"),
+                Number(f"inbetween_never_worse_{p}", goal, {"protocol": p}, "never worse than SLERP", "yes/no",
+                       f"never worse than SLERP, {p}")]
+        for subj in ("08", "09"):
+            out.append(Number(f"subject{subj}_ratio_{p}_gap128", subjects, {"protocol": p, "subject": subj,
+                                                                            "gap": 128}, "ratio", ".3f",
+                              f"in-betweener / SLERP for subject {subj}, {p}, gap 128"))
+    return out
+
+
+def wall_time(out: Path) -> dict | None:
+    """The last complete run's total wall time from timings.txt (the pipeline writes it), or None."""
+    path = Path(out) / "timings.txt"
+    if not path.exists():
+        return None
+    found = None
+    for block in path.read_text().split("\n\n"):
+        lines = block.strip().splitlines()
+        head = lines[0] if lines and lines[0].startswith("#") else ""
+        total = next((ln for ln in lines if ln.startswith("total (wall)")), None)
+        if head and total and " only " not in head and "stopped" not in head:
+            found = float(total.split()[-1].rstrip("s"))
+    if found is None:
+        return None
+    return {"value": found, "text": f"{found / 60:.1f} min ({found:,.0f} s)", "source": "timings.txt",
+            "row": {"": "total (wall)"}, "column": "wall s"}
+
+
+def compute(out: Path, problems: list | None = None) -> dict:
+    """Every number the run has; `problems` gets one line for each whose file exists but not its row or column
+    (a table whose layout changed under its name)."""
+    numbers = {}
+    for n in specs():
+        try:
+            value, column = n.read(out)
+        except (FileNotFoundError, RowNotFound):
+            continue
+        except (KeyError, ValueError, IndexError) as e:
+            if problems is not None:
+                problems.append(f"{n.name}: {n.source} row {n.row} column {n.column!r}: {e}")
+            continue
+        if not math.isfinite(value):
+            continue
+        numbers[n.name] = {"value": value, "text": n.text(value), "source": n.source, "row": n.row,
+                           "column": column, "what": n.what}
+    wt = wall_time(out)
+    if wt:
+        numbers["run_wall_time"] = {**wt, "what": "the run's wall time"}
+    return numbers
+
+
+def write(out: Path) -> dict:
+    """Compute every number the run allows and write <out>/numbers.json; returns them. A number whose table exists
+    without its row or column is reported on stderr (the book then says it is not in this run)."""
+    problems = []
+    numbers = compute(out, problems)
+    for p in problems:
+        print(f"humangen book: number not found: {p}", file=sys.stderr)
+    write_text(Path(out) / NUMBERS, json.dumps(numbers, indent=1, sort_keys=True) + "\n")
+    return numbers
+
+
+def substitutions(numbers: dict) -> dict:
+    """Every number's text by name, and MISSING for every named number the run did not have."""
+    subs = {n.name: MISSING for n in specs()}
+    subs["run_wall_time"] = MISSING
+    subs.update({k: v["text"] for k, v in numbers.items()})
+    for p in PROTOCOLS:  # the in-betweener's ratio at every gap the run has, as one phrase
+        have = [(g, numbers[f"inbetween_ratio_{p}_gap{g}"]["text"]) for g in GAPS
+                if f"inbetween_ratio_{p}_gap{g}" in numbers]
+        subs[f"inbetween_ratios_{p}"] = ", ".join(f"{t} at {g} frame{'s' if g > 1 else ''}" for g, t in have) \
+            or MISSING
+    subs.update(headlines(numbers))
+    return subs
+
+
+def headlines(numbers: dict) -> dict:
+    """The summary's headline sentences, decided by the numbers (so a run that changes the answer changes them)."""
+    v = {k: n["value"] for k, n in numbers.items()}
+    out = {}
+    cells = [v[k] for k in v if re.fullmatch(r"ratio_\w+_step\d+", k)]
+    if cells:
+        wins = sum(r < 1 for r in cells)
+        out["headline_2020"] = ("The 2020 models do not beat SLERP." if not wins else
+                                f"The 2020 models beat SLERP in {wins} of {len(cells)} model and step cells below.")
+    flags = [v.get(f"inbetween_never_worse_{p}") for p in PROTOCOLS]
+    worst = [v.get(f"inbetween_worst_{p}") for p in PROTOCOLS]
+    if None not in flags + worst:
+        out["headline_inbetween"] = (
+            "A model that sees time does." if all(flags) and max(worst) < 1 else
+            "A model that sees time is never worse than SLERP, but not better at every long gap." if all(flags)
+            else "A model that sees time is not yet better than SLERP at every gap.")
+    met = [v.get(f"inbetween_met_{p}") for p in PROTOCOLS]
+    if None not in met:
+        out["headline_goal"] = ("The goal we set is met." if all(met) else
+                                "The goal we set is not reached everywhere.")
+    for k in ("headline_2020", "headline_inbetween", "headline_goal"):
+        out.setdefault(k, MISSING)
+    return out

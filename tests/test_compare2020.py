@@ -1,0 +1,191 @@
+"""humangen.pipeline.compare2020 on small synthetic output folders (and on build/smoke when it exists)."""
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from humangen import paths
+from humangen.pipeline import compare2020 as c
+
+STEPS = [1, 2, 4, 8, 16, 32, 64, 128]
+GAPS = [2, 8, 32, 128]
+CLAIM_IDS = list(pd.read_csv(paths.DATA / "report2020" / "claims.csv")["id"])
+
+
+def _linear(step):
+    return 1e-6 * step ** 2 if step > 1 else 0.0
+
+
+def write_run(out: Path, *, latent_factor=None, bold=True, unnamed_index=True, units="", skip=(),
+              jump=None, reg=None, inbetween=0.5):
+    """A fake output folder: every table the rules read, with the quirks the real ones have had."""
+    t = out / "tables"
+    t.mkdir(parents=True, exist_ok=True)
+    latent_factor = latent_factor or {"ae_large": 1.01, "ae_small": 3.0, "vae": 5.0}
+
+    def save(name, df, index=False):
+        if name not in skip:
+            df.to_csv(t / f"{name}.csv", index=index)
+
+    for model, (_, name, _) in c.INPAINT.items():
+        lin = np.array([_linear(s) for s in STEPS])
+        lat = lin * latent_factor[model]
+        df = pd.DataFrame({"step": STEPS, "latent loss": lat, "linear loss": lin, "difference": lin - lat})
+        if bold:  # the old writer's bold winner, inside the cell
+            df["difference"] = [f"**{v}**" if i == 3 else str(v) for i, v in enumerate(df["difference"])]
+        save(name, df)
+    for model, (tr, te) in {"ae_large": (0.05, 0.6), "ae_small": (2.0, 25.0), "vae": (2.5, 22.0)}.items():
+        ep = np.arange(1, 11)
+        df = pd.DataFrame({"epoch": ep, "train_loss": tr * (1 + 1 / ep), "test_loss": te * (1 + 1 / ep)})
+        if model == "vae":
+            df["train_mse"], df["test_mse"] = df["train_loss"] * 0.8, df["test_loss"] * 0.8
+            df["train_kld"], df["test_kld"] = 5.0, 6.0
+        save(f"train_history_{model}", df)
+    jump = jump or {"ae_large": (1e-4, 1e-5), "ae_small": (4e-3, 6e-4), "vae": (6e-3, 3e-4)}
+    jt = pd.DataFrame({"mean error": [v[0] for v in jump.values()],
+                       "mean |change| per frame": [v[1] for v in jump.values()],
+                       "max |change|": [3 * v[1] for v in jump.values()]}, index=list(jump))
+    if units:  # the numeric writer's names
+        jt.columns = ["mean error (MSE)", "mean abs change per frame (MSE)", "max abs change (MSE)"]
+        jt["jumps per error"] = jt.iloc[:, 1] / jt.iloc[:, 0]
+    if unnamed_index:
+        save("table_autoencode_jumpiness", jt, index=True)  # an "Unnamed: 0" first column when read back
+    else:
+        save("table_autoencode_jumpiness", jt.rename_axis("model").reset_index())
+    reg = reg or {"ae_small": 0.2, "vae": 0.1}
+    save("table_eval_latent_regularity", pd.DataFrame({"model": list(reg), "latent dims": [4, 8], "gap": 32,
+                                                        "paths": 10, "mean deviation / spread": list(reg.values()),
+                                                        "median": list(reg.values())}))
+    for p in c.PROTOCOLS:
+        rows = {"hold": [5.0 * g for g in GAPS], "SLERP": [0.1 * g for g in GAPS],
+                "latent ae_large": [0.2 * g + 2 for g in GAPS], "latent ae_small": [0.2 * g + 6 for g in GAPS],
+                "latent vae": [0.2 * g + 7 for g in GAPS], "in-betweener": [inbetween * 0.1 * g for g in GAPS]}
+        name = {"": "gap {}", "cm": "gap {} (cm)", "prefix": "pos_cm gap {}"}[units or ""]
+        df = pd.DataFrame(rows, index=[name.format(g) for g in GAPS]).T.rename_axis("method").reset_index()
+        df = df.astype({col: str for col in df.columns[1:]})
+        if bold:
+            df.loc[df["method"] == "SLERP", name.format(2)] = "**0.2**"
+        save(f"table_inbetween_pos_{p}", df)
+    rows = []
+    for trial in ("08_01", "09_01"):
+        for gap in GAPS:
+            for a in (0, 100):
+                for m in ("SLERP", "latent ae_large", "latent ae_small", "latent vae"):
+                    base = 1e-5 * gap
+                    rows.append(dict(method=m, protocol="keyframes", trial=trial, subject=trial[:2], gap=gap, a=a,
+                                     report_mse=base * (1 if m == "SLERP" else 2)))
+    if "eval_windows_baselines" not in skip:
+        pd.DataFrame(rows).to_csv(t / "eval_windows_baselines.csv.gz", index=False)
+    return out
+
+
+def verdicts(out):
+    return c.claims_table(out).set_index("id")["verdict"]
+
+
+def test_published_vs_ours_is_numeric_with_nan_at_the_reports_zeros(tmp_path):
+    d = c.published_vs_ours(write_run(tmp_path))
+    pub = pd.read_csv(paths.DATA / "report2020" / "published.csv", dtype={"value": str})
+    assert (d["source"].str.startswith("Table")).sum() == pub["table_or_figure"].str.startswith("Table").sum() == 72
+    for col in ("published", "ours", "ours/published"):
+        assert pd.api.types.is_float_dtype(d[col]), col
+    step1 = d[(d["step"] == 1)]
+    assert step1["ours/published"].isna().all()  # the report prints 0 at step 1: no ratio, never inf
+    assert not np.isinf(d["ours/published"]).any()
+    row = d[(d["model"] == "ae_small") & (d["step"] == 32) & (d["quantity"] == "latent loss")].iloc[0]
+    assert row["ours"] == pytest.approx(_linear(32) * 3.0)
+    assert row["ours/published"] == pytest.approx(row["ours"] / float(row["published_text"]))
+    diff = d[(d["model"] == "ae_large") & (d["step"] == 8) & (d["quantity"] == "difference")].iloc[0]
+    assert diff["ours"] == pytest.approx(_linear(8) * -0.01)  # read through the '**' bold marker
+    curves = d[d["step"].isna()]
+    assert set(curves["source"]) == {"Figure 4a", "Figure 4b", "Figure 10"}
+    vae_train = curves[(curves["model"] == "vae") & (curves["quantity"] == "train MSE, last epoch")].iloc[0]
+    assert vae_train["ours"] == pytest.approx(2.5 * 1.1 * 0.8)  # the vae's MSE part, not its MSE + KLD loss
+    epochs = curves[(curves["model"] == "ae_large") & (curves["quantity"] == "training epochs")].iloc[0]
+    assert epochs["ours"] == 10
+
+
+def test_side_by_side_and_markdown(tmp_path):
+    w = c.inpaint_side_by_side(write_run(tmp_path))
+    assert len(w) == 3 * len(STEPS) and list(w["model"].unique()) == list(c.MODELS)
+    r = w[(w["model"] == "ae_small") & (w["step"] == 32)].iloc[0]
+    assert r["latent / linear, ours"] == pytest.approx(3.0)
+    assert np.isnan(w.iloc[0]["latent / linear, 2020"])
+    md = c.to_markdown(w)
+    assert "—" in md and "nan" not in md.lower() and "**" not in md
+
+
+def test_missing_tables_are_not_tested(tmp_path):
+    v = verdicts(write_run(tmp_path, skip=("train_history_vae", "table_eval_latent_regularity")))
+    assert v["c18_vae_similar_to_ae_small"] == "not tested here (table train_history_vae missing)"
+    assert v["c01_ae_latent_not_regular"] == "not tested here (table table_eval_latent_regularity missing)"
+    assert v["c12_ae_small_less_accurate"] == "reproduces"  # its tables are there
+    d = c.published_vs_ours(tmp_path)
+    assert d[(d["model"] == "vae") & d["step"].isna()]["ours"].isna().all()
+
+
+def test_claims_table_rows_and_verdicts(tmp_path):
+    out = write_run(tmp_path)
+    t = c.claims_table(out)
+    assert list(t["id"]) == CLAIM_IDS
+    assert list(t.columns) == ["id", "claim", "section", "evidence_2020", "check", "ours", "verdict", "rule"]
+    ok = t["verdict"].isin(c.VERDICTS) | t["verdict"].str.startswith(c.NOT_TESTED + " (")
+    assert ok.all(), t.loc[~ok, ["id", "verdict"]]
+    assert (t["rule"].str.len() > 20).all() and (t["ours"].str.len() > 10).all()
+    v = t.set_index("id")["verdict"]
+    assert v["c11_ae_large_latent_equals_linear"] == "reproduces"  # latent = 1.01 x linear
+    assert v["c22_vae_not_better_than_linear"] == "reproduces"
+    assert v["c26_no_model_beats_linear"] == "reproduces"
+    assert v["c16_ae_small_jittery"] == "reproduces"  # ae_small changes most per frame
+    assert v["c19_vae_blends_without_jitter"] == "reproduces"
+    assert v["c01_ae_latent_not_regular"] == "reproduces"
+    assert v["c02_vae_latent_regular"] == "partly"  # random samples are never scored
+    assert v["c03_no_temporal_long_gaps"] == "reproduces"
+    assert v["c27_one_test_motion_representative"] == "reproduces"
+    for cid in c.NOT_RUN:
+        assert v[cid] == c.NOT_TESTED
+
+
+def test_verdicts_follow_the_numbers(tmp_path):
+    v = verdicts(write_run(tmp_path / "a", latent_factor={"ae_large": 0.9, "ae_small": 3.0, "vae": 0.5},
+                           jump={"ae_large": (1e-4, 1e-3), "ae_small": (4e-3, 6e-4), "vae": (6e-3, 3e-3)},
+                           reg={"ae_small": 0.1, "vae": 0.2}, inbetween=30.0))
+    assert v["c26_no_model_beats_linear"] == "does not reproduce"  # ae_large and vae beat SLERP everywhere
+    assert v["c22_vae_not_better_than_linear"] == "does not reproduce"
+    assert v["c11_ae_large_latent_equals_linear"] == "reproduces"  # 10% off is still "almost identical"
+    assert v["c16_ae_small_jittery"] == "does not reproduce"
+    assert v["c01_ae_latent_not_regular"] == "does not reproduce"
+    assert v["c03_no_temporal_long_gaps"] == "partly"  # latent still grows with the gap; in-betweener worse
+
+
+def test_ours_is_computed_not_typed(tmp_path):
+    a = c.claims_table(write_run(tmp_path / "a")).set_index("id")["ours"]
+    b = c.claims_table(write_run(tmp_path / "b", reg={"ae_small": 0.37, "vae": 0.11})).set_index("id")["ours"]
+    assert "0.37" in b["c01_ae_latent_not_regular"] and "0.37" not in a["c01_ae_latent_not_regular"]
+
+
+@pytest.mark.parametrize("units", ["cm", "prefix"])
+def test_reads_renamed_and_unit_columns(tmp_path, units):
+    out = write_run(tmp_path, bold=False, unnamed_index=False, units=units)
+    v = verdicts(out)
+    assert v["c03_no_temporal_long_gaps"] == "reproduces"  # "gap 32 (cm)" / "pos_cm gap 32" read as gap 32
+    assert v["c10_ae_large_smooth"] == "reproduces"  # a named "model" first column, "mean error (MSE)"
+    assert v["c19_vae_blends_without_jitter"] == "reproduces"  # "mean abs change per frame (MSE)"
+    tab = c.read_table(write_run(tmp_path / "b"), "table_autoencode_jumpiness", first_col="model")
+    assert tab.df.columns[0] == "model" and pd.api.types.is_float_dtype(tab.col("mean error"))
+    tab = c.read_table(tmp_path / "b", "table_inbetween_pos_keyframes")
+    assert tab.value("method", "SLERP", "gap 2") == 0.2  # '**0.2**' as a number
+
+
+def test_on_smoke_build():
+    out = paths.ROOT / "build" / "smoke"
+    if not (out / "tables" / "table1a_inpaint_ae_large.csv").exists():
+        pytest.skip("no build/smoke (run python -m humangen.pipeline --profile smoke --out build/smoke)")
+    t = c.claims_table(out)
+    assert list(t["id"]) == CLAIM_IDS
+    assert (t["verdict"].isin(c.VERDICTS) | t["verdict"].str.startswith(c.NOT_TESTED + " (")).all()
+    d = c.published_vs_ours(out)
+    assert d[d["source"] == "Table 1a"]["ours"].notna().all()
+    assert not any(re.search(r"\bnan\b", s) for s in t["ours"])

@@ -1,0 +1,136 @@
+"""humangen.viz.player.show: the html fallback, the static strip, the backend choice and input errors (headless,
+matplotlib-drawn frames, a synthetic skeleton)."""
+import re
+
+import numpy as np
+import pytest
+
+from humangen.motion import Motion
+from humangen.skeleton import Skeleton
+from humangen.viz import player, poses
+
+
+def skeleton(extra: bool = False) -> Skeleton:
+    # root, chest, head, left knee, left foot, right knee, right foot (cm, Y up, offsets from the parent)
+    names = ["hips", "chest", "head", "lknee", "lfoot", "rknee", "rfoot"] + (["tail"] if extra else [])
+    parents = [-1, 0, 1, 0, 3, 0, 5] + ([0] if extra else [])
+    offsets = [(0, 0, 0), (0, 40, 0), (0, 35, 0), (12, -45, 0), (0, -48, 0), (-12, -45, 0), (0, -48, 0)]
+    offsets += [(0, 0, -10)] if extra else []
+    return Skeleton(names, np.array(parents), np.array(offsets, float), unit_cm=1.0)
+
+
+def motion(t: int = 24, sk: Skeleton | None = None, shift: float = 0.0) -> Motion:
+    sk = sk or skeleton()
+    lrot = np.broadcast_to(np.eye(3), (t, sk.n_joints, 3, 3)).copy()
+    a = 0.4 * np.sin(np.arange(t) / 3)
+    c, s = np.cos(a), np.sin(a)
+    swing = np.zeros((t, 3, 3))
+    swing[:, 0, 0] = 1
+    swing[:, 1, 1], swing[:, 1, 2], swing[:, 2, 1], swing[:, 2, 2] = c, -s, s, c  # about X: legs swing in Z
+    lrot[:, 3], lrot[:, 5] = swing, swing.transpose(0, 2, 1)
+    root = np.stack([np.zeros(t) + shift, np.full(t, 95.0), 4.0 * np.arange(t)], axis=1)
+    return Motion(lrot, root, 120.0, sk, up_axis=1)
+
+
+def n_frames_in(html: str) -> int:
+    return len(re.findall(r'frames\[\d+\] = "data:image/', html))
+
+
+@pytest.fixture(autouse=True)
+def no_server(monkeypatch):
+    monkeypatch.delenv("HUMANGEN_PLAYER_BACKEND", raising=False)
+    monkeypatch.delenv("JPY_SESSION_NAME", raising=False)
+
+
+def test_html_fallback_has_every_shown_frame():
+    m = motion(24)
+    out = player.show({"reference": m, "SLERP": motion(24, shift=3.0), "model": motion(24, shift=6.0)},
+                      frames=range(2, 20), step=3, backend="html", renderer="matplotlib", size=(160, 180))
+    html = out.data
+    assert n_frames_in(html) == len(range(2, 20, 3)) == 6
+    assert 'data-frames="6"' in html and 'data-first="2"' in html and 'data-last="17"' in html
+    assert "<input" in html and "range" in html  # matplotlib's jshtml slider
+    assert "reference, SLERP, model" in html
+
+
+def test_html_default_step_plays_in_real_time():
+    m = motion(24)  # 120 fps, shown at 30 fps: every 4th frame
+    html = player.show(m, backend="html", renderer="matplotlib", size=(120, 140)).data
+    assert n_frames_in(html) == 6
+    html = player.show(m, frames=(0, 5), fps=120, backend="html", renderer="matplotlib", size=(120, 140)).data
+    assert n_frames_in(html) == 5
+
+
+def test_static_strip_is_a_png():
+    out = player.show([motion(), motion(shift=2.0)], backend="static", renderer="matplotlib", size=(120, 140),
+                      panels=3)
+    assert out.data[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_max_frames_guard():
+    with pytest.raises(ValueError, match="max_frames=5.*step="):
+        player.show(motion(24), step=1, max_frames=5, backend="html", renderer="matplotlib")
+
+
+@pytest.mark.parametrize("motions, kw, match", [
+    ({}, {}, "empty"),
+    ({"a": motion(24), "b": motion(20)}, {}, "same length"),
+    ({"a": motion(24), "b": motion(24, skeleton(extra=True))}, {}, "skeleton"),
+    ({"a": motion(24)}, {"frames": range(20, 30)}, "outside"),
+    ({"a": motion(24)}, {"frames": (5, 50)}, "within"),
+    ({"a": motion(24)}, {"frames": range(3, 3)}, "no frame"),
+    ({"a": np.zeros((3, 3))}, {}, "not a humangen.motion.Motion"),
+    ({"a": motion(24)}, {"backend": "vr"}, "backend"),
+    ({"a": motion(24)}, {"step": 0}, "step"),
+    ({"a": motion(24), "b": motion(24)}, {"colors": ["red"]}, "colours"),
+    ("not motions", {}, "expected a Motion"),
+])
+def test_bad_input(motions, kw, match):
+    with pytest.raises(ValueError, match=match):
+        player.show(motions, **{"renderer": "matplotlib", "backend": "html", **kw})
+
+
+def test_auto_picks_html_without_a_server(monkeypatch):
+    assert not player.in_jupyter_server()  # pytest is no Jupyter kernel
+    assert player.choose_backend("auto") == "html"
+    monkeypatch.setenv("HUMANGEN_PLAYER_BACKEND", "static")
+    assert player.choose_backend("auto") == "static"
+    assert player.choose_backend("html") == "html"
+
+
+def test_auto_needs_a_jupyter_server_session(monkeypatch):
+    class ZMQInteractiveShell:  # what IPython's get_ipython() returns in a kernel
+        pass
+
+    import IPython
+
+    monkeypatch.setattr(IPython, "get_ipython", lambda: ZMQInteractiveShell())
+    monkeypatch.delenv("CI", raising=False)
+    assert not player.in_jupyter_server()  # a papermill/nbclient kernel: no JPY_SESSION_NAME
+    monkeypatch.setenv("JPY_SESSION_NAME", "notebooks/00_data.ipynb")
+    assert player.in_jupyter_server()
+    monkeypatch.setattr(player, "trame_available", lambda: False)
+    assert player.choose_backend("auto") == "html"
+
+
+def test_colours_by_role():
+    cols = player._colors(["reference", "SLERP", "model", "in-betweener"], None)
+    assert cols[:3] == ["reference", "slerp", "model"] and cols[3] not in cols[:3]
+    assert player._colors(["a"], {"a": "red"}) == ["red"]
+
+
+@pytest.mark.skipif(poses.render_backend() == "matplotlib", reason="no off-screen OpenGL here")
+def test_trame_player_moves_in_time():
+    m = motion(24)
+    lays = [poses.Layer(m.positions(), m.skeleton.bones(), "reference", "reference"),
+            poses.Layer(motion(24, shift=4.0).positions(), m.skeleton.bones(), "model", "model")]
+    p = player.TramePlayer(lays, list(range(0, 24, 2)), "y", 1.0, (160, 160), None, 0, {})
+    try:
+        before = np.array(p.plotter.actors["layer1"].mapper.dataset.points).copy()
+        p.set_frame(10)
+        after = np.array(p.plotter.actors["layer1"].mapper.dataset.points)
+        assert p.frame == 10 and not np.allclose(before, after)
+        with pytest.raises(ValueError):
+            p.set_frame(99)
+    finally:
+        p.plotter.close()
