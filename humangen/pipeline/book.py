@@ -273,7 +273,7 @@ def published_block(out: Path) -> str:
                                            "and difference beside ours, and ours over the report's.")))
     parts.append(_dropdown("Every published value and ours", table_block(
         long, "table_published_vs_ours", "Each value the 2020 report published (data/report2020/published.csv) "
-        "beside ours, with the cell it is read from and the ratio.")))
+        "beside ours, with the cell it is read from and the ratio.", literal=("published_text",))))
     return "\n".join(parts)
 
 
@@ -331,6 +331,20 @@ def notebooks_of(chapter: str, out: Path) -> list[Path]:
     return [f for f in found if chapter_of(f.stem.split("-")[0]) == chapter]
 
 
+def _copy_notebook(f: Path, dest: Path) -> None:
+    """An executed notebook into the book; one run once per model ("10_train-vae") gets the model in its title, so
+    the chapter's three pages of one notebook are told apart."""
+    import nbformat
+
+    nb = nbformat.read(f, as_version=4)
+    suffix = f.stem.partition("-")[2]
+    first = next((c for c in nb.cells if c.cell_type == "markdown"), None)
+    if suffix and first is not None and first.source.startswith("# "):
+        head, _, rest = first.source.partition("\n")
+        first.source = f"{head}: {suffix}\n{rest}"
+    nbformat.write(nb, dest)
+
+
 def notebooks_block(chapter: str, out: Path) -> str:
     files = notebooks_of(chapter, out)
     if not files:
@@ -354,7 +368,7 @@ def prepare(out: Path, src: Path, rel_out: str) -> dict:
             c["sections"] = [{"file": f"notebooks/{f.stem}"} for f in nbs]
             (src / "notebooks").mkdir(exist_ok=True)
             for f in nbs:
-                shutil.copyfile(f, src / "notebooks" / f.name)
+                _copy_notebook(f, src / "notebooks" / f.name)
     write_text(src / "_toc.yml", yaml.safe_dump(toc, sort_keys=False))
     cfg = yaml.safe_load((src / "_config.yml").read_text())
     subs = {**numbers_mod.substitutions(nums), **references(manifest)}

@@ -472,8 +472,8 @@ def _c10(r: _Run):
     j = r.jumpiness()
     ok = int(j["error"].idxmin() == "ae_large") + int(j["change"].idxmin() == "ae_large")
     ours = (f"Autoencoding the test motion, ae_large's mean error is {_g(j.loc['ae_large', 'error'])} and its mean "
-            f"change per frame {_g(j.loc['ae_large', 'change'])} (lowest: {j['error'].idxmin()} and "
-            f"{j['change'].idxmin()}).")
+            f"change per frame {_g(j.loc['ae_large', 'change'])} (lowest error: {j['error'].idxmin()}; lowest "
+            f"change per frame: {j['change'].idxmin()}).")
     return ours, _grade(ok, 2)
 
 

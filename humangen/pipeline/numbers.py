@@ -27,7 +27,7 @@ from . import registry
 
 NUMBERS = "numbers.json"
 GAPS = (1, 2, 4, 8, 16, 32, 64, 128)
-STEPS = (2, 8, 32, 128)
+STEPS = (2, 4, 8, 16, 32, 64, 128)  # the report's steps with a gap (step 1 fills nothing)
 MISSING = "(not in this run)"
 
 
@@ -246,7 +246,10 @@ def headlines(numbers: dict) -> dict:
     if cells:
         wins = sum(r < 1 for r in cells)
         out["headline_2020"] = ("The 2020 models do not beat SLERP." if not wins else
-                                f"The 2020 models beat SLERP in {wins} of {len(cells)} model and step cells below.")
+                                f"The 2020 models beat SLERP in only {wins} of the {len(cells)} model and step "
+                                "cells of Tables 1a, 1b and 2." if wins < len(cells) / 2 else
+                                f"The 2020 models beat SLERP in {wins} of the {len(cells)} model and step cells of "
+                                "Tables 1a, 1b and 2.")
     flags = [v.get(f"inbetween_never_worse_{p}") for p in PROTOCOLS]
     worst = [v.get(f"inbetween_worst_{p}") for p in PROTOCOLS]
     if None not in flags + worst:
@@ -257,7 +260,8 @@ def headlines(numbers: dict) -> dict:
     met = [v.get(f"inbetween_met_{p}") for p in PROTOCOLS]
     if None not in met:
         out["headline_goal"] = ("The goal we set is met." if all(met) else
-                                "The goal we set is not reached everywhere.")
+                                "The goal we set is not reached." if not any(met) else
+                                "The goal we set is reached in one protocol only.")
     for k in ("headline_2020", "headline_inbetween", "headline_goal"):
         out.setdefault(k, MISSING)
     return out

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..evaluation import PROTOCOLS
+from ..evaluation import NOT_WORSE, PROTOCOLS
 
 MODELS = ("ae_large", "ae_small", "vae")  # the report's three pose models, in the report's order
 
@@ -154,7 +154,8 @@ _add("eval_windows_baselines", "rows", EVAL, "40_evaluation", "Every gap placeme
 # --- 41_inbetweening -------------------------------------------------------------------------------------------
 _add("table_inbetween_goal", "table", SEQ, "41_inbetweening", "The goal: never worse than SLERP; at gaps >= 32 "
      "frames at most 0.5x SLERP (keyframes) and 0.4x (context). Ratios are in-betweener / SLERP mean joint position "
-     "error; gaps in frames.", "Table 10")
+     f"error; gaps in frames; a mean ratio within {(NOT_WORSE - 1) * 100:g}% of 1 counts as a tie, not as worse.",
+     "Table 10")
 _per_protocol("inbetween_table", "table_inbetween_pos_{protocol}", "table", SEQ, "41_inbetweening", "Mean global "
               "joint position error (cm) in the gap per method (rows) and gap length in frames (columns), "
               "{protocol} protocol, every test motion of {dataset}; the lowest per gap in bold.",

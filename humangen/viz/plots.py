@@ -75,7 +75,9 @@ def _gap_axis(ax, gaps: list[int], fps: float):
     secs = [g / fps for g in gaps]
     ax.set_xscale("log", base=2)
     ax.set_xticks(secs)
-    ax.set_xticklabels([f"{s:.2g}" if s < 1 else f"{s:.1f}" for s in secs], fontsize=8)
+    # turned, so that neighbouring short gaps (0.0083, 0.017 s at 120 fps) do not run into each other
+    ax.set_xticklabels([f"{s:.2g}" if s < 1 else f"{s:.1f}" for s in secs], fontsize=8, rotation=35, ha="right",
+                       rotation_mode="anchor")
     ax.minorticks_off()
     ax.set_xlim(secs[0] / 1.3, secs[-1] * 1.3)
     top = ax.secondary_xaxis("top", functions=(lambda s: s * fps, lambda f: f / fps))
