@@ -292,7 +292,7 @@ def test_device_resolution(tmp_path, monkeypatch):
     _train(tmp_path / "auto", epochs=1, device="auto")
     ck = torch.load(tmp_path / "auto" / "checkpoint.pt", weights_only=True)
     assert ck["env"] == {"threads": 1, "engine": "fast", "device": resolve_device("auto", cpu_only="fast").type,
-                         "world_size": 1}
+                         "world_size": 1, "flush_denormal": True}
     with pytest.raises(ValueError, match="device must be"):
         resolve_device("tpu")
     # where CUDA is present: "auto" is this process's GPU (its local rank's under torchrun), the fast engine the CPU
@@ -367,3 +367,18 @@ def test_command_line(tmp_path, capsys):
     assert "train_loss" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         main(["--model", "inbetween", "--batch-size", "8", "--lr", "1e-3", "--out", str(tmp_path)])  # no --steps
+
+
+def test_training_flushes_denormals_and_restores():
+    """Denormals are flushed while a run trains (they halve the fast engine's speed late in training) and computed
+    again afterwards; the checkpoint's env records it."""
+    import torch
+
+    from humangen.training.scaffold import flush_denormals
+
+    tiny = torch.tensor([1e-40], dtype=torch.float32)
+    with flush_denormals() as ok:
+        if not ok:
+            pytest.skip("this CPU cannot flush denormals")
+        assert float(tiny * 1.0) == 0.0
+    assert float(tiny * 1.0) != 0.0

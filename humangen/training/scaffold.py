@@ -87,6 +87,20 @@ def torch_threads(n: int):
         torch.set_num_threads(prev)
 
 
+@contextlib.contextmanager
+def flush_denormals():
+    """Denormal floats (below 1.2e-38 in float32) flushed to zero on the CPU while training. As the pose models
+    train, their GELUs' exp(-x^2 / 2) and erfc tails underflow into denormals, which x86 computes in microcode:
+    without this the VAE's fast engine falls to about half its speed within the first epochs
+    (benchmarks/bench_denormal.py). Values that small change no loss or weight a float32 can show."""
+    ok = torch.set_flush_denormal(True)
+    try:
+        yield ok
+    finally:
+        if ok:
+            torch.set_flush_denormal(False)
+
+
 def resolve_device(device="auto", *, local_rank: int = 0, cpu_only: str | None = None) -> torch.device:
     """humangen.device.resolve ('auto': CUDA when available, else the CPU; 'cpu'; 'cuda[:N]'), where a bare CUDA
     device is this process's local GPU under torchrun. cpu_only: why the model runs on the CPU only (then 'auto'
@@ -222,8 +236,8 @@ def _differences(old: dict, new: dict, keys) -> str:
 class Run:
     """One call of a training entry point: its folder, process state, checkpoints, history and step loop.
 
-    Use as a context manager: entering sets threads, device, ranks and the seeded RNG; leaving restores the
-    threads and torch's global RNG. count_key names what the run counts ("epoch", "step") in checkpoints and
+    Use as a context manager: entering sets threads, denormal flushing, device, ranks and the seeded RNG; leaving
+    restores the threads, the flushing and torch's global RNG. count_key names what the run counts ("epoch", "step") in checkpoints and
     history; engine and threads are recorded with every checkpoint, with the device and number of ranks.
     """
 
@@ -250,6 +264,7 @@ class Run:
         stack = contextlib.ExitStack()
         try:
             stack.enter_context(torch_threads(self.threads))
+            self.flush_denormal = stack.enter_context(flush_denormals())
             rank, size, local = ranks_from_env()
             self.device = resolve_device(self._device, local_rank=local, cpu_only=self._cpu_only)
             self.world = join_world(self.device, rank, size, local)
@@ -273,7 +288,7 @@ class Run:
     def env(self) -> dict:
         """What a checkpoint records of how it was computed (a change makes the numbers differ)."""
         return {"threads": self.threads, "engine": self.engine, "device": self.device.type,
-                "world_size": self.world.size}
+                "world_size": self.world.size, "flush_denormal": self.flush_denormal}
 
     # resuming ----------------------------------------------------------------------------------------------------
 
