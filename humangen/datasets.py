@@ -23,6 +23,7 @@ from .features import Normalizer, pose_features
 from .io.amass import SMPL_BODY_JOINTS
 from .motion import Motion
 from .progress import bar
+from .retarget import SHARED_JOINTS
 from .skeleton import Skeleton
 
 CACHE_VERSION = 2
@@ -30,14 +31,7 @@ CACHE_VERSION = 2
 # The CMU body joints that carry motion in the shipped files (the report's models saw SMPL's 22 body joints).
 # Left out: hand detail (FingerBase, HandIndex1, Thumb: noisy, the right thumb jumps by up to 177 degrees between
 # frames) and joints that never move here (LHipJoint, RHipJoint, LeftShoulder, RightShoulder).
-CMU_BODY_JOINTS = [
-    "Hips",
-    "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase",
-    "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase",
-    "LowerBack", "Spine", "Spine1", "Neck", "Neck1", "Head",
-    "LeftArm", "LeftForeArm", "LeftHand",
-    "RightArm", "RightForeArm", "RightHand",
-]
+CMU_BODY_JOINTS = list(SHARED_JOINTS)  # the shared body of humangen.retarget is exactly these joints
 CMU_FEET = ["LeftFoot", "LeftToeBase", "RightFoot", "RightToeBase"]
 CMU_UNIT_CM = 5.644
 CMU_SUBJECTS = ["02", "03", "05", "06", "07", "08", "09"]  # 1 CMU unit = 1/0.45 inch
