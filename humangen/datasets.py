@@ -11,7 +11,7 @@ import fnmatch
 import hashlib
 import json
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,9 +21,9 @@ from . import paths
 from .atomic import atomic_path
 from .features import Normalizer, pose_features
 from .io.amass import SMPL_BODY_JOINTS
-from .motion import Motion
+from .motion import Motion, resample
 from .progress import bar
-from .retarget import SHARED_JOINTS
+from .retarget import SHARED_FEET, SHARED_JOINTS
 from .skeleton import Skeleton
 
 CACHE_VERSION = 2
@@ -50,6 +50,9 @@ class Trial:
     path: Path
     split: str  # "train" or "test"
     description: str = ""
+    # per-trial reading, for datasets that mix sources (None: the spec's)
+    unit_cm: float | None = None
+    drop_first_frame: bool | None = None
 
 
 @dataclass
@@ -71,6 +74,9 @@ class DatasetSpec:
     # root joint's local axis that points forward when the body faces forward (0 x, 1 y, 2 z).
     up_axis: int = 1  # BVH files here are Y-up; AMASS is Z-up
     forward_axis: int = 2  # CMU BVH Hips and SMPL's pelvis face their local +Z
+    # mixing sources: every trial retargeted onto humangen.retarget's shared body, and resampled to one rate
+    retarget: bool = False
+    fps: float | None = None
 
     @property
     def up(self) -> str:
@@ -233,7 +239,48 @@ def bvh_folder(root: str | Path, test: str | list[str] = "", subject: str | None
                        forward_axis=forward_axis)
 
 
-REGISTRY = {"cmu-walk": cmu_walk, "amass-cmu-walk": amass_cmu_walk, "bvh-folder": bvh_folder}
+# walk-mix: the Bandai Namco styles held out, chosen by a rule on the style list's order (cfg_style_label.txt:
+# the 3rd, 8th and 13th for test, the 2nd for validation) and written down before any model was trained on it.
+BANDAI_TEST_STYLES = ["sad", "feminine", "musical"]
+BANDAI_VAL_STYLE = "happy"  # a training-side style: profiles select on it (val_subjects "bandai-happy")
+WALK_MIX_FPS = 30.0  # the LaFAN1 convention, and Bandai's own rate: CMU's 120 fps is resampled down
+_BANDAI_WALK = re.compile(r"dataset-1_(walk(?:-back|-left|-right)?)_([a-z-]+)_(\d+)$")
+
+
+def walk_mix(bandai_root: str | Path | None = None, cmu_root: str | Path | None = None) -> DatasetSpec:
+    """CMU's walking trials (cmu-walk's split: test subjects 08, 09) and Bandai Namco Research Motion Dataset 1's
+    walks (forward, backward, left, right), every trial retargeted onto the shared body (centimetres, Y-up) and
+    resampled to 30 fps. Bandai test: the styles in BANDAI_TEST_STYLES, all four directions. Subjects: CMU's
+    ids, and "bandai-<style>" for Bandai, so a profile's val_subjects can hold out a training-side style.
+    The Bandai data (CC BY-NC 4.0) is not embedded: pass the folder holding its dataset-1_*.bvh files."""
+    if bandai_root is None:
+        raise DatasetError("walk-mix needs the Bandai Namco Research Motion Dataset 1 folder: "
+                           "dataset_args={'bandai_root': '<folder with dataset-1_walk_*.bvh>'}")
+    root = Path(bandai_root)
+    if not root.is_dir():
+        raise DatasetError(f"{root}: Bandai Namco folder not found")
+    cmu = cmu_walk(cmu_root)
+    trials = [replace(t, unit_cm=CMU_UNIT_CM, drop_first_frame=True) for t in cmu.trials]
+    for f in sorted(root.glob("dataset-1_walk*.bvh")):
+        m = _BANDAI_WALK.match(f.stem)
+        if not m:
+            continue
+        direction, style, _ = m.groups()
+        trials.append(Trial(id=f"bandai/{f.stem.removeprefix('dataset-1_')}", subject=f"bandai-{style}", path=f,
+                            split="test" if style in BANDAI_TEST_STYLES else "train",
+                            description=f"Bandai {direction}, {style}", unit_cm=1.0, drop_first_frame=False))
+    found = {t.subject for t in trials if t.subject.startswith("bandai-")}
+    missing = sorted(f"bandai-{s}" for s in [*BANDAI_TEST_STYLES, BANDAI_VAL_STYLE] if f"bandai-{s}" not in found)
+    if missing:
+        raise DatasetError(f"{root}: no dataset-1_walk*_<style>_NNN.bvh files for {', '.join(missing)} (is this "
+                           "Bandai Namco's dataset-1 folder?)")
+    return DatasetSpec(name="walk-mix", trials=trials, joints=list(SHARED_JOINTS), unit_cm=1.0, table_motion="08_01",
+                       unlike_motion="09_12", feet=list(SHARED_FEET), retarget=True, fps=WALK_MIX_FPS,
+                       description="CMU walks and Bandai Namco dataset-1 walks on one body, 30 fps")
+
+
+REGISTRY = {"cmu-walk": cmu_walk, "amass-cmu-walk": amass_cmu_walk, "bvh-folder": bvh_folder,
+            "walk-mix": walk_mix}
 
 
 def get_spec(name: str, **params) -> DatasetSpec:
@@ -261,12 +308,21 @@ def _read(spec: DatasetSpec, trial: Trial) -> Motion:
     else:
         from .io.bvh import read_bvh
 
-        m = read_bvh(trial.path, unit_cm=spec.unit_cm, source=src)
-    if spec.drop_first_frame:
+        m = read_bvh(trial.path, unit_cm=spec.unit_cm if trial.unit_cm is None else trial.unit_cm, source=src)
+    if spec.drop_first_frame if trial.drop_first_frame is None else trial.drop_first_frame:
         m = m[1:]
     m.up_axis = spec.up_axis
     if m.n_frames < 2:
         raise DatasetError(f"{trial.path}: only {m.n_frames} frame(s) of motion")
+    if spec.retarget:
+        from .retarget import RetargetError, to_shared
+
+        try:
+            m = to_shared(m)
+        except RetargetError as e:
+            raise DatasetError(f"{trial.path}: {e}") from None
+    if spec.fps and not np.isclose(m.fps, spec.fps):
+        m = resample(m, spec.fps)
     return m
 
 
@@ -291,6 +347,12 @@ def _cache_key(spec: DatasetSpec, rep: str, norm: str) -> str:
               "norm": norm, "drop": spec.drop_first_frame, "reader": spec.reader, "args": spec.reader_args,
               "axes": [spec.up_axis, spec.forward_axis], "feet": spec.feet,
               "trials": [(t.id, t.subject, t.split) for t in spec.trials]}
+    if spec.retarget or spec.fps or any(t.unit_cm is not None or t.drop_first_frame is not None
+                                        for t in spec.trials):  # keys of the datasets before mixing stay as they were
+        from .retarget import VERSION
+
+        params["mix"] = {"retarget": VERSION if spec.retarget else None, "fps": spec.fps,
+                         "trials": [(t.unit_cm, t.drop_first_frame) for t in spec.trials]}
     h.update(json.dumps(params, sort_keys=True).encode())
     for t in spec.trials:
         h.update(t.path.read_bytes())

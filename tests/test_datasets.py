@@ -200,3 +200,40 @@ def test_hidden_files_are_never_trials(tmp_path, tmp_cache):
     (tmp_path / ".hidden" / "s_04.bvh").write_text(SIX[:200])
     ds = load_dataset("bvh-folder", root=tmp_path, test="s_02")
     assert sorted(ds.motions) == ["s_01", "s_02"]
+
+
+def test_walk_mix_needs_its_bandai_folder(tmp_path):
+    """walk-mix reads Bandai's walks from wherever the user keeps them; without them the error says what to pass."""
+    from humangen.datasets import DatasetError, get_spec
+
+    with pytest.raises(DatasetError, match="bandai_root"):
+        get_spec("walk-mix")
+    with pytest.raises(DatasetError, match="not found"):
+        get_spec("walk-mix", bandai_root=tmp_path / "nowhere")
+    (tmp_path / "dataset-1_walk_normal_001.bvh").write_text("not read: the split is decided by names")
+    with pytest.raises(DatasetError, match="bandai-sad"):
+        get_spec("walk-mix", bandai_root=tmp_path)
+
+
+def test_walk_mix_is_one_body_at_one_rate():
+    """CMU and Bandai trials on the shared body at 30 fps; the held-out Bandai styles are test in all four
+    directions and no test style is in training; the validation style is on the training side."""
+    from humangen import datasets
+    from humangen.retarget import SHARED_JOINTS
+
+    root = needs_shared("data/bandai-walk-1")
+    ds = datasets.load_dataset("walk-mix", bandai_root=str(root), cache=False)
+    assert {m.fps for m in ds.motions.values()} == {30.0}
+    assert {tuple(m.skeleton.names) for m in ds.motions.values()} == {tuple(SHARED_JOINTS)}
+    test = [t for t in ds.spec.trials if t.split == "test" and t.subject.startswith("bandai-")]
+    assert {t.subject for t in test} == {f"bandai-{s}" for s in datasets.BANDAI_TEST_STYLES}
+    assert {t.description.split(",")[0] for t in test} == {f"Bandai {d}" for d in
+                                                          ("walk", "walk-back", "walk-left", "walk-right")}
+    train_subjects = {t.subject for t in ds.spec.trials if t.split == "train"}
+    assert not train_subjects & {t.subject for t in test}
+    assert f"bandai-{datasets.BANDAI_VAL_STYLE}" in train_subjects and "06" in train_subjects
+    assert {t.subject for t in ds.spec.trials if t.split == "test" and not t.subject.startswith("bandai")} == \
+        {"08", "09"}
+    # the same CMU trial as in cmu-walk, at a quarter of the frames (120 -> 30 fps)
+    cmu = datasets.load_dataset("cmu-walk")
+    assert abs(ds.motions["08_01"].n_frames - (cmu.motions["08_01"].n_frames - 1) / 4 - 1) <= 1

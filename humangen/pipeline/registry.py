@@ -135,16 +135,16 @@ _per_model("inpaint_figure", "figure", INPAINT, "30_inpainting", "{model} latent
            ("Figure 8", "Figure 9", "Figure 12"))
 
 # --- 40_evaluation ---------------------------------------------------------------------------------------------
+_add("fig01_latent_regularity", "figure", EVAL, "40_evaluation", "measured instead of borrowed: training codes of "
+     "the small autoencoder and the VAE (grey, 2D PCA), the codes of one real {gap}-frame stretch of a test motion "
+     "(coloured by time) and the straight latent path between its end codes (dashed), which latent in-painting "
+     "decodes.", "Figure 1")
 _per_protocol("eval_table", "table_eval_pos_{protocol}", "table", EVAL, "40_evaluation", "Mean global joint "
               "position error (cm) in the gap per method (rows) and gap length in frames (columns), {protocol} "
               "protocol, every test motion of {dataset}; the lowest per gap in bold.",
               {"keyframes": "Table 8a", "context": "Table 8b"}, best="min")
 _per_protocol("eval_figure", "fig_eval_metrics_{protocol}", "figure", EVAL, "40_evaluation", _METRICS_CAPTION,
               {"keyframes": "Figure 16", "context": "Figure 17"})
-_add("fig01_latent_regularity", "figure", EVAL, "40_evaluation", "measured instead of borrowed: training codes of "
-     "the small autoencoder and the VAE (grey, 2D PCA), the codes of one real {gap}-frame stretch of a test motion "
-     "(coloured by time) and the straight latent path between its end codes (dashed), which latent in-painting "
-     "decodes.", "Figure 1")
 _add("table_eval_latent_regularity", "table", EVAL, "40_evaluation", "How far the codes of real {gap}-frame "
      "stretches of the test motions lie from the straight latent path between their end codes, relative to the "
      "spread of the training codes (0: perfectly straight, what latent interpolation assumes).", "Table 9")
@@ -166,12 +166,12 @@ _add("table_inbetween_ratio", "table", SEQ, "41_inbetweening", "In-betweener / S
 _add("table_inbetween_subjects", "table", SEQ, "41_inbetweening", "In-betweener / SLERP position error per test "
      "subject, gap length (frames) and protocol, with a paired bootstrap 95% interval; SLERP's own error in cm.",
      "Table 13")
-_per_protocol("inbetween_figure", "fig_inbetween_metrics_{protocol}", "figure", SEQ, "41_inbetweening",
-              _METRICS_CAPTION, {"keyframes": "Figure 18", "context": "Figure 19"})
 _per_protocol("inbetween_gap", "fig{n}_inpaint32_inbetween_{protocol}", "figure", SEQ, "41_inbetweening",
               "the in-betweener ({protocol} protocol) filling a 32-frame gap (frames {first}..{last}) of test trial "
               "{trial}: ten frames from keyframe {a} to keyframe {b}; model green, reference white, SLERP blue.",
               {"keyframes": "Figure 13", "context": "Figure 14"})
+_per_protocol("inbetween_figure", "fig_inbetween_metrics_{protocol}", "figure", SEQ, "41_inbetweening",
+              _METRICS_CAPTION, {"keyframes": "Figure 18", "context": "Figure 19"})
 _add("eval_windows_inbetween", "rows", SEQ, "41_inbetweening", "Every gap placement's metrics for the in-betweener.",
      role="inbetween_rows")
 _add("inbetween", "model", SEQ, "41_inbetweening", "The in-betweener for `humangen inpaint` (weights and config, no "
