@@ -107,14 +107,12 @@ def test_published_vs_ours_is_numeric_with_nan_at_the_reports_zeros(tmp_path):
     assert epochs["ours"] == 10
 
 
-def test_side_by_side_and_markdown(tmp_path):
+def test_side_by_side(tmp_path):
     w = c.inpaint_side_by_side(write_run(tmp_path))
     assert len(w) == 3 * len(STEPS) and list(w["model"].unique()) == list(c.MODELS)
     r = w[(w["model"] == "ae_small") & (w["step"] == 32)].iloc[0]
     assert r["latent / linear, ours"] == pytest.approx(3.0)
     assert np.isnan(w.iloc[0]["latent / linear, 2020"])
-    md = c.to_markdown(w)
-    assert "—" in md and "nan" not in md.lower() and "**" not in md
 
 
 def test_missing_tables_are_not_tested(tmp_path):

@@ -134,3 +134,13 @@ def test_trame_player_moves_in_time():
             p.set_frame(99)
     finally:
         p.plotter.close()
+
+
+def test_html_animation_is_the_same_bytes_every_time():
+    """A stored notebook must not change when nothing did: matplotlib's random element ids are replaced by a
+    digest of the frames, so two different animations still get different ids."""
+    a = player.show(motion(), frames=range(0, 4), step=1, backend="html", renderer="matplotlib").data
+    b = player.show(motion(), frames=range(0, 4), step=1, backend="html", renderer="matplotlib").data
+    c = player.show(motion(shift=5.0), frames=range(0, 4), step=1, backend="html", renderer="matplotlib").data
+    ids = [re.search(r"_anim_img([0-9a-f]{32})", h).group(1) for h in (a, b, c)]
+    assert a == b and ids[0] == ids[1] != ids[2]

@@ -9,7 +9,7 @@ Everything is read from files: the report's values and claims from `data/report2
 folder's `tables/*.csv` (a pipeline run's `reports/` or `build/<profile>/`). Columns are found by name (cells'
 `**` bold markers stripped, unit suffixes such as "gap 32 (cm)" accepted, a named or unnamed first column), so
 the tables may gain units or index names without breaking this module. The DataFrames stay numeric: a ratio over
-one of the report's printed zeros is NaN, and the renderer (`to_markdown` here, or the book) decides how to show
+one of the report's printed zeros is NaN, and the renderer (the book) decides how to show
 it. Every verdict comes from a rule stated in the `rule` column; no number in `ours` is typed by hand.
 """
 from __future__ import annotations
@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from .. import paths
+from .numbers import header_key
 
 MODELS = ("ae_large", "ae_small", "vae")
 INPAINT = {"ae_large": ("table1a", "table1a_inpaint_ae_large", "Table 1a"),
@@ -56,13 +57,6 @@ def why(e: Exception) -> str:
     return str(e.args[0]) if e.args else str(e)
 
 
-def _norm(name) -> str:
-    """Column/row key: lower case, no bold markers or surrounding spaces, no trailing unit "(cm)"/"[cm]"."""
-    s = str(name).replace("*", "").strip().lower()
-    s = re.sub(r"\s*[\(\[][^\)\]]*[\)\]]\s*$", "", s)
-    return re.sub(r"\s+", " ", s)
-
-
 def _numeric(s: pd.Series) -> pd.Series:
     """Cells as numbers where every non-empty cell is one (bold markers stripped), else the stripped strings."""
     if s.dtype != object and not pd.api.types.is_string_dtype(s):
@@ -83,32 +77,33 @@ class Table:
     df: pd.DataFrame
 
     def col(self, *names: str) -> pd.Series:
-        """The first column found by one of its names (compared as `_norm`, so aliases of a renamed column may be
+        """The first column found by one of its names (compared as `header_key`, so aliases of a renamed column may be
         given); Missing names the table and the columns it has."""
         for name in names:
-            want = _norm(name)
+            want = header_key(name)
             for c in self.df.columns:
-                if _norm(c) == want:
+                if header_key(c) == want:
                     return self.df[c]
         raise Missing(f"table {self.name} has no column {' or '.join(map(repr, names))} (it has "
                       f"{list(self.df.columns)})")
 
     def has(self, *names: str) -> bool:
-        return any(_norm(c) == _norm(n) for c in self.df.columns for n in names)
+        return any(header_key(c) == header_key(n) for c in self.df.columns for n in names)
 
     def row(self, key_col: str, key) -> pd.Series:
-        """The one row whose `key_col` equals key (strings compared as `_norm`, numbers as numbers)."""
+        """The one row whose `key_col` equals key (strings compared as `header_key`, numbers as numbers)."""
         keys = self.col(key_col)
-        hit = keys.map(_norm) == _norm(key) if isinstance(key, str) else pd.to_numeric(keys, errors="coerce") == key
+        hit = (keys.map(header_key) == header_key(key) if isinstance(key, str)
+               else pd.to_numeric(keys, errors="coerce") == key)
         if not hit.any():
             raise Missing(f"table {self.name} has no row {key_col}={key!r}")
         return self.df[hit.to_numpy()].iloc[0]
 
     def value(self, key_col: str, key, col: str) -> float:
         r = self.row(key_col, key)
-        want = _norm(col)
+        want = header_key(col)
         for c in r.index:
-            if _norm(c) == want:
+            if header_key(c) == want:
                 return float(r[c])
         raise Missing(f"table {self.name} has no column {col!r} (it has {list(self.df.columns)})")
 
@@ -263,24 +258,6 @@ def inpaint_side_by_side(out: Path) -> pd.DataFrame:
     return res.reset_index(drop=True)
 
 
-def to_markdown(df: pd.DataFrame, digits: int = 3, missing: str = "—") -> str:
-    """A pipe table: numbers to `digits` significant digits, NaN/NA as `missing`, booleans as yes/no."""
-    def fmt(v):
-        if v is None or (not isinstance(v, str) and pd.isna(v)):
-            return missing
-        if isinstance(v, (bool, np.bool_)):
-            return "yes" if v else "no"
-        if isinstance(v, (int, np.integer)):
-            return str(int(v))
-        if isinstance(v, (float, np.floating)):
-            return f"{v:.{digits}g}"
-        return str(v).replace("|", "\\|").replace("\n", " ")
-    head = "| " + " | ".join(str(c).replace("|", "\\|") for c in df.columns) + " |"
-    lines = [head, "|" + "---|" * len(df.columns)]
-    lines += ["| " + " | ".join(fmt(v) for v in r) + " |" for r in df.itertuples(index=False)]
-    return "\n".join(lines)
-
-
 # --- claims ----------------------------------------------------------------------------------------------------------
 
 
@@ -311,7 +288,7 @@ class _Run:
         """Per model (index): mean error, mean change (per frame), jumps per error."""
         t = self.t("table_autoencode_jumpiness", first_col="model")
         first = t.df.columns[0]
-        names = t.df[first].map(_norm)
+        names = t.df[first].map(header_key)
         err = t.col("mean error").astype(float).to_numpy()
         chg = t.col(*CHANGE).astype(float).to_numpy()
         jpe = t.col("jumps per error").astype(float).to_numpy() if t.has("jumps per error") else chg / err
@@ -320,19 +297,19 @@ class _Run:
     def regularity(self) -> pd.Series:
         t = self.t("table_eval_latent_regularity")
         return pd.Series(t.col("mean deviation / spread").astype(float).to_numpy(),
-                         index=t.col("model").map(_norm).to_numpy())
+                         index=t.col("model").map(header_key).to_numpy())
 
     def method_by_gap(self, name: str) -> pd.DataFrame:
-        """A method x gap table (rows: methods by `_norm`; columns: gap lengths as ints)."""
+        """A method x gap table (rows: methods by `header_key`; columns: gap lengths as ints)."""
         t = self.t(name)
         gaps = {}
         for c in t.df.columns:
-            m = re.search(r"(?:^|[\s_])gap (\d+)$", _norm(c))  # "gap 32", "gap 32 (cm)", "pos_cm gap 32"
+            m = re.search(r"(?:^|[\s_])gap (\d+)$", header_key(c))  # "gap 32", "gap 32 (cm)", "pos_cm gap 32"
             if m:
                 gaps[int(m.group(1))] = pd.to_numeric(t.df[c], errors="coerce").to_numpy()
         if not gaps:
             raise Missing(f"table {name} has no 'gap N' columns (it has {list(t.df.columns)})")
-        return pd.DataFrame(gaps, index=t.col("method").map(_norm).to_numpy())
+        return pd.DataFrame(gaps, index=t.col("method").map(header_key).to_numpy())
 
 
 def _pub() -> pd.Series:
@@ -641,7 +618,7 @@ def _c26(r: _Run):
       f"reproduce")
 def _c27(r: _Run):
     t = r.t("eval_windows_baselines")
-    df = pd.DataFrame({"method": t.col("method").map(_norm), "protocol": t.col("protocol").map(_norm),
+    df = pd.DataFrame({"method": t.col("method").map(header_key), "protocol": t.col("protocol").map(header_key),
                        "trial": t.col("trial").astype(str), "gap": t.col("gap").astype(int),
                        "mse": t.col("report_mse").astype(float)})
     df = df[df["protocol"] == "keyframes"]

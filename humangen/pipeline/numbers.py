@@ -89,17 +89,18 @@ def select_row(df: pd.DataFrame, row: dict) -> pd.Series:
     return hits.iloc[0]
 
 
-def _norm(name: str) -> str:
-    """A header as matched: lower case, no bold markers, no trailing unit ("(cm)", "[MSE]"), |x| read as abs x."""
-    n = re.sub(r"\s*[(\[][^()\[\]]*[)\]]\s*$", "", str(name).strip().strip("*").strip().lower())
-    return re.sub(r"\|([^|]+)\|", r"abs \1", n).strip()
+def header_key(name) -> str:
+    """A header (or row label) as matched here and in compare2020: lower case, no bold markers, no trailing unit
+    ("(cm)", "[MSE]"), |x| read as abs x, runs of spaces as one."""
+    n = re.sub(r"\s*[(\[][^()\[\]]*[)\]]\s*$", "", str(name).replace("*", "").strip().lower())
+    return re.sub(r"\s+", " ", re.sub(r"\|([^|]+)\|", r"abs \1", n)).strip()
 
 
 def column_of(df: pd.DataFrame, name: str) -> str:
-    """The header of `df` that is `name`, exactly or as _norm matches it (a unit added to a header keeps it)."""
+    """The header of `df` that is `name`, exactly or as header_key matches it (a unit added to a header keeps it)."""
     if name in df.columns:
         return name
-    hits = [c for c in df.columns if _norm(c) == _norm(name)]
+    hits = [c for c in df.columns if header_key(c) == header_key(name)]
     if len(hits) != 1:
         raise KeyError(f"no column {name!r} (the table has {list(df.columns)})")
     return hits[0]

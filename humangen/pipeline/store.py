@@ -5,8 +5,9 @@ smoke run (for nbval and for readers on the web).
     python -m humangen.pipeline.store --clean reports/notebooks/*.ipynb   # clean executed copies again
 
 Clean means: no execution timings or papermill metadata, no stderr (warnings name machine paths), no progress bars
-or widgets, no embedded images (the figures are files under the output folder; the notebook shows them when run),
-and paths inside the project written relative to it, so the committed notebooks stay small and only change when a
+or widgets, no embedded images (the figures are files under the output folder; the notebook shows them when run;
+the one exception is notebook 00's HTML5 player, whose frames live inside its HTML and whose ids are digests, so it
+too is byte-equal from run to run), and paths inside the project written relative to it, so the committed notebooks stay small and only change when a
 result does.
 """
 from __future__ import annotations

@@ -237,8 +237,9 @@ class Run:
     """One call of a training entry point: its folder, process state, checkpoints, history and step loop.
 
     Use as a context manager: entering sets threads, denormal flushing, device, ranks and the seeded RNG; leaving
-    restores the threads, the flushing and torch's global RNG. count_key names what the run counts ("epoch", "step") in checkpoints and
-    history; engine and threads are recorded with every checkpoint, with the device and number of ranks.
+    restores the threads, the flushing and torch's global RNG. count_key names what the run counts ("epoch",
+    "step") in checkpoints and history; engine, threads and the flushing are recorded with every checkpoint, with
+    the device and number of ranks.
     """
 
     def __init__(self, out_dir, kind: str, *, count_key: str, seed: int, threads: int, engine: str,

@@ -18,9 +18,11 @@ palette of `viz.poses`, so the player looks like the report's figures.
 """
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import math
 import os
+import re
 import warnings
 from typing import Mapping
 
@@ -289,6 +291,12 @@ def _html(layers, shown, fps, up, unit_cm, renderer, size, title, frame_offset, 
     limit_mb = max(20.0, 0.05 * len(images) + 1)  # never let matplotlib drop frames silently
     with matplotlib.rc_context({"animation.frame_format": "jpeg", "animation.embed_limit": limit_mb}):
         body = anim.to_jshtml(fps=fps, default_mode="loop")
+    # matplotlib names the page elements with a random uuid; a digest of the frames instead keeps a stored
+    # notebook byte-equal from run to run (and two different animations on one page apart)
+    m = re.search(r"_anim_img([0-9a-f]{32})", body)
+    if m:
+        digest = hashlib.blake2b(body.replace(m.group(1), "").encode(), digest_size=16).hexdigest()
+        body = body.replace(m.group(1), digest)
     caption = _caption(layers, shown, frame_offset, title)
     html = (f'<div class="humangen-player" data-frames="{len(images)}" data-first="{shown[0] + frame_offset}" '
             f'data-last="{shown[-1] + frame_offset}">{body}<p style="font-size:90%">{_escape(caption)}</p></div>')
