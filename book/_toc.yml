@@ -7,5 +7,6 @@ chapters:
   - file: protocol2020
   - file: evaluation
   - file: inbetweener
+  - file: walkmix
   - file: reproduces
   - file: reproducing

@@ -4,6 +4,11 @@
 
 --frames A:B names the missing frames A .. B-1 (0-based, as in Python); frames A-1 and B are the keyframes the
 fill starts and ends on, and a model that uses context reads the frames before A-1 too.
+
+The default model is the in-betweener trained on every walking dataset (notebook 42), on the shared body of
+humangen.retarget: a CMU, Bandai Namco or AMASS-layout file is retargeted onto it through the joint map its joint
+names choose, filled at the model's frame rate, and mapped back; an unknown skeleton gets an error listing the
+supported ones and how to train on your own data.
 """
 from __future__ import annotations
 
@@ -13,7 +18,7 @@ from pathlib import Path
 
 from . import paths
 
-DEFAULT_MODEL = paths.REPORTS / "models" / "inbetween.pt"
+DEFAULT_MODEL = paths.REPORTS / "models" / "inbetween_mix.pt"
 
 
 def parse_frames(specs: list[str], n_frames: int) -> list[tuple[int, int]]:
@@ -50,8 +55,9 @@ def _output_path(args) -> Path:
 
 def cmd_inpaint(args) -> int:
     from .device import resolve as resolve_device
-    from .fills import InbetweenFill, fill_slerp
+    from .fills import InbetweenFill, RetargetedFill, fill_slerp
     from .io.bvh import read_bvh, write_bvh
+    from .retarget import shared_body, source_of
 
     out_path = _output_path(args)
     resolve_device(args.device)  # a bad --device fails before any work, whatever the method
@@ -68,10 +74,18 @@ def cmd_inpaint(args) -> int:
             raise FileNotFoundError(f"{ckpt}: model checkpoint not found (train one with `make report`, or pass "
                                     "--model CKPT, or --method slerp)")
         fill = InbetweenFill.from_checkpoint(ckpt, device=args.device)
-        out = fill(motion, gaps, root="lerp")
         rate = float(fill.config["fps"])
-        used = f"model {ckpt}" + (f" (resampled {motion.fps:g} -> {rate:g} -> {motion.fps:g} fps)"
-                                  if abs(rate - motion.fps) > 1e-6 else "")
+        body = shared_body()
+        on_shared = fill.config["skeleton"] == body.signature()
+        if on_shared and motion.skeleton.signature() != body.signature():
+            source = source_of(motion.skeleton)  # an unknown skeleton fails here, listing the supported ones
+            out = RetargetedFill(fill, body)(motion, gaps, root="lerp")
+            via = f", retargeted {source.name} -> shared body -> {source.name}"
+        else:
+            out = fill(motion, gaps, root="lerp")
+            via = ""
+        used = f"model {ckpt}" + (f" (resampled {motion.fps:g} -> {rate:g} -> {motion.fps:g} fps{via})"
+                                  if abs(rate - motion.fps) > 1e-6 else f" ({via[2:]})" if via else "")
     write_bvh(out, out_path)
     n = sum(b - a - 1 for a, b in gaps)
     print(f"filled {n} frames in {len(gaps)} gap(s) of {args.input} with {used}; wrote {out_path}")
@@ -84,7 +98,8 @@ def main(argv=None) -> int:
     rp = sub.add_parser("report", help="run the notebooks and build the report (see python -m humangen.pipeline -h)")
     rp.add_argument("rest", nargs=argparse.REMAINDER)
     ip = sub.add_parser("inpaint", help="fill missing frames of a BVH file")
-    ip.add_argument("input", help="BVH file with the skeleton the model was trained on")
+    ip.add_argument("input", help="BVH file: a CMU, Bandai Namco or AMASS-layout skeleton for the default model, "
+                    "else the skeleton the --model was trained on")
     ip.add_argument("--frames", action="append", required=True, metavar="START:STOP",
                     help="missing frames START .. STOP-1 (repeat or comma-separate for several gaps)")
     ip.add_argument("--model", default=None,

@@ -252,13 +252,11 @@ def walk_mix(bandai_root: str | Path | None = None, cmu_root: str | Path | None 
     walks (forward, backward, left, right), every trial retargeted onto the shared body (centimetres, Y-up) and
     resampled to 30 fps. Bandai test: the styles in BANDAI_TEST_STYLES, all four directions. Subjects: CMU's
     ids, and "bandai-<style>" for Bandai, so a profile's val_subjects can hold out a training-side style.
-    The Bandai data (CC BY-NC 4.0) is not embedded: pass the folder holding its dataset-1_*.bvh files."""
-    if bandai_root is None:
-        raise DatasetError("walk-mix needs the Bandai Namco Research Motion Dataset 1 folder: "
-                           "dataset_args={'bandai_root': '<folder with dataset-1_walk_*.bvh>'}")
-    root = Path(bandai_root)
+    bandai_root: the folder of dataset-1_walk*.bvh files; default data/bandai-walk-1 (shipped, CC BY-NC 4.0)."""
+    root = Path(bandai_root) if bandai_root is not None else paths.DATA / "bandai-walk-1"
     if not root.is_dir():
-        raise DatasetError(f"{root}: Bandai Namco folder not found")
+        raise DatasetError(f"{root}: Bandai Namco folder not found (walk-mix reads its dataset-1_walk*.bvh files; "
+                           "dataset_args={'bandai_root': '<folder>'})")
     cmu = cmu_walk(cmu_root)
     trials = [replace(t, unit_cm=CMU_UNIT_CM, drop_first_frame=True) for t in cmu.trials]
     for f in sorted(root.glob("dataset-1_walk*.bvh")):

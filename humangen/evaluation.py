@@ -7,6 +7,7 @@ Everything else is wiped (NaN) before the method is called, so no method can pee
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -328,4 +329,56 @@ def goal_table(ratios, protocol_col: str = "protocol"):
                      "goal, gaps >= 32": goal,
                      "goal met": bool(worst_long is not None and worst_long["ratio"] <= goal
                                       and worst_any["ratio"] <= NOT_WORSE)})
+    return pd.DataFrame(rows)
+
+
+# Issue 10's goals for the model trained on every walking dataset, on each test set (model / SLERP position error):
+# (test set, protocol or None for both, shortest gap s, longest gap s, at most). Test sets: "CMU" (subjects 08 and
+# 09 together), "CMU 09", "Bandai" (its held-out styles); see pipeline.tables.test_set.
+MIX_GOALS = [
+    ("CMU", None, 0.0, math.inf, NOT_WORSE),
+    ("Bandai", None, 0.0, math.inf, NOT_WORSE),
+    ("CMU", "keyframes", 0.25, math.inf, GOALS["keyframes"]),
+    ("CMU", "context", 0.25, math.inf, GOALS["context"]),
+    ("CMU 09", None, 0.25, math.inf, 0.6),
+    ("Bandai", None, 1.0, 1.0, 0.6),
+    ("Bandai", None, 2.0, 2.0, 0.75),
+]
+
+
+def _span(lo: float, hi: float) -> str:
+    if lo == hi:
+        return f"at {lo:g} s"
+    return "at every gap" if lo == 0 and math.isinf(hi) else f"at gaps >= {lo:g} s"
+
+
+def mix_goal_names(goals=MIX_GOALS) -> list[tuple[str, str, float, float, float, str]]:
+    """(test set, protocol, lo s, hi s, limit, name) per goal and protocol, in order: a goal for both protocols is
+    two rows. The names are the `goal` column of mix_goal_table."""
+    out = []
+    for test_set, protocol, lo, hi, limit in goals:
+        for p in ([protocol] if protocol else list(PROTOCOLS)):
+            what = "never worse than SLERP" if limit == NOT_WORSE else f"<= {limit:g}x SLERP"
+            out.append((test_set, p, lo, hi, limit, f"{test_set}, {p}: {what} {_span(lo, hi)}"))
+    return out
+
+
+def mix_goal_table(ratios, goals=MIX_GOALS):
+    """One row per goal, protocol and model: the worst mean ratio over the goal's gaps (and its gap and interval),
+    the limit, whether it is met and by how much it is missed (worst - limit; <= 0 when met). ratios: rows with
+    protocol, test set, model, gap_s, ratio, lo, hi (pipeline.tables.mix_ratios)."""
+    import pandas as pd
+
+    rows = []
+    for test_set, p, lo, hi, limit, name in mix_goal_names(goals):
+        for model, d in ratios[(ratios["test set"] == test_set) & (ratios["protocol"] == p)].groupby(
+                "model", sort=False):
+            d = d[(d["gap_s"] >= lo - 1e-9) & (d["gap_s"] <= hi + 1e-9)]
+            if not len(d):
+                continue
+            w = d.loc[d["ratio"].idxmax()]
+            rows.append({"goal": name, "test set": test_set, "protocol": p, "model": model,
+                         "worst ratio": float(w["ratio"]), "at gap s": float(w["gap_s"]), "lo": float(w["lo"]),
+                         "hi": float(w["hi"]), "limit": float(limit), "met": bool(w["ratio"] <= limit),
+                         "missed by": float(w["ratio"] - limit)})
     return pd.DataFrame(rows)

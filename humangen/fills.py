@@ -21,7 +21,7 @@ from .device import resolve as resolve_device
 from . import rotations as rot
 from .features import Normalizer, features_to_rotations, pose_features
 from .models.inbetween import Inbetweener, feet_root_height
-from .motion import Motion, resample, splice
+from .motion import Motion, bridge_unknown, known_frames, resample, splice
 from .windows import WindowItem, build_windows, interp_matrix
 
 Gap = tuple[int, int]
@@ -169,6 +169,55 @@ class LatentFill:
         return out
 
 
+class RetargetedFill:
+    """A fill trained on one body (`skeleton`: the shared body of humangen.retarget, or a dataset's skeleton) for a
+    motion on any skeleton a joint map fits (CMU, Bandai Namco, AMASS/SMPL; `retarget.source_of`): the motion is
+    retargeted onto the model's body, filled there (the fill resamples to its own rate), and retargeted back; joints
+    of the motion no map covers (CMU's fingers) are SLERPed, translations lerped. Only the frames inside the gaps
+    change, so the known frames are the input's own, bit for bit."""
+
+    def __init__(self, fill, skeleton, name: str | None = None):
+        self.fill, self.skeleton = fill, skeleton
+        self.name = name or getattr(fill, "name", "retargeted")
+        if hasattr(fill, "context"):
+            self.context = fill.context  # evaluate() checks it against the protocol
+
+    def __call__(self, motion: Motion, gaps: list[Gap], root: str = "lerp") -> Motion:
+        from .retarget import retarget
+
+        if motion.skeleton.signature() == self.skeleton.signature():
+            return self.fill(motion, gaps, root)
+        check_gaps(motion.n_frames, gaps)
+        known = known_frames(motion)
+        there = retarget(bridge_unknown(motion), self.skeleton)  # retargeting takes no NaN: bridged, then unknown again
+        there.lrot[~known], there.root_pos[~known] = np.nan, np.nan
+        filled = bridge_unknown(self.fill(there, gaps, root))
+        slerp = fill_slerp(motion, gaps, root=root)
+        back = retarget(filled, motion.skeleton, up_axis=motion.up_axis, unmapped=slerp.lrot)
+        if motion.joint_trans is not None:
+            back = self._in_source_convention(back, slerp)
+        return splice(motion, back, gaps)
+
+    @staticmethod
+    def _in_source_convention(back: Motion, slerp: Motion) -> Motion:
+        """A file that animates joint translations (Bandai: the trajectory on Hips, the root still at the origin)
+        keeps them: its lerped translations, with the trajectory joint's moved so that joint lands where the
+        retargeted fill puts it."""
+        from .retarget import _anchor, source_of
+
+        sk = back.skeleton
+        a = _anchor(sk, source_of(sk))
+        target = back.positions()[:, a]
+        out = replace(back, root_pos=slerp.root_pos.copy(), joint_trans=slerp.joint_trans.copy())
+        if a == 0:
+            out.root_pos[:] = target
+            return out
+        grot, gpos = out.global_()
+        p = sk.parents[a]
+        out.joint_trans[:, a] = np.einsum("tji,tj->ti", grot[:, p], target - gpos[:, p])  # R_p^T (x - x_p)
+        return out
+
+
 class InbetweenFill:
     """`fill(motion, gaps, root="lerp") -> Motion` with a trained in-betweening model.
 
@@ -225,20 +274,28 @@ class InbetweenFill:
 
     def _at_model_rate(self, motion: Motion, gaps: list[Gap], root: str, rate: float) -> Motion:
         """A motion at another frame rate: resampled to the model's, filled, resampled back; the known frames are
-        the input's own. The resampled keyframes lie at or just outside the original ones, so with a
-        non-integer ratio the frames before a and after b must be known too."""
+        the input's own. Unknown (NaN) frames are bridged from the known ones before resampling, and each resampled
+        keyframe must come from known frames only: with a non-integer ratio the frames just before a and after b
+        must be known too."""
         r = rate / motion.fps
-        hi = resample(motion, rate)
+        known = known_frames(motion)
+        hi = resample(bridge_unknown(motion), rate)
+        src = np.arange(hi.n_frames) / r  # each resampled frame's time in the input's frames
+        i0 = np.clip(np.floor(src + 1e-9).astype(int), 0, motion.n_frames - 1)
+        i1 = np.clip(np.ceil(src - 1e-9).astype(int), 0, motion.n_frames - 1)
+        hi_known = known[i0] & known[i1]  # made of known frames only; the others stay unknown (NaN)
+        hi.lrot[~hi_known], hi.root_pos[~hi_known] = np.nan, np.nan
+        if hi.joint_trans is not None:
+            hi.joint_trans[~hi_known] = np.nan
         hgaps = []
         for a, b in gaps:
             ha, hb = int(np.floor(a * r + 1e-9)), int(np.ceil(b * r - 1e-9))
             hb = min(hb, hi.n_frames - 1)
-            for f in (ha, hb):
-                if not (np.isfinite(hi.lrot[f]).all() and np.isfinite(hi.root_pos[f]).all()):
-                    raise ValueError(f"{self.name}: gap ({a}, {b}) at {motion.fps:g} fps: resampling to the model's "
-                                     f"{rate:g} fps needs the frames around the keyframes to be known")
+            if not (hi_known[ha] and hi_known[hb]):
+                raise ValueError(f"{self.name}: gap ({a}, {b}) at {motion.fps:g} fps: resampling to the model's "
+                                 f"{rate:g} fps needs the frames around the keyframes to be known")
             hgaps.append((ha, hb))
-        back = resample(self._fill(hi, hgaps, root), motion.fps)
+        back = resample(bridge_unknown(self._fill(hi, hgaps, root)), motion.fps)
         n = min(back.n_frames, motion.n_frames)
         return splice(motion, replace(back, lrot=back.lrot[:n], root_pos=back.root_pos[:n],
                                       joint_trans=None if back.joint_trans is None else back.joint_trans[:n]), gaps)

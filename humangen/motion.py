@@ -132,6 +132,37 @@ def mirror_motion(lrot, root, trans, perm, lat: int, world_axis: int):
     return out, r, tr
 
 
+def known_frames(motion: Motion) -> np.ndarray:
+    """(T,) True where a frame's rotations and translations are all finite (an unseen frame is NaN)."""
+    ok = np.isfinite(motion.lrot).all(axis=(1, 2, 3)) & np.isfinite(motion.root_pos).all(axis=1)
+    if motion.joint_trans is not None:
+        ok &= np.isfinite(motion.joint_trans).all(axis=(1, 2))
+    return ok
+
+
+def bridge_unknown(motion: Motion) -> Motion:
+    """The motion with every unknown (non-finite) frame SLERPed (translations lerped) between the nearest known
+    frames, held beyond the first and last: for code that cannot take NaN (resampling, retargeting), reading only
+    what is known. A motion with no known frame is an error."""
+    ok = known_frames(motion)
+    if ok.all():
+        return motion
+    k = np.flatnonzero(ok)
+    if not k.size:
+        raise ValueError(f"{motion.name}: no known frame (every frame has NaN)")
+    t = np.flatnonzero(~ok)
+    j = np.searchsorted(k, t)
+    k0, k1 = k[np.clip(j - 1, 0, k.size - 1)], k[np.clip(j, 0, k.size - 1)]
+    u = np.where(k1 > k0, (t - k0) / np.maximum(k1 - k0, 1), 0.0)
+    out = motion.copy()
+    out.lrot[t] = rot.slerp_pairs(motion.lrot[k0], motion.lrot[k1], u)
+    out.root_pos[t] = (1 - u[:, None]) * motion.root_pos[k0] + u[:, None] * motion.root_pos[k1]
+    if out.joint_trans is not None:
+        out.joint_trans[t] = ((1 - u[:, None, None]) * motion.joint_trans[k0]
+                              + u[:, None, None] * motion.joint_trans[k1])
+    return out
+
+
 def time_warp(lrot, root, trans, speed: float):
     """Resample a motion `speed` times faster (same fps): SLERP between the two nearest frames, lerp for
     translations. Walking faster is not only walking in fast-forward, but cadence is what a gap must guess."""

@@ -454,7 +454,8 @@ def _anchor(sk: Skeleton, smap: SourceMap) -> int:
     return sk.names.index(inv[SHARED_ROOT])
 
 
-def retarget(motion: Motion, target: Skeleton | None = None, up_axis: int | None = None) -> Motion:
+def retarget(motion: Motion, target: Skeleton | None = None, up_axis: int | None = None,
+             unmapped: np.ndarray | None = None) -> Motion:
     """The motion on another skeleton: the shared body by default (Y-up, centimetres), or any skeleton a joint map
     fits (a CMU, Bandai or SMPL skeleton, for the way back). up_axis: the result's up axis; default Y for the
     shared body, else the target family's usual one (Z for SMPL); the input's is motion.up_axis (set from the
@@ -462,7 +463,8 @@ def retarget(motion: Motion, target: Skeleton | None = None, up_axis: int | None
     source's units enter through its skeleton (read a BVH with the dataset's unit_cm). Per-joint animated
     translations (Bandai's constant ones) are not carried: the result uses the target's offsets, its root
     translation carrying the trajectory. Frame rate and `source` are kept; source["retarget"] records the maps
-    and the leg-length ratio."""
+    and the leg-length ratio. unmapped (T, J_target, 3, 3): local rotations for the target joints no source joint
+    maps onto (the way back to a CMU skeleton's fingers, say); default their rest pose."""
     target = target if target is not None else shared_body()
     src = motion.skeleton
     smap, dmap = source_of(src), source_of(target)
@@ -477,6 +479,8 @@ def retarget(motion: Motion, target: Skeleton | None = None, up_axis: int | None
         if k in pairs:
             s = pairs[k]
             gt[:, k] = m @ gs[:, s] @ (b_src[s].T @ b_dst[k])
+        elif unmapped is not None:  # no source: the rotation the caller keeps for it
+            gt[:, k] = (gt[:, p] if p >= 0 else np.eye(3)) @ unmapped[:, k]
         else:  # no source: the rest pose relative to the parent
             gt[:, k] = (m if p < 0 else gt[:, p]) @ ((np.eye(3) if p < 0 else b_dst[p].T) @ b_dst[k])
     lrot = _local_rotations(target, gt)

@@ -7,7 +7,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("HUMANGEN_PROGRESS", "0")
-SHARED = ROOT.parent / "shared"
 
 
 @pytest.fixture(scope="session")
@@ -17,9 +16,8 @@ def cmu():
     return load_dataset("cmu-walk")
 
 
-def needs_shared(sub: str) -> Path:
-    """A path under ../shared, or skip: it exists only on the developers' machines."""
-    p = SHARED / sub
-    if not p.exists():
-        pytest.skip(f"{p} not present (only on the developers' machines)")
+def shipped(sub: str) -> Path:
+    """A path under the project root that the project ships (data/...): its absence is a failure, not a skip."""
+    p = ROOT / sub
+    assert p.exists(), f"{p}: shipped data missing"
     return p

@@ -5,7 +5,7 @@ from scipy.spatial.transform import Rotation
 from humangen.io.bvh import BVHError, parse_bvh, read_bvh, write_bvh
 from humangen.paths import DATA
 
-from conftest import needs_shared
+from conftest import shipped
 
 CMU_FILE = DATA / "cmu-walk" / "08" / "08_01.bvh"
 
@@ -118,7 +118,7 @@ def test_round_trip_real_file(tmp_path):
 
 
 def test_reads_bandai_file_when_present():
-    folder = needs_shared("data/bandai-walk-1")
+    folder = shipped("data/bandai-walk-1")
     m = read_bvh(folder / "dataset-1_walk_normal_001.bvh")
     assert m.fps == 30.0 and m.skeleton.n_joints == 22 and m.joint_trans is not None
 

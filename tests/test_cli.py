@@ -11,6 +11,8 @@ from humangen.paths import DATA, ROOT
 from test_bvh import SIX
 
 SHIPPED = DATA / "cmu-walk" / "08" / "08_03.bvh"
+BANDAI = DATA / "bandai-walk-1" / "dataset-1_walk-back_sad_001.bvh"  # a held-out (test) style
+CMU_MODEL = ROOT / "reports" / "models" / "inbetween.pt"  # notebook 41's, trained on cmu-walk at 120 fps
 
 
 def test_parse_frames():
@@ -32,19 +34,25 @@ def test_inpaint_slerp_on_a_shipped_bvh(tmp_path):
     assert np.abs(b.lrot[100:140] - a.lrot[100:140]).max() > 1e-3
 
 
-def test_inpaint_with_the_report_model_on_a_shipped_bvh(tmp_path):
+@pytest.mark.parametrize("path, frames", [(SHIPPED, (100, 140)), (BANDAI, (40, 70))])
+def test_inpaint_with_the_default_model_on_cmu_and_bandai_files(tmp_path, path, frames):
+    """The default (walk-mix) model takes a CMU file (31 joints, 120 fps, CMU units) and a Bandai one (22 joints,
+    30 fps, cm, a translation on every joint) as they are: the known frames come back as written, the gap closer to
+    the real motion than holding the pose."""
     if not cli.DEFAULT_MODEL.exists():
-        pytest.skip(f"{cli.DEFAULT_MODEL} is written by the paper profile's notebook 41")
+        pytest.skip(f"{cli.DEFAULT_MODEL} is written by the paper profile's notebook 42")
+    a0, b0 = frames
     out = tmp_path / "filled.bvh"
-    r = subprocess.run([sys.executable, "-m", "humangen", "inpaint", str(SHIPPED), "--frames", "100:140",
+    r = subprocess.run([sys.executable, "-m", "humangen", "inpaint", str(path), "--frames", f"{a0}:{b0}",
                         "-o", str(out)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
-    a, b = read_bvh(SHIPPED), read_bvh(out)
-    np.testing.assert_allclose(b.lrot[:99], a.lrot[:99], atol=1e-6)
-    np.testing.assert_allclose(b.lrot[141:], a.lrot[141:], atol=1e-6)
-    # the model's fill is closer to the real motion than holding the pose would be
-    err = np.abs(b.positions()[100:140] - a.positions()[100:140]).mean()
-    hold = np.abs(a.positions()[99][None] - a.positions()[100:140]).mean()
+    assert "retargeted" in r.stdout
+    a, b = read_bvh(path), read_bvh(out)
+    assert b.skeleton.names == a.skeleton.names and b.n_frames == a.n_frames
+    np.testing.assert_allclose(b.lrot[:a0 - 1], a.lrot[:a0 - 1], atol=1e-5)
+    np.testing.assert_allclose(b.lrot[b0 + 1:], a.lrot[b0 + 1:], atol=1e-5)
+    err = np.abs(b.positions()[a0:b0] - a.positions()[a0:b0]).mean()
+    hold = np.abs(a.positions()[a0 - 1][None] - a.positions()[a0:b0]).mean()
     assert err < hold
 
 
@@ -137,14 +145,15 @@ def test_a_30_fps_file_is_resampled_to_the_models_rate_and_back(tmp_path):
     from humangen.metrics import joint_position_error_cm
     from humangen.motion import resample
 
-    if not cli.DEFAULT_MODEL.exists():
-        pytest.skip("no committed in-betweener")
+    if not CMU_MODEL.exists():
+        pytest.skip("no committed CMU-only in-betweener")
     m30 = resample(read_bvh(SHIPPED)[1:], 30.0)
     write_bvh(m30, tmp_path / "in30.bvh")
     m30 = read_bvh(tmp_path / "in30.bvh")
     specs = [f"{a}:{a + 8}" for a in range(20, m30.n_frames - 20, 20)]
     out = tmp_path / "out30.bvh"
-    assert cli.main(["inpaint", str(tmp_path / "in30.bvh"), "--frames", ",".join(specs), "-o", str(out)]) == 0
+    assert cli.main(["inpaint", str(tmp_path / "in30.bvh"), "--frames", ",".join(specs), "--model", str(CMU_MODEL),
+                     "-o", str(out)]) == 0
     filled = read_bvh(out)
     assert filled.fps == pytest.approx(30.0) and filled.n_frames == m30.n_frames
     gaps = cli.parse_frames(specs, m30.n_frames)
@@ -155,7 +164,7 @@ def test_a_30_fps_file_is_resampled_to_the_models_rate_and_back(tmp_path):
     slerp_err = joint_position_error_cm(fill_slerp(m30, gaps, root="lerp"), m30, gap_frames)
     assert model_err < 0.9 * slerp_err  # 8 frames at 30 fps are 32 at the model's 120: it beats SLERP there
     # run as if it were 120 fps (what the CLI did before): another, worse answer
-    naive = InbetweenFill.from_checkpoint(cli.DEFAULT_MODEL)._fill(m30, gaps, "lerp")
+    naive = InbetweenFill.from_checkpoint(CMU_MODEL)._fill(m30, gaps, "lerp")
     assert joint_position_error_cm(naive, m30, gap_frames) > model_err
 
 

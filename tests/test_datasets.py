@@ -7,7 +7,7 @@ from humangen import datasets, paths
 from humangen.datasets import DatasetError, find_trial, load_dataset
 from humangen.features import Normalizer, features_to_rotations, pose_features
 
-from conftest import needs_shared
+from conftest import shipped
 from test_bvh import SIX
 
 
@@ -104,7 +104,7 @@ def test_bvh_folder_pattern_split(tmp_path, tmp_cache):
 
 
 def test_bandai_folder_when_present(tmp_cache):
-    folder = needs_shared("data/bandai-walk-1")
+    folder = shipped("data/bandai-walk-1")
     ds = load_dataset("bvh-folder", root=folder, test=["*_old_*", "*_proud_*"], cache=False)
     assert len(ds.motions) == 75 and len(ds.test_ids) == 10
     assert sum(m.n_frames for m in ds.motions.values()) == 15498
@@ -203,12 +203,12 @@ def test_hidden_files_are_never_trials(tmp_path, tmp_cache):
 
 
 def test_walk_mix_needs_its_bandai_folder(tmp_path):
-    """walk-mix reads Bandai's walks from wherever the user keeps them; without them the error says what to pass."""
+    """walk-mix reads the shipped Bandai walks by default, or a folder the user names; a wrong folder gets an error
+    naming it and what to pass."""
     from humangen.datasets import DatasetError, get_spec
 
-    with pytest.raises(DatasetError, match="bandai_root"):
-        get_spec("walk-mix")
-    with pytest.raises(DatasetError, match="not found"):
+    assert any(t.subject == "bandai-sad" for t in get_spec("walk-mix").trials)
+    with pytest.raises(DatasetError, match="not found.*bandai_root"):
         get_spec("walk-mix", bandai_root=tmp_path / "nowhere")
     (tmp_path / "dataset-1_walk_normal_001.bvh").write_text("not read: the split is decided by names")
     with pytest.raises(DatasetError, match="bandai-sad"):
@@ -221,7 +221,7 @@ def test_walk_mix_is_one_body_at_one_rate():
     from humangen import datasets
     from humangen.retarget import SHARED_JOINTS
 
-    root = needs_shared("data/bandai-walk-1")
+    root = shipped("data/bandai-walk-1")
     ds = datasets.load_dataset("walk-mix", bandai_root=str(root), cache=False)
     assert {m.fps for m in ds.motions.values()} == {30.0}
     assert {tuple(m.skeleton.names) for m in ds.motions.values()} == {tuple(SHARED_JOINTS)}

@@ -230,10 +230,10 @@ def test_calibration_on_held_out_trials(small, tmp_path):
 
 def test_bandai_joint_trans_skeleton_when_present(small, tmp_path):
     """30 fps, 22 joints, translation channels on every joint (joint_trans): trains and fills without NaN."""
-    from conftest import needs_shared
+    from conftest import shipped
     from humangen.datasets import Dataset, load_dataset
 
-    folder = needs_shared("data/bandai-walk-1")
+    folder = shipped("data/bandai-walk-1")
     full = load_dataset("bvh-folder", root=folder, test=["*_old_*", "*_proud_*"])
     longest = sorted(full.train_ids, key=lambda t: -full.motions[t].n_frames)[:2] + full.test_ids[:1]
     spec = replace(full.spec, trials=[t for t in full.spec.trials if t.id in longest])
@@ -272,3 +272,27 @@ def test_z_up_data_trains_as_y_up(small, tmp_path):
     np.testing.assert_allclose(cz["s_pos"], cy["s_pos"], rtol=1e-6)
     cols = ["loss", "pos_cm", "rot", "skate"]
     np.testing.assert_allclose(hz[cols].to_numpy(), hy[cols].to_numpy(), rtol=1e-5)
+
+
+def test_unseen_frames_are_bridged_for_resampling_and_stay_unseen(small, trained):
+    """A 120 fps model on a 30 fps motion whose unseen frames are NaN (as the evaluation passes them): resampling
+    cannot take NaN, so the known frames are bridged, and the frames made of unseen ones are unknown again at the
+    model's rate; the fill equals the one of the fully known motion, since the model reads only known frames
+    (keyframes protocol: context 1) and both keyframes are known."""
+    from humangen.fills import InbetweenFill
+    from humangen.motion import resample
+
+    _, _, out = trained
+    fill = InbetweenFill.from_checkpoint(out / CHECKPOINT, context=1)
+    m = resample(small.motions["08_01"][:240], 30.0)
+    gaps = [(10, 20), (30, 42)]
+    seen = m.copy()
+    hidden = np.ones(m.n_frames, dtype=bool)
+    for a, b in gaps:
+        hidden[[a, b]] = False
+    seen.lrot[hidden], seen.root_pos[hidden] = np.nan, np.nan
+    a = fill(seen, gaps, root="lerp")
+    b = fill(m, gaps, root="lerp")
+    inside = np.concatenate([np.arange(x + 1, y) for x, y in gaps])
+    assert np.isfinite(a.lrot[inside]).all()
+    np.testing.assert_allclose(a.lrot[inside], b.lrot[inside], atol=1e-9)

@@ -1,14 +1,13 @@
 """humangen.retarget: one shared body for CMU, Bandai Namco and SMPL skeletons, and back.
 
-Bandai files are read from ../shared/data/bandai-walk-1 (CC BY-NC, not shipped with the project); those tests skip
-where it is absent. CMU comes from data/cmu-walk, SMPL is a synthetic motion on the built-in template skeleton.
+Bandai files are read from data/bandai-walk-1 (shipped, CC BY-NC 4.0). CMU comes from data/cmu-walk, SMPL is a synthetic motion on the built-in template skeleton.
 """
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from conftest import ROOT, needs_shared
+from conftest import ROOT, shipped
 from humangen import retarget as rt
 from humangen import rotations as rot
 from humangen.io.bvh import read_bvh
@@ -26,7 +25,7 @@ def cmu():
 
 
 def _bandai(name):
-    return read_bvh(needs_shared(name), unit_cm=1.0)
+    return read_bvh(shipped(name), unit_cm=1.0)
 
 
 @pytest.fixture(scope="module")

@@ -39,7 +39,7 @@ SOURCE = paths.ROOT / "book"
 # the chapter (a file of book/) each notebook's artefacts and executed copies belong to
 CHAPTER_OF_NOTEBOOK = {"00_data": "data", "10_train": "models", "20_autoencoding": "models",
                        "30_inpainting": "protocol2020", "40_evaluation": "evaluation",
-                       "41_inbetweening": "inbetweener"}
+                       "41_inbetweening": "inbetweener", "42_walk_mix": "walkmix"}
 OTHER_CHAPTER = "evaluation"  # where an artefact of a notebook not listed above goes
 MAX_ROWS = 40  # longer tables (per-epoch histories) show their first and last rows
 ANIMATION = (".gif",)

@@ -140,3 +140,58 @@ def latent_figure(out: Outputs, ds: Dataset, fills: dict, gap: int = 32):
     fig = plots.latent_maps(panels, f"Figure 1 (measured): latent codes, first two principal components; "
                                     f"frames {a}..{a + gap} of {ds.test_ids[0]}")
     return reg, out.save_figure(fig, "fig01_latent_regularity", gap=gap)
+
+
+def mix_ratio_figure(out: Outputs, role: str, ratios, goals, test_sets=("CMU", "CMU 08", "CMU 09", "Bandai")):
+    """Each model / SLERP against gap length in seconds: a row per protocol, a column per test set, the paired
+    95% interval shaded, 1 (SLERP) and each goal's limit over its gaps dashed."""
+    import matplotlib.pyplot as plt
+
+    from .. import evaluation as E
+
+    protocols = list(dict.fromkeys(ratios["protocol"]))
+    fig, axes = plt.subplots(len(protocols), len(test_sets), figsize=(4.2 * len(test_sets), 3.4 * len(protocols)),
+                             sharex=True, squeeze=False)
+    styles = [dict(color="#1f77b4", ls="--", marker="s", mfc="none"), dict(color="#2ca02c", ls="-", marker="o", lw=2)]
+    for i, p in enumerate(protocols):
+        for j, ts in enumerate(test_sets):
+            ax = axes[i, j]
+            d = ratios[(ratios.protocol == p) & (ratios["test set"] == ts)]
+            for k, (model, m) in enumerate(d.groupby("model", sort=False)):
+                m = m.sort_values("gap_s")
+                ax.fill_between(m["gap_s"], m["lo"], m["hi"], color=styles[k % 2]["color"], alpha=0.2, lw=0)
+                ax.plot(m["gap_s"], m["ratio"], label=model, **styles[k % 2])
+            ax.axhline(1.0, color="0.4", lw=1)
+            xmin, xmax = (d["gap_s"].min(), d["gap_s"].max()) if len(d) else (0.1, 4.0)
+            for set_, prot, lo, hi, limit in E.MIX_GOALS:
+                if set_ != ts or prot not in (None, p) or limit >= 1:
+                    continue
+                if lo == hi:
+                    ax.plot([lo], [limit], "r_", ms=16, mew=2)
+                else:
+                    ax.hlines(limit, max(lo, xmin), xmax, colors="r", linestyles=":")
+            ax.set_xscale("log")
+            ax.set_xticks(sorted(set(ratios["gap_s"].round(3))), minor=False)
+            ax.set_xticklabels([f"{x:g}" for x in sorted(set(ratios["gap_s"].round(3)))], fontsize=8)
+            ax.minorticks_off()
+            ax.set_title(f"{ts}, {p}")
+            ax.set_ylim(bottom=0)
+            if j == 0:
+                ax.set_ylabel("position error / SLERP's")
+            if i == len(protocols) - 1:
+                ax.set_xlabel("gap length (s)")
+            ax.grid(alpha=0.3)
+    axes[0, -1].legend(fontsize=8, loc="lower right")
+    number = out.artifact(role).number
+    fig.suptitle(f"{number}: trained on CMU only vs on every walking dataset, against SLERP (below 1: better)")
+    fig.tight_layout()
+    met = int(goals[goals.model == goals.model.iloc[-1]]["met"].sum()) if len(goals) else 0
+    return out.save_figure(fig, role, sets=", ".join(test_sets), met=met)
+
+
+def mix_bodies_figure(out: Outputs, role: str, motions: dict, seconds: float = 1.0):
+    """Walks of different datasets on the shared body, one row each (humangen.retarget.figure_side_by_side)."""
+    from ..retarget import figure_side_by_side
+
+    png = figure_side_by_side(motions, out.path(role), seconds=seconds)
+    return out.record_figure(png, role, walks=", ".join(motions), seconds=seconds)

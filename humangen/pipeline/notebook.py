@@ -52,6 +52,15 @@ class Run:
     def inbetween_checkpoint(self) -> dict:
         return models.inbetween_checkpoint(self.ds, self.prof["inbetween"], self.prof["models_dir"], self.seed)
 
+    def mix_dataset(self) -> Dataset:
+        """The profile's `mix` dataset (walk-mix: every walking dataset on one body, at one rate)."""
+        return load_dataset(self.prof["mix"]["dataset"], **self.prof["mix"]["dataset_args"])
+
+    def mix_checkpoint(self, ds: Dataset | None = None) -> dict:
+        """The in-betweener trained on the `mix` dataset with the `mix` section's recipe, or loaded when it was."""
+        return models.inbetween_checkpoint(ds or self.mix_dataset(), self.prof["mix"]["inbetween"],
+                                           self.prof["models_dir"], self.seed)
+
     def gif_range(self, motion, start: int = 0) -> range:
         return figures.gif_range(motion, start, float(self.prof["gif_seconds"]))
 

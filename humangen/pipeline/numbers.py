@@ -170,6 +170,34 @@ def specs() -> list[Number]:
             out.append(Number(f"subject{subj}_ratio_{p}_gap128", subjects, {"protocol": p, "subject": subj,
                                                                             "gap": 128}, "ratio", ".3f",
                               f"in-betweener / SLERP for subject {subj}, {p}, gap 128"))
+    out += mix_specs()
+    return out
+
+
+MIX_MODELS = {"walk-mix": "mix", "CMU only": "cmu"}  # notebook 42's model names -> the numbers' name part
+
+
+def mix_specs() -> list[Number]:
+    """Notebook 42: each goal's worst ratio and verdict per model, and the ratios at 1 s and 2 s per test set."""
+    from ..evaluation import mix_goal_names
+
+    out = []
+    goal, ratio = _file("table_mix_goal"), _file("table_mix_ratio")
+    for i, (*_, name) in enumerate(mix_goal_names(), start=1):
+        for model, short in MIX_MODELS.items():
+            out += [Number(f"mixgoal{i}_{short}_worst", goal, {"goal": name, "model": model}, "worst ratio", ".3f",
+                           f"{model}: worst ratio, {name}"),
+                    Number(f"mixgoal{i}_{short}_met", goal, {"goal": name, "model": model}, "met", "met/not met",
+                           f"{model}: {name}")]
+        out.append(Number(f"mixgoal{i}_limit", goal, {"goal": name, "model": "walk-mix"}, "limit", ".2f",
+                          f"limit, {name}"))
+    for p in PROTOCOLS:
+        for ts, tag in (("CMU", "cmu"), ("CMU 08", "cmu08"), ("CMU 09", "cmu09"), ("Bandai", "bandai")):
+            for model, short in MIX_MODELS.items():
+                for gap, sec in ((30, "1s"), (60, "2s")):
+                    out.append(Number(f"mix_{short}_{tag}_{p}_{sec}", ratio, {"protocol": p, "test set": ts,
+                                                                             "model": model, "gap": gap},
+                                      "ratio", ".3f", f"{model} / SLERP, {ts}, {p}, {sec}"))
     return out
 
 
@@ -263,6 +291,15 @@ def headlines(numbers: dict) -> dict:
         out["headline_goal"] = ("The goal we set is met." if all(met) else
                                 "The goal we set is not reached." if not any(met) else
                                 "The goal we set is reached in one protocol only.")
-    for k in ("headline_2020", "headline_inbetween", "headline_goal"):
+    from ..evaluation import mix_goal_names
+
+    n_goals = len(mix_goal_names())
+    mine = [v.get(f"mixgoal{i}_mix_met") for i in range(1, n_goals + 1)]
+    have = [m for m in mine if m is not None]
+    if have:
+        met = int(sum(have))
+        out["headline_mix"] = (f"Trained on every walking dataset, the in-betweener meets {met} of the "
+                               f"{len(have)} goals set for it{'' if len(have) == n_goals else ' that this run measures'}.")
+    for k in ("headline_2020", "headline_inbetween", "headline_goal", "headline_mix"):
         out.setdefault(k, MISSING)
     return out

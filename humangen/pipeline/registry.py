@@ -16,7 +16,7 @@ from ..evaluation import NOT_WORSE, PROTOCOLS
 MODELS = ("ae_large", "ae_small", "vae")  # the report's three pose models, in the report's order
 
 SECTIONS = ["Data", "Models and training", "Autoencoding", "In-painting (the report's protocol)",
-            "Evaluation on the whole test split", "Sequence in-betweening"]
+            "Evaluation on the whole test split", "Sequence in-betweening", "Every walking dataset"]
 
 _KINDS = {"figure": "figures/{key}.png", "table": "tables/{key}.csv", "rows": "tables/{key}.csv.gz",
           "model": "models/{key}.pt"}
@@ -84,7 +84,7 @@ _METRICS_CAPTION = ("{what}, {protocol} protocol, every test motion of {dataset}
                     "in seconds at the data's {fps:g} fps, in frames on the top axis.")
 
 
-DATA, TRAIN, AUTO, INPAINT, EVAL, SEQ = SECTIONS
+DATA, TRAIN, AUTO, INPAINT, EVAL, SEQ, MIX = SECTIONS
 
 # --- 00_data ---------------------------------------------------------------------------------------------------
 _add("table_data_split", "table", DATA, "00_data", "Trials, frames and seconds per split; subjects in each.",
@@ -177,6 +177,27 @@ _add("eval_windows_inbetween", "rows", SEQ, "41_inbetweening", "Every gap placem
 _add("inbetween", "model", SEQ, "41_inbetweening", "The in-betweener for `humangen inpaint` (weights and config, no "
      "optimiser state).", role="inbetween_model")
 
+# --- 42_walk_mix -----------------------------------------------------------------------------------------------
+_add("fig20_walk_mix_bodies", "figure", MIX, "42_walk_mix", "{walks} on the shared body (humangen.retarget: the "
+     "CMU body joints, centimetres, Y up), each resampled to 30 fps, turned to face the same way and started at the "
+     "origin: five poses evenly over its first {seconds:g} s.", "Figure 20")
+_add("table_mix_ratio", "table", MIX, "42_walk_mix", "Each in-betweener / SLERP mean joint position error on "
+     "walk-mix's test split at 30 fps, per protocol, test set (CMU: subjects 08 and 09; each alone; Bandai: its "
+     "held-out styles) and gap (frames, and seconds), with a paired bootstrap 95% interval (lo, hi) over n gap "
+     "placements; SLERP's own error in cm.", "Table 14")
+_add("table_mix_goal", "table", MIX, "42_walk_mix", "The goals for the model trained on every walking dataset, "
+     "and the CMU-only model measured against the same: per goal, protocol and model the worst mean ratio to SLERP "
+     "over the goal's gaps (at gap s, with its interval), the limit, whether it is met, and by how much it is "
+     f"missed (<= 0: met); a mean ratio within {(NOT_WORSE - 1) * 100:g}% of 1 counts as a tie.", "Table 15")
+_add("fig21_mix_ratio", "figure", MIX, "42_walk_mix", "position error / SLERP's against gap length (seconds, log "
+     "scale) for the in-betweener trained on CMU only (blue, dashed) and on every walking dataset (green), on "
+     "{sets}; rows: protocols; paired 95% interval shaded; the goals' limits red (dotted over a range of gaps, a "
+     "bar at one gap).", "Figure 21")
+_add("eval_windows_mix", "rows", MIX, "42_walk_mix", "Every gap placement's metrics on walk-mix's test split for "
+     "SLERP and both in-betweeners.", role="mix_rows")
+_add("inbetween_mix", "model", MIX, "42_walk_mix", "The in-betweener trained on every walking dataset: "
+     "`humangen inpaint`'s default model (weights and config, no optimiser state).", role="mix_model")
+
 
 BY_KEY = {a.key: a for a in ARTIFACTS}
 
@@ -209,6 +230,8 @@ def find(role: str, **fields) -> Artifact:
 
 
 def expected(prof: dict) -> list[Artifact]:
-    """Every artefact a run of the profile writes: its models' and, with an `inbetween` section, notebook 41's."""
+    """Every artefact a run of the profile writes: its models' and, with an `inbetween` section, notebook 41's, and
+    with a `mix` section too, notebook 42's."""
     return [a for a in ARTIFACTS if a.fields.get("model", MODELS[0]) in prof["models"]
-            and (a.notebook != "41_inbetweening" or "inbetween" in prof)]
+            and (a.notebook != "41_inbetweening" or "inbetween" in prof)
+            and (a.notebook != "42_walk_mix" or ("inbetween" in prof and "mix" in prof))]

@@ -21,10 +21,12 @@ SECONDS_PER_SAMPLE = {
     "ae_small": 1695 / (400 * 2023 * 8),
     "ae_large": 245 / (400 * 127 * 128),
     "inbetween": 1118 / (6000 * 32),  # alone, the other core idle
+    "inbetween_mix": 1118 / (6000 * 32),  # not measured yet: the same recipe on windows of the same length
 }
 PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
 NOTEBOOK_S = {"00_data": 17, "10_train": 10, "20_autoencoding": 26, "30_inpainting": 29, "40_evaluation": 66,
-              "41_inbetweening": 46}  # the same run (10_train: loading a trained model, drawing its figures)
+              "41_inbetweening": 46, "42_walk_mix": 120}  # the same run (10_train: loading a trained model, drawing its
+# figures); 42_walk_mix is an estimate, not yet measured
 BESIDE_TRAINING = ("00_data", "10_train")  # one thread each; the other notebooks run alone
 
 
@@ -45,8 +47,8 @@ class Step:
 
 def training_samples(prof: dict, model: str, n_train: int) -> int:
     """Optimiser steps x batch size of one training."""
-    if model == "inbetween":
-        hp = prof["inbetween"]
+    if model in ("inbetween", "inbetween_mix"):
+        hp = prof["inbetween"] if model == "inbetween" else prof["mix"]["inbetween"]
         return int(hp["steps"]) * int(hp["batch_size"])
     hp = prof["models"][model]
     return int(hp["epochs"]) * math.ceil(n_train / int(hp["batch_size"])) * int(hp["batch_size"])
@@ -54,10 +56,12 @@ def training_samples(prof: dict, model: str, n_train: int) -> int:
 
 def plan(prof: dict, n_train: int) -> list[Step]:
     """Every step of a run of the profile; n_train: the dataset's training poses (sets the pose models' steps)."""
-    trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else [])]
+    trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else []),
+                 *(["inbetween_mix"] if "mix" in prof else [])]
     steps = []
     for m in trainings:
-        cores = int(prof["inbetween"].get("threads", 1)) if m == "inbetween" else 1
+        hp = {"inbetween": prof.get("inbetween"), "inbetween_mix": prof.get("mix", {}).get("inbetween")}.get(m)
+        cores = int(hp.get("threads", 1)) if hp else 1
         cost = PROCESS_S + training_samples(prof, m, n_train) * SECONDS_PER_SAMPLE.get(m, SECONDS_PER_SAMPLE["vae"])
         steps.append(Step(f"train {m}", "train", m, cores, cost))
     pose = tuple(f"train {m}" for m in prof["models"])
@@ -70,6 +74,9 @@ def plan(prof: dict, n_train: int) -> list[Step]:
     if "inbetween" in prof:  # 41 reuses 40's baseline rows
         steps.append(Step("41_inbetweening", "notebook", "41_inbetweening", 0, NOTEBOOK_S["41_inbetweening"],
                           ("train inbetween", "40_evaluation")))
+    if "mix" in prof and "inbetween" in prof:  # 42 compares the mixed model with the CMU-only one
+        steps.append(Step("42_walk_mix", "notebook", "42_walk_mix", 0, NOTEBOOK_S["42_walk_mix"],
+                          ("train inbetween", "train inbetween_mix")))
     return steps
 
 

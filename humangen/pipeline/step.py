@@ -19,6 +19,11 @@ def train(spec: dict) -> None:
     from . import models
 
     prof = resolve(spec["profile"], out_dir=spec["out_dir"])
+    if spec["target"] == "inbetween_mix":
+        mix = prof["mix"]
+        ds = load_dataset(mix["dataset"], **mix["dataset_args"])
+        models.inbetween_checkpoint(ds, mix["inbetween"], prof["models_dir"], prof["seed"])
+        return
     ds = load_dataset(prof["dataset"], **prof["dataset_args"])
     if spec["target"] == "inbetween":
         models.inbetween_checkpoint(ds, prof["inbetween"], prof["models_dir"], prof["seed"])

@@ -66,3 +66,33 @@ def show(table: pd.DataFrame, precision: int = 6, uid: str = "t", index: bool = 
     index=True keeps labelled rows."""
     style = table.style.format(precision=precision).set_uuid(uid)
     return style if index else style.hide(axis="index")
+
+
+def test_set(subject: str) -> str:
+    """walk-mix's test sets: Bandai Namco's held-out styles together, each CMU subject alone."""
+    return "Bandai" if str(subject).startswith("bandai-") else f"CMU {subject}"
+
+
+def mix_ratios(rows: pd.DataFrame, models: list[str], n_boot: int, seed: int) -> pd.DataFrame:
+    """Each model / SLERP position error per protocol, test set ("CMU": every CMU subject; "CMU 08", ...; "Bandai")
+    and gap, with paired bootstrap intervals over the same placements; rows: evaluate() rows of SLERP and the
+    models on walk-mix's test split, every protocol."""
+    sets = rows["subject"].map(test_set)
+    groups = {"CMU": ~sets.eq("Bandai"), **{s: sets.eq(s) for s in sorted(set(sets)) if s != "Bandai"},
+              "Bandai": sets.eq("Bandai")}
+    seconds = rows.groupby("gap")["gap_s"].first()
+    parts = []
+    for p in dict.fromkeys(rows["protocol"]):
+        for name, mask in groups.items():
+            d = rows[mask & rows["protocol"].eq(p)]
+            if not len(d):
+                continue
+            r = E.ratio_to(d, "SLERP", n_boot=n_boot, seed=seed)
+            r = r[r.method.isin(models)].rename(columns={"method": "model"})
+            r.insert(0, "test set", name)
+            r.insert(0, "protocol", p)
+            r["gap_s"] = r["gap"].map(seconds)
+            r["SLERP cm"] = r["gap"].map(d[d.method == "SLERP"].groupby("gap")["pos_cm"].mean())
+            parts.append(r)
+    out = pd.concat(parts, ignore_index=True)
+    return out[["protocol", "test set", "model", "gap", "gap_s", "SLERP cm", "ratio", "lo", "hi", "n"]]

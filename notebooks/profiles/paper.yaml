@@ -16,3 +16,12 @@ gif_seconds: 3.0
 evaluation: {stride_scale: 2.0, n_boot: 1000}
 # threads: intra-op threads of the in-betweener's training (it holds that many cores of the schedule)
 inbetween: {steps: 6000, batch_size: 32, lr: 1.0e-3, max_gap: 128, context: 10, threads: 1, val_subjects: ["06"]}
+# mix: notebook 42, every walking dataset (walk-mix: CMU + Bandai Namco on one body at 30 fps). The in-betweener's
+# recipe is the one above (steps, batch, lr, model size), so mixing is what differs; max_gap 120 frames = 4 s at
+# 30 fps, the longest gap reported. Gaps are chosen in seconds; val_subjects: a CMU subject and a Bandai style.
+mix:
+  dataset: walk-mix
+  dataset_args: {}
+  gaps_s: [0.1, 0.25, 0.5, 1.0, 2.0, 4.0]
+  inbetween: {steps: 6000, batch_size: 32, lr: 1.0e-3, max_gap: 120, context: 10, threads: 1,
+              val_subjects: ["06", "bandai-happy"]}

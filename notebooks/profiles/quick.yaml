@@ -13,3 +13,9 @@ models_dir: build/models/quick
 gif_seconds: 2.0
 evaluation: {stride_scale: 2.0, n_boot: 500}
 inbetween: {steps: 600, batch_size: 32, lr: 1.0e-3, max_gap: 128, context: 10, threads: 1, val_subjects: ["06"]}
+mix:
+  dataset: walk-mix
+  dataset_args: {}
+  gaps_s: [0.1, 0.25, 0.5, 1.0, 2.0, 4.0]
+  inbetween: {steps: 600, batch_size: 32, lr: 1.0e-3, max_gap: 120, context: 10, threads: 1,
+              val_subjects: ["06", "bandai-happy"]}

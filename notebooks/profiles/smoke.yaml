@@ -13,3 +13,9 @@ models_dir: build/models/smoke
 gif_seconds: 0.5
 evaluation: {gaps: [2, 8, 32, 128], stride_scale: 16.0, n_boot: 200}
 inbetween: {steps: 30, batch_size: 8, lr: 2.0e-3, max_gap: 16, context: 4, threads: 2, val_subjects: ["06"], arch: {d_model: 32, n_layers: 1, n_heads: 2, d_ff: 64}}
+mix:
+  dataset: walk-mix
+  dataset_args: {}
+  gaps_s: [0.1, 0.5, 1.0]
+  inbetween: {steps: 30, batch_size: 8, lr: 2.0e-3, max_gap: 30, context: 4, threads: 2,
+              val_subjects: ["06", "bandai-happy"], arch: {d_model: 32, n_layers: 1, n_heads: 2, d_ff: 64}}
