@@ -247,18 +247,31 @@ WALK_MIX_FPS = 30.0  # the LaFAN1 convention, and Bandai's own rate: CMU's 120 f
 _BANDAI_WALK = re.compile(r"dataset-1_(walk(?:-back|-left|-right)?)_([a-z-]+)_(\d+)$")
 
 
-def walk_mix(bandai_root: str | Path | None = None, cmu_root: str | Path | None = None) -> DatasetSpec:
+WALK_MIX_SOURCES = ("cmu", "bandai")
+
+
+def walk_mix(bandai_root: str | Path | None = None, cmu_root: str | Path | None = None,
+             sources=WALK_MIX_SOURCES) -> DatasetSpec:
     """CMU's walking trials (cmu-walk's split: test subjects 08, 09) and Bandai Namco Research Motion Dataset 1's
     walks (forward, backward, left, right), every trial retargeted onto the shared body (centimetres, Y-up) and
     resampled to 30 fps. Bandai test: the styles in BANDAI_TEST_STYLES, all four directions. Subjects: CMU's
     ids, and "bandai-<style>" for Bandai, so a profile's val_subjects can hold out a training-side style.
-    bandai_root: the folder of dataset-1_walk*.bvh files; default data/bandai-walk-1 (shipped, CC BY-NC 4.0)."""
+    bandai_root: the folder of dataset-1_walk*.bvh files; default data/bandai-walk-1 (shipped, CC BY-NC 4.0).
+    sources ["cmu"]: CMU's trials alone on the same body at the same rate (the ablation that tells the data's
+    effect from the frame rate's); CMU is always in (its 08_01 is the table motion)."""
+    sources = [sources] if isinstance(sources, str) else list(sources)
+    if "cmu" not in sources or set(sources) - set(WALK_MIX_SOURCES):
+        raise DatasetError(f"walk-mix: sources must be 'cmu' and optionally 'bandai' (got {sources})")
+    cmu = cmu_walk(cmu_root)
+    trials = [replace(t, unit_cm=CMU_UNIT_CM, drop_first_frame=True) for t in cmu.trials]
+    if "bandai" not in sources:
+        return DatasetSpec(name="walk-mix", trials=trials, joints=list(SHARED_JOINTS), unit_cm=1.0,
+                           table_motion="08_01", unlike_motion="09_12", feet=list(SHARED_FEET), retarget=True,
+                           fps=WALK_MIX_FPS, description="CMU walks on the shared body, 30 fps")
     root = Path(bandai_root) if bandai_root is not None else paths.DATA / "bandai-walk-1"
     if not root.is_dir():
         raise DatasetError(f"{root}: Bandai Namco folder not found (walk-mix reads its dataset-1_walk*.bvh files; "
                            "dataset_args={'bandai_root': '<folder>'})")
-    cmu = cmu_walk(cmu_root)
-    trials = [replace(t, unit_cm=CMU_UNIT_CM, drop_first_frame=True) for t in cmu.trials]
     for f in sorted(root.glob("dataset-1_walk*.bvh")):
         m = _BANDAI_WALK.match(f.stem)
         if not m:

@@ -228,7 +228,7 @@ class InbetweenFill:
     """
 
     def __init__(self, *, model: Inbetweener, config: dict, context: int, name: str | None = None,
-                 batch_size: int = 64):
+                 batch_size: int = 64, calibrated: bool = True):
         if isinstance(context, bool) or not isinstance(context, (int, np.integer)) or context < 1:
             raise ValueError(f"context must be an int >= 1, got {context!r}")
         self.model = model.eval()
@@ -237,11 +237,13 @@ class InbetweenFill:
         self._reads = min(self.context, int(config["context"]))  # a model trained on fewer uses only those
         self.name = name or f"inbetween-c{context}"
         self.batch_size = batch_size
+        self.calibrated = bool(calibrated)  # False: the raw residual (factor 1), for the calibration's ablation
 
     @classmethod
     def from_checkpoint(cls, ck_or_path, context: int | None = None, name: str | None = None,
-                        device: str = "auto") -> "InbetweenFill":
-        """context None: the context it was trained with (1 gives the `keyframes` protocol)."""
+                        device: str = "auto", calibrated: bool = True) -> "InbetweenFill":
+        """context None: the context it was trained with (1 gives the `keyframes` protocol); calibrated False: the
+        residual unscaled, as before calibration."""
         ck = ck_or_path if isinstance(ck_or_path, dict) else checkpoints.load(ck_or_path, "inbetween")
         with checkpoints.reading(ck_or_path):
             cfg = ck["config"]
@@ -250,7 +252,7 @@ class InbetweenFill:
             for key in ("skeleton", "fps", "context", "max_tokens", "forward_axis", "hp"):
                 cfg[key]  # noqa: B018 - fail here, naming the file, rather than at the first fill
         ctx = int(cfg["context"]) if context is None else context
-        return cls(model=model.to(resolve_device(device)), config=cfg, context=ctx, name=name)
+        return cls(model=model.to(resolve_device(device)), config=cfg, context=ctx, name=name, calibrated=calibrated)
 
     def _check(self, motion: Motion) -> None:
         sig = motion.skeleton.signature()
@@ -270,7 +272,7 @@ class InbetweenFill:
         rate = float(self.config["fps"])
         if not np.isclose(motion.fps, rate):
             return self._at_model_rate(motion, gaps, root, rate)
-        return self._fill(motion, gaps, root)
+        return self._fill(motion, gaps, root, factor=None if self.calibrated else 1.0)
 
     def _at_model_rate(self, motion: Motion, gaps: list[Gap], root: str, rate: float) -> Motion:
         """A motion at another frame rate: resampled to the model's, filled, resampled back; the known frames are
@@ -295,7 +297,8 @@ class InbetweenFill:
                 raise ValueError(f"{self.name}: gap ({a}, {b}) at {motion.fps:g} fps: resampling to the model's "
                                  f"{rate:g} fps needs the frames around the keyframes to be known")
             hgaps.append((ha, hb))
-        back = resample(bridge_unknown(self._fill(hi, hgaps, root)), motion.fps)
+        back = resample(bridge_unknown(self._fill(hi, hgaps, root, factor=None if self.calibrated else 1.0)),
+                        motion.fps)
         n = min(back.n_frames, motion.n_frames)
         return splice(motion, replace(back, lrot=back.lrot[:n], root_pos=back.root_pos[:n],
                                       joint_trans=None if back.joint_trans is None else back.joint_trans[:n]), gaps)

@@ -237,3 +237,19 @@ def test_walk_mix_is_one_body_at_one_rate():
     # the same CMU trial as in cmu-walk, at a quarter of the frames (120 -> 30 fps)
     cmu = datasets.load_dataset("cmu-walk")
     assert abs(ds.motions["08_01"].n_frames - (cmu.motions["08_01"].n_frames - 1) / 4 - 1) <= 1
+
+
+def test_walk_mix_cmu_only_is_the_same_cmu_on_the_same_body():
+    """The ablation's dataset: walk-mix's CMU trials alone, the same split, ids and frames; sources is checked."""
+    from humangen import datasets
+    from humangen.datasets import DatasetError, get_spec
+
+    full = get_spec("walk-mix")
+    cmu = get_spec("walk-mix", sources=["cmu"])
+    assert [(t.id, t.split) for t in cmu.trials] == [(t.id, t.split) for t in full.trials
+                                                     if not t.subject.startswith("bandai-")]
+    assert cmu.fps == full.fps and cmu.retarget and cmu.joints == full.joints
+    for bad in (["bandai"], ["cmu", "amass"]):
+        with pytest.raises(DatasetError, match="sources"):
+            get_spec("walk-mix", sources=bad)
+    assert datasets.WALK_MIX_SOURCES == ("cmu", "bandai")

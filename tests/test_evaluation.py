@@ -75,3 +75,33 @@ def test_goal_table():
     g = goal_table(r).set_index("protocol")
     assert bool(g.loc["keyframes", "goal met"]) and g.loc["keyframes", "worst ratio, gaps >= 32"] == 0.5
     assert not g.loc["context", "never worse than SLERP"] and not g.loc["context", "goal met"]
+
+
+def test_mix_ratios_and_goals_per_test_set():
+    """walk-mix's test sets (CMU together and per subject, Bandai's styles together) and issue 10's goals: the worst
+    ratio over each goal's gaps, met or missed by how much."""
+    import pandas as pd
+
+    from humangen.pipeline import tables
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for subject, factor in (("08", 0.5), ("09", 0.7), ("bandai-sad", 0.8), ("bandai-musical", 0.6)):
+        for gap, sec in ((3, 0.1), (30, 1.0), (60, 2.0)):
+            for a in range(6):
+                base = 10.0 + rng.random()
+                for method, v in (("SLERP", base), ("mix", base * factor), ("other", base)):
+                    rows.append({"method": method, "protocol": "keyframes", "trial": f"{subject}_t", "subject": subject,
+                                 "gap": gap, "gap_s": sec, "a": a, "pos_cm": v})
+    ratios = tables.mix_ratios(pd.DataFrame(rows), ["mix", "other"], n_boot=50, seed=0)
+    r = ratios[(ratios.model == "mix") & (ratios.gap == 30)].set_index("test set")["ratio"]
+    assert r["CMU 08"] == pytest.approx(0.5) and r["CMU 09"] == pytest.approx(0.7)
+    assert 0.5 < r["CMU"] < 0.7 and 0.6 < r["Bandai"] < 0.8  # pooled placements, not a mean of subjects
+    goal = E.mix_goal_table(ratios).set_index(["goal", "model"])
+    g = goal.loc[("CMU, keyframes: <= 0.5x SLERP at gaps >= 0.25 s", "mix")]
+    assert not g["met"] and g["missed by"] == pytest.approx(g["worst ratio"] - 0.5) and g["worst ratio"] > 0.5
+    assert goal.loc[("Bandai, keyframes: <= 0.75x SLERP at 2 s", "mix"), "met"]
+    assert not goal.loc[("Bandai, keyframes: <= 0.6x SLERP at 1 s", "mix"), "met"]
+    assert goal.loc[("CMU, keyframes: never worse than SLERP at every gap", "other"), "met"]  # a tie is not worse
+    ablation = tables.mix_ablation(ratios, from_s=0.25).set_index("test set")
+    assert ablation.loc["CMU 08", "mix"] == pytest.approx(0.5) and ablation.loc["CMU 08", "other"] == pytest.approx(1.0)

@@ -132,7 +132,7 @@ def test_plan_has_every_notebook_and_trains_the_inbetweener_beside_the_pose_mode
         assert by["10_train vae"].needs == ("train vae",) and by["10_train vae"].model == "vae"
         assert all(s.cores == 1 for s in steps if s.kind == "train" and not s.target.startswith("inbetween"))
         # notebook 42 compares the walk-mix in-betweener with the CMU-only one, trained beside everything else
-        assert set(by["42_walk_mix"].needs) == {"train inbetween", "train inbetween_mix"}
+        assert set(by["42_walk_mix"].needs) == {"train inbetween", "train inbetween_mix", "train inbetween_mix_cmu"}
         assert by["train inbetween_mix"].needs == ()
 
 
@@ -163,7 +163,7 @@ def test_steps_that_hold_every_core_run_alone():
 def test_select_keeps_named_steps_and_drops_needs_on_the_rest():
     steps = schedule.select(schedule.plan(profiles.resolve("smoke"), 16184), ["30_inpainting", "train"])
     assert {s.name for s in steps} == {"30_inpainting", "train vae", "train ae_small", "train ae_large",
-                                       "train inbetween", "train inbetween_mix"}
+                                       "train inbetween", "train inbetween_mix", "train inbetween_mix_cmu"}
     assert set(next(s for s in steps if s.name == "30_inpainting").needs) <= {s.name for s in steps}
 
 

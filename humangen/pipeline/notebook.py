@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from ..datasets import Dataset, load_dataset
 from . import figures, models
 from .artifacts import Outputs
-from .profiles import resolve
+from .profiles import mix_recipe, resolve
 
 
 @dataclass
@@ -52,14 +52,16 @@ class Run:
     def inbetween_checkpoint(self) -> dict:
         return models.inbetween_checkpoint(self.ds, self.prof["inbetween"], self.prof["models_dir"], self.seed)
 
-    def mix_dataset(self) -> Dataset:
-        """The profile's `mix` dataset (walk-mix: every walking dataset on one body, at one rate)."""
-        return load_dataset(self.prof["mix"]["dataset"], **self.prof["mix"]["dataset_args"])
+    def mix_dataset(self, cmu_only: bool = False) -> Dataset:
+        """The profile's `mix` dataset (walk-mix: every walking dataset on one body, at one rate), or with cmu_only
+        its CMU trials alone (profiles.mix_recipe)."""
+        name, args, _ = mix_recipe(self.prof, cmu_only)
+        return load_dataset(name, **args)
 
-    def mix_checkpoint(self, ds: Dataset | None = None) -> dict:
-        """The in-betweener trained on the `mix` dataset with the `mix` section's recipe, or loaded when it was."""
-        return models.inbetween_checkpoint(ds or self.mix_dataset(), self.prof["mix"]["inbetween"],
-                                           self.prof["models_dir"], self.seed)
+    def mix_checkpoint(self, ds: Dataset | None = None, cmu_only: bool = False) -> dict:
+        """The in-betweener trained on that dataset with the `mix` section's recipe, or loaded when it was."""
+        _, _, hp = mix_recipe(self.prof, cmu_only)
+        return models.inbetween_checkpoint(ds or self.mix_dataset(cmu_only), hp, self.prof["models_dir"], self.seed)
 
     def gif_range(self, motion, start: int = 0) -> range:
         return figures.gif_range(motion, start, float(self.prof["gif_seconds"]))

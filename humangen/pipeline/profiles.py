@@ -73,6 +73,18 @@ def resolve(profile: str | Path | dict, *, dataset: str | None = None, dataset_a
     return prof
 
 
+def mix_recipe(prof: dict, cmu_only: bool = False) -> tuple[str, dict, dict]:
+    """(dataset, dataset_args, in-betweener recipe) of notebook 42's walk-mix model, or with cmu_only of its
+    ablation: CMU's trials alone on the same body at the same rate (`mix.cmu_only`: its dataset_args and
+    val_subjects), trained with the same recipe otherwise."""
+    mix = prof["mix"]
+    args, hp = dict(mix["dataset_args"]), dict(mix["inbetween"])
+    if cmu_only:
+        args.update(mix["cmu_only"].get("dataset_args", {}))
+        hp["val_subjects"] = list(mix["cmu_only"]["val_subjects"])
+    return mix["dataset"], args, hp
+
+
 def relative(path: str | Path) -> str:
     """path relative to the project root when it lies inside it (what executed notebooks and logs show)."""
     p = Path(path)

@@ -53,6 +53,22 @@ def table_goal(reports: Path) -> str:
     return "\n".join(rows)
 
 
+def table_mix(reports: Path) -> str | None:
+    """Notebook 42's goals: the walk-mix model against each, with the CMU-only model's value beside it."""
+    path = reports / "tables" / "table_mix_goal.csv"
+    if not path.exists():
+        return None
+    goal = pd.read_csv(path)
+    cmu = goal[goal.model == "CMU only"].set_index("goal")["worst ratio"]
+    rows = ["| goal (model / SLERP position error) | walk-mix model, worst | CMU-only model, worst | met (walk-mix) |",
+            "|---|---|---|---|"]
+    for _, r in goal[goal.model == "walk-mix"].iterrows():
+        other = f"{cmu[r['goal']]:.3f}" if r["goal"] in cmu else ""
+        rows.append(f"| {r['goal']} | {r['worst ratio']:.3f} (at {r['at gap s']:g} s) | {other} | "
+                    f"{'yes' if r['met'] else 'no, by ' + format(r['missed by'], '.3f')} |")
+    return "\n".join(rows)
+
+
 def wall_time(reports: Path) -> str:
     """The last complete run's total from timings.txt (runs of some steps only, or stopped ones, do not count)."""
     found = None
@@ -78,7 +94,10 @@ def block(reports: Path = paths.REPORTS) -> str:
         table_2020(reports), "",
         "The in-betweener on every test motion, mean joint position error against SLERP's "
         "(`reports/tables/table_inbetween_goal.csv`):", "",
-        table_goal(reports), "", END])
+        table_goal(reports), "",
+        *(["Trained on every walking dataset (notebook 42; CMU's and Bandai Namco's held-out people at 30 fps, "
+           "`reports/tables/table_mix_goal.csv`):", "", mix, ""] if (mix := table_mix(reports)) else []),
+        END])
 
 
 def rewrite(readme: Path = paths.ROOT / "README.md", reports: Path = paths.REPORTS) -> bool:

@@ -14,14 +14,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-# Measured on this project's 2-core machine, paper profile from a clean clone: seconds per training sample
-# (optimiser steps x batch size), two trainings at a time.
+# Seconds per training sample (optimiser steps x batch size), two trainings at a time on this project's 2-core
+# machine. vae, ae_small: 4.48 and 4.64 s per epoch with denormals flushed (the paper profile's trainings,
+# 2026-12-15); the others from an older run (the in-betweeners' not re-measured since).
 SECONDS_PER_SAMPLE = {
-    "vae": 2475 / (700 * 2023 * 8),  # 2,475 s for 700 epochs of 2,023 steps of 8 poses
-    "ae_small": 1695 / (400 * 2023 * 8),
+    "vae": 700 * 4.48 / (700 * 2023 * 8),  # 700 epochs of 2,023 steps of 8 poses
+    "ae_small": 400 * 4.64 / (400 * 2023 * 8),
     "ae_large": 245 / (400 * 127 * 128),
     "inbetween": 1118 / (6000 * 32),  # alone, the other core idle
     "inbetween_mix": 1118 / (6000 * 32),  # not measured yet: the same recipe on windows of the same length
+    "inbetween_mix_cmu": 1118 / (6000 * 32),
 }
 PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
 NOTEBOOK_S = {"00_data": 17, "10_train": 10, "20_autoencoding": 26, "30_inpainting": 29, "40_evaluation": 66,
@@ -47,7 +49,7 @@ class Step:
 
 def training_samples(prof: dict, model: str, n_train: int) -> int:
     """Optimiser steps x batch size of one training."""
-    if model in ("inbetween", "inbetween_mix"):
+    if model.startswith("inbetween"):
         hp = prof["inbetween"] if model == "inbetween" else prof["mix"]["inbetween"]
         return int(hp["steps"]) * int(hp["batch_size"])
     hp = prof["models"][model]
@@ -56,11 +58,11 @@ def training_samples(prof: dict, model: str, n_train: int) -> int:
 
 def plan(prof: dict, n_train: int) -> list[Step]:
     """Every step of a run of the profile; n_train: the dataset's training poses (sets the pose models' steps)."""
-    trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else []),
-                 *(["inbetween_mix"] if "mix" in prof else [])]
+    mixes = ["inbetween_mix", *(["inbetween_mix_cmu"] if "cmu_only" in prof["mix"] else [])] if "mix" in prof else []
+    trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes]
     steps = []
     for m in trainings:
-        hp = {"inbetween": prof.get("inbetween"), "inbetween_mix": prof.get("mix", {}).get("inbetween")}.get(m)
+        hp = prof["inbetween"] if m == "inbetween" else prof["mix"]["inbetween"] if m in mixes else None
         cores = int(hp.get("threads", 1)) if hp else 1
         cost = PROCESS_S + training_samples(prof, m, n_train) * SECONDS_PER_SAMPLE.get(m, SECONDS_PER_SAMPLE["vae"])
         steps.append(Step(f"train {m}", "train", m, cores, cost))
@@ -76,7 +78,7 @@ def plan(prof: dict, n_train: int) -> list[Step]:
                           ("train inbetween", "40_evaluation")))
     if "mix" in prof and "inbetween" in prof:  # 42 compares the mixed model with the CMU-only one
         steps.append(Step("42_walk_mix", "notebook", "42_walk_mix", 0, NOTEBOOK_S["42_walk_mix"],
-                          ("train inbetween", "train inbetween_mix")))
+                          ("train inbetween", *(f"train {m}" for m in mixes))))
     return steps
 
 

@@ -11,7 +11,7 @@ import json
 import sys
 
 from .. import paths
-from .profiles import relative, resolve
+from .profiles import mix_recipe, relative, resolve
 
 
 def train(spec: dict) -> None:
@@ -19,10 +19,9 @@ def train(spec: dict) -> None:
     from . import models
 
     prof = resolve(spec["profile"], out_dir=spec["out_dir"])
-    if spec["target"] == "inbetween_mix":
-        mix = prof["mix"]
-        ds = load_dataset(mix["dataset"], **mix["dataset_args"])
-        models.inbetween_checkpoint(ds, mix["inbetween"], prof["models_dir"], prof["seed"])
+    if spec["target"] in ("inbetween_mix", "inbetween_mix_cmu"):
+        name, args, hp = mix_recipe(prof, cmu_only=spec["target"] == "inbetween_mix_cmu")
+        models.inbetween_checkpoint(load_dataset(name, **args), hp, prof["models_dir"], prof["seed"])
         return
     ds = load_dataset(prof["dataset"], **prof["dataset_args"])
     if spec["target"] == "inbetween":

@@ -96,3 +96,13 @@ def mix_ratios(rows: pd.DataFrame, models: list[str], n_boot: int, seed: int) ->
             parts.append(r)
     out = pd.concat(parts, ignore_index=True)
     return out[["protocol", "test set", "model", "gap", "gap_s", "SLERP cm", "ratio", "lo", "hi", "n"]]
+
+
+def mix_ablation(ratios: pd.DataFrame, from_s: float = 0.25) -> pd.DataFrame:
+    """Per protocol and test set, each model variant's mean of its per-gap ratios to SLERP over the gaps of at
+    least `from_s` seconds (one number per variant: what mixing the datasets and the calibration each change)."""
+    long = ratios[ratios["gap_s"] >= from_s - 1e-9]
+    table = long.pivot_table(index=["protocol", "test set"], columns="model", values="ratio", aggfunc="mean",
+                             sort=False)
+    table.columns.name = None
+    return table.reset_index()

@@ -17,5 +17,7 @@ mix:
   dataset: walk-mix
   dataset_args: {}
   gaps_s: [0.1, 0.25, 0.5, 1.0, 2.0, 4.0]
+  # the ablation: CMU's trials alone on the same body at the same rate, the same recipe (validation: CMU's 06)
+  cmu_only: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}
   inbetween: {steps: 600, batch_size: 32, lr: 1.0e-3, max_gap: 120, context: 10, threads: 1,
               val_subjects: ["06", "bandai-happy"]}
