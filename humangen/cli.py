@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from . import paths
@@ -38,6 +39,20 @@ def parse_frames(specs: list[str], n_frames: int) -> list[tuple[int, int]]:
         if a1 < b0:
             raise ValueError(f"--frames ranges overlap: {a0 + 1}:{b0} and {a1 + 1}:{b1}")
     return gaps
+
+
+def _shown(path: Path) -> str:
+    """A path as the help shows it: relative to the project root when it lies inside."""
+    try:
+        return str(path.relative_to(paths.ROOT))
+    except ValueError:
+        return str(path)
+
+
+def up_axis(choice: str, source) -> int:
+    """--up-axis: "auto" takes the joint map's convention (Y for CMU and Bandai Namco BVH, Z for AMASS/SMPL
+    layouts, as AMASS stores them); "y" / "z" say what the file really uses."""
+    return {"y": 1, "z": 2}.get(choice, source.up_axis)
 
 
 def _output_path(args) -> Path:
@@ -72,18 +87,22 @@ def cmd_inpaint(args) -> int:
         ckpt = Path(args.model) if args.model else DEFAULT_MODEL
         if not ckpt.exists():
             raise FileNotFoundError(f"{ckpt}: model checkpoint not found (train one with `make report`, or pass "
-                                    "--model CKPT, or --method slerp)")
+                                    "--model CKPT, e.g. --model reports/models/inbetween.pt, or --method slerp)")
         fill = InbetweenFill.from_checkpoint(ckpt, device=args.device)
         rate = float(fill.config["fps"])
         body = shared_body()
         on_shared = fill.config["skeleton"] == body.signature()
-        if on_shared and motion.skeleton.signature() != body.signature():
-            source = source_of(motion.skeleton)  # an unknown skeleton fails here, listing the supported ones
-            out = RetargetedFill(fill, body)(motion, gaps, root="lerp")
-            via = f", retargeted {source.name} -> shared body -> {source.name}"
-        else:
-            out = fill(motion, gaps, root="lerp")
-            via = ""
+        try:
+            if on_shared and motion.skeleton.signature() != body.signature():
+                source = source_of(motion.skeleton)  # an unknown skeleton fails here, listing the supported ones
+                motion = replace(motion, up_axis=up_axis(args.up_axis, source))
+                out = RetargetedFill(fill, body)(motion, gaps, root="lerp")
+                via = f", retargeted {source.name} -> shared body -> {source.name}"
+            else:
+                out = fill(motion, gaps, root="lerp")
+                via = ""
+        except ValueError as e:  # the fill's own message, with the file it is about
+            raise ValueError(f"{args.input}: {e}") from None
         used = f"model {ckpt}" + (f" (resampled {motion.fps:g} -> {rate:g} -> {motion.fps:g} fps{via})"
                                   if abs(rate - motion.fps) > 1e-6 else f" ({via[2:]})" if via else "")
     write_bvh(out, out_path)
@@ -103,11 +122,13 @@ def main(argv=None) -> int:
     ip.add_argument("--frames", action="append", required=True, metavar="START:STOP",
                     help="missing frames START .. STOP-1 (repeat or comma-separate for several gaps)")
     ip.add_argument("--model", default=None,
-                    help=f"in-betweening checkpoint (default: {DEFAULT_MODEL.relative_to(paths.ROOT)})")
+                    help=f"in-betweening checkpoint (default: {_shown(DEFAULT_MODEL)})")
     ip.add_argument("--method", choices=["model", "slerp"], default="model")
     ip.add_argument("-o", "--output", required=True, help="BVH file to write")
     ip.add_argument("--force", action="store_true", help="allow -o to be the input file (overwrites it)")
     ip.add_argument("--device", default="auto", help="auto (CUDA when present, else CPU), cpu or cuda[:N]")
+    ip.add_argument("--up-axis", choices=["auto", "y", "z"], default="auto",
+                    help="the file's up axis for retargeting (auto: Y for CMU and Bandai Namco, Z for AMASS/SMPL)")
     args = ap.parse_args(argv)
     if args.cmd == "report":
         from .pipeline.runner import main as report_main

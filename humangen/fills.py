@@ -235,7 +235,7 @@ class InbetweenFill:
         self.config = config
         self.context = int(context)
         self._reads = min(self.context, int(config["context"]))  # a model trained on fewer uses only those
-        self.name = name or f"inbetween-c{context}"
+        self.name = name or f"inbetween-c{context}{'' if calibrated else '-uncalibrated'}"
         self.batch_size = batch_size
         self.calibrated = bool(calibrated)  # False: the raw residual (factor 1), for the calibration's ablation
 
@@ -281,6 +281,8 @@ class InbetweenFill:
         must be known too."""
         r = rate / motion.fps
         known = known_frames(motion)
+        for a, b in gaps:
+            known[a + 1:b] = False  # a real file has numbers in its missing frames: they must not be read either
         hi = resample(bridge_unknown(motion), rate)
         src = np.arange(hi.n_frames) / r  # each resampled frame's time in the input's frames
         i0 = np.clip(np.floor(src + 1e-9).astype(int), 0, motion.n_frames - 1)
@@ -292,10 +294,13 @@ class InbetweenFill:
         hgaps = []
         for a, b in gaps:
             ha, hb = int(np.floor(a * r + 1e-9)), int(np.ceil(b * r - 1e-9))
-            hb = min(hb, hi.n_frames - 1)
+            where = f"gap ({a}, {b}) at {motion.fps:g} fps: resampled to the model's {rate:g} fps, its keyframes"
+            if hb > hi.n_frames - 1:
+                raise ValueError(f"{self.name}: {where} would lie past the motion's last frame; end the gap earlier")
             if not (hi_known[ha] and hi_known[hb]):
-                raise ValueError(f"{self.name}: gap ({a}, {b}) at {motion.fps:g} fps: resampling to the model's "
-                                 f"{rate:g} fps needs the frames around the keyframes to be known")
+                frames = sorted({int(i0[ha]), int(i1[ha]), int(i0[hb]), int(i1[hb])})
+                raise ValueError(f"{self.name}: {where} come from frames {frames}, which must be known (not inside "
+                                 "this or another gap); leave more known frames between gaps")
             hgaps.append((ha, hb))
         back = resample(bridge_unknown(self._fill(hi, hgaps, root, factor=None if self.calibrated else 1.0)),
                         motion.fps)

@@ -208,3 +208,17 @@ def test_checkpoint_errors_name_the_file_for_odd_contents(tmp_path):
         LatentFill.from_checkpoint(wrong, device="cpu")
     with pytest.raises(ValueError, match="device"):
         LatentFill.from_checkpoint(wrong, device="tpu")
+
+
+def test_up_axis_follows_the_joint_map_unless_told():
+    from humangen import retarget as rt
+
+    assert cli.up_axis("auto", rt.SMPL_MAP) == 2 and cli.up_axis("auto", rt.CMU_MAP) == 1
+    assert cli.up_axis("y", rt.SMPL_MAP) == 1 and cli.up_axis("z", rt.BANDAI_MAP) == 2
+
+
+def test_a_missing_default_model_says_what_to_pass(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cli, "DEFAULT_MODEL", tmp_path / "absent.pt")
+    assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:140", "-o", str(tmp_path / "o.bvh")]) == 2
+    line = _one_error_line(capsys)
+    assert "absent.pt" in line and "--model" in line and "--method slerp" in line

@@ -296,3 +296,24 @@ def test_unseen_frames_are_bridged_for_resampling_and_stay_unseen(small, trained
     inside = np.concatenate([np.arange(x + 1, y) for x, y in gaps])
     assert np.isfinite(a.lrot[inside]).all()
     np.testing.assert_allclose(a.lrot[inside], b.lrot[inside], atol=1e-9)
+
+
+def test_a_faster_file_never_lends_its_missing_frames_to_the_model(small, trained):
+    """A 120 fps model on a 480 fps file (resampled down, as the 30 fps default model is on a CMU file): the frames
+    inside a gap have numbers in a real file, and the result must not depend on them; keyframes that would come
+    from inside another gap, or from past the last frame, are refused with a message saying why."""
+    from humangen.fills import InbetweenFill
+    from humangen.motion import resample
+
+    _, _, out = trained
+    fill = InbetweenFill.from_checkpoint(out / CHECKPOINT, context=1)
+    m = resample(small.motions["08_01"][:200], 480.0)[:795]  # last frame 794: not on the 120 fps grid
+    gaps = [(41, 97)]
+    junk = m.copy()
+    junk.lrot[42:97] = junk.lrot[0]  # garbage where the frames are missing
+    junk.root_pos[42:97] = 1e3
+    np.testing.assert_allclose(fill(junk, gaps).lrot[42:97], fill(m, gaps).lrot[42:97], atol=1e-9)
+    with pytest.raises(ValueError, match="must be known"):
+        fill(m, [(9, 19), (19, 30)])  # the first gap's end keyframe would be frame 20, inside the second gap
+    with pytest.raises(ValueError, match="past the motion's last frame"):
+        fill(m, [(m.n_frames - 31, m.n_frames - 1)])

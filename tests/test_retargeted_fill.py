@@ -37,8 +37,9 @@ def test_known_frames_are_the_inputs_and_the_gap_is_filled_on_the_shared_body(pa
     if m.joint_trans is not None:
         assert np.array_equal(out.joint_trans[keep], m.joint_trans[keep])
     # SLERP on the shared body and back is close to SLERP on the file's own skeleton: the two SLERP local
-    # rotations in differently aligned joint frames, and Bandai's clavicles come back at rest (measured: below
-    # 1e-3 cm for CMU, 0.09 cm for Bandai over these gaps); tolerance 1 cm, against gaps over which the body's
+    # rotations in differently aligned joint frames, and the joints the shared body lacks (Bandai's clavicles,
+    # CMU's fingers) are SLERPed on the file's own skeleton (measured: below 1e-3 cm for CMU, 0.09 cm for Bandai
+    # over these gaps); tolerance 1 cm, against gaps over which the body's
     # centre moves 52 and 13 cm, so a trajectory in the wrong place (Bandai's rides on its Hips translation) fails
     direct = fill_slerp(m, [gap], root="lerp")
     unit = m.skeleton.unit_cm

@@ -144,7 +144,7 @@ def latent_figure(out: Outputs, ds: Dataset, fills: dict, gap: int = 32):
 
 def mix_ratio_figure(out: Outputs, role: str, ratios, goals, test_sets=("CMU", "CMU 08", "CMU 09", "Bandai")):
     """Each model / SLERP against gap length in seconds: a row per protocol, a column per test set, the paired
-    95% interval shaded, 1 (SLERP) and each goal's limit over its gaps dashed."""
+    95% interval shaded, 1 (SLERP) grey, each goal's limit red over its gaps (a bar where it is one gap)."""
     import matplotlib.pyplot as plt
 
     from .. import evaluation as E
@@ -152,15 +152,16 @@ def mix_ratio_figure(out: Outputs, role: str, ratios, goals, test_sets=("CMU", "
     protocols = list(dict.fromkeys(ratios["protocol"]))
     fig, axes = plt.subplots(len(protocols), len(test_sets), figsize=(4.2 * len(test_sets), 3.4 * len(protocols)),
                              sharex=True, squeeze=False)
-    styles = [dict(color="#1f77b4", ls="--", marker="s", mfc="none"), dict(color="#2ca02c", ls="-", marker="o", lw=2)]
+    styles = {"CMU only": dict(color="#1f77b4", ls="--", marker="s", mfc="none"),  # as the caption says
+              "walk-mix": dict(color="#2ca02c", ls="-", marker="o", lw=2)}
     for i, p in enumerate(protocols):
         for j, ts in enumerate(test_sets):
             ax = axes[i, j]
             d = ratios[(ratios.protocol == p) & (ratios["test set"] == ts)]
-            for k, (model, m) in enumerate(d.groupby("model", sort=False)):
-                m = m.sort_values("gap_s")
-                ax.fill_between(m["gap_s"], m["lo"], m["hi"], color=styles[k % 2]["color"], alpha=0.2, lw=0)
-                ax.plot(m["gap_s"], m["ratio"], label=model, **styles[k % 2])
+            for model, m in d.groupby("model", sort=False):
+                m, style = m.sort_values("gap_s"), styles.get(model, {})
+                band = ax.fill_between(m["gap_s"], m["lo"], m["hi"], color=style.get("color"), alpha=0.2, lw=0)
+                ax.plot(m["gap_s"], m["ratio"], label=model, **{"color": band.get_facecolor()[0][:3], **style})
             ax.axhline(1.0, color="0.4", lw=1)
             xmin, xmax = (d["gap_s"].min(), d["gap_s"].max()) if len(d) else (0.1, 4.0)
             for set_, prot, lo, hi, limit in E.MIX_GOALS:
@@ -185,7 +186,7 @@ def mix_ratio_figure(out: Outputs, role: str, ratios, goals, test_sets=("CMU", "
     number = out.artifact(role).number
     fig.suptitle(f"{number}: trained on CMU only vs on every walking dataset, against SLERP (below 1: better)")
     fig.tight_layout()
-    met = int(goals[goals.model == goals.model.iloc[-1]]["met"].sum()) if len(goals) else 0
+    met = int(goals[goals.model == "walk-mix"]["met"].sum())  # recorded with the figure, beside the table's verdicts
     return out.save_figure(fig, role, sets=", ".join(test_sets), met=met)
 
 

@@ -194,9 +194,9 @@ def mix_specs() -> list[Number]:
     for p in PROTOCOLS:
         for ts, tag in (("CMU", "cmu"), ("CMU 08", "cmu08"), ("CMU 09", "cmu09"), ("Bandai", "bandai")):
             for model, short in MIX_MODELS.items():
-                for gap, sec in ((30, "1s"), (60, "2s")):
+                for seconds, sec in ((1.0, "1s"), (2.0, "2s")):  # by seconds: the gap in frames follows the rate
                     out.append(Number(f"mix_{short}_{tag}_{p}_{sec}", ratio, {"protocol": p, "test set": ts,
-                                                                             "model": model, "gap": gap},
+                                                                             "model": model, "gap_s": seconds},
                                       "ratio", ".3f", f"{model} / SLERP, {ts}, {p}, {sec}"))
     return out
 
