@@ -132,7 +132,9 @@ def test_plan_has_every_notebook_and_trains_the_inbetweener_beside_the_pose_mode
         assert by["10_train vae"].needs == ("train vae",) and by["10_train vae"].model == "vae"
         assert all(s.cores == 1 for s in steps if s.kind == "train" and not s.target.startswith("inbetween"))
         # notebook 42 compares the walk-mix in-betweener with the CMU-only one, trained beside everything else
-        assert set(by["42_walk_mix"].needs) == {"train inbetween", "train inbetween_mix", "train inbetween_mix_cmu"}
+        ablations = {f"train inbetween_mix_{a}" for a in profiles.mix_ablations(profiles.resolve(name))}
+        assert "train inbetween_mix_cmu" in ablations
+        assert set(by["42_walk_mix"].needs) == {"train inbetween", "train inbetween_mix", *ablations}
         assert by["train inbetween_mix"].needs == ()
 
 
@@ -140,8 +142,9 @@ def test_paper_schedule_balances_two_cores_longest_first():
     steps = schedule.plan(profiles.resolve("paper"), n_train=16184)
     plan = schedule.simulate(steps, cores=2)
     first = {s.name: (lanes, start) for s, lanes, start, _ in plan}
-    assert first["train vae"][1] == 0 and first["train ae_small"][1] == 0  # the two longest start at once
-    assert first["train vae"][0] != first["train ae_small"][0]
+    two = sorted((s for s in steps if s.kind == "train"), key=lambda s: -s.cost_s)[:2]
+    assert all(first[s.name][1] == 0 for s in two)  # the two longest start at once, on different cores
+    assert first[two[0].name][0] != first[two[1].name][0]
     trainings = [(s, lanes, a, b) for s, lanes, a, b in plan if s.kind == "train"]
     busy = [sum(b - a for s, lanes, a, b in trainings if lanes == [c]) for c in (0, 1)]
     assert abs(busy[0] - busy[1]) < 0.25 * max(busy)
@@ -383,3 +386,20 @@ def test_prune_forgets_unregistered_artefacts(tmp_path):
     assert (tmp_path / "figures/fig01_latent_regularity.png").exists()
     assert list(json.loads((tmp_path / "manifest.json").read_text())) == ["fig01_latent_regularity"]
     assert prune(tmp_path) == []
+
+
+def test_mix_ablation_replaces_only_its_own_entries():
+    prof = profiles.resolve("smoke")
+    prof["mix"]["ablations"]["tiny"] = {"arch": {"d_model": 16}, "steps": 7}
+    _, args, base = profiles.mix_recipe(prof)
+    name, cmu_args, cmu = profiles.mix_recipe(prof, "cmu")
+    assert name == "walk-mix" and cmu_args == {**args, "sources": ["cmu"]} and cmu["val_subjects"] == ["06"]
+    assert {k: v for k, v in cmu.items() if k != "val_subjects"} == {k: v for k, v in base.items()
+                                                                      if k != "val_subjects"}
+    _, tiny_args, tiny = profiles.mix_recipe(prof, "tiny")
+    assert tiny_args == args and tiny["steps"] == 7
+    assert tiny["arch"] == {**base["arch"], "d_model": 16}  # nested entries merged key by key
+    assert profiles.mix_recipe(prof)[2] == base  # the profile itself is left as it was
+    with pytest.raises(profiles.ProfileError, match="no 'nope'.*cmu"):
+        profiles.mix_recipe(prof, "nope")
+    assert [profiles.mix_ablation_of(t) for t in ("inbetween_mix", "inbetween_mix_cmu")] == [None, "cmu"]

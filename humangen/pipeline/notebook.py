@@ -52,16 +52,17 @@ class Run:
     def inbetween_checkpoint(self) -> dict:
         return models.inbetween_checkpoint(self.ds, self.prof["inbetween"], self.prof["models_dir"], self.seed)
 
-    def mix_dataset(self, cmu_only: bool = False) -> Dataset:
-        """The profile's `mix` dataset (walk-mix: every walking dataset on one body, at one rate), or with cmu_only
-        its CMU trials alone (profiles.mix_recipe)."""
-        name, args, _ = mix_recipe(self.prof, cmu_only)
+    def mix_dataset(self, ablation: str | None = None) -> Dataset:
+        """The profile's `mix` dataset (walk-mix: every walking dataset on one body, at one rate), or that of one of
+        its ablations (profiles.mix_recipe)."""
+        name, args, _ = mix_recipe(self.prof, ablation)
         return load_dataset(name, **args)
 
-    def mix_checkpoint(self, ds: Dataset | None = None, cmu_only: bool = False) -> dict:
-        """The in-betweener trained on that dataset with the `mix` section's recipe, or loaded when it was."""
-        _, _, hp = mix_recipe(self.prof, cmu_only)
-        return models.inbetween_checkpoint(ds or self.mix_dataset(cmu_only), hp, self.prof["models_dir"], self.seed)
+    def mix_checkpoint(self, ds: Dataset | None = None, ablation: str | None = None) -> dict:
+        """The in-betweener trained on that dataset with the `mix` section's recipe (or an ablation's), or loaded
+        when it was."""
+        _, _, hp = mix_recipe(self.prof, ablation)
+        return models.inbetween_checkpoint(ds or self.mix_dataset(ablation), hp, self.prof["models_dir"], self.seed)
 
     def gif_range(self, motion, start: int = 0) -> range:
         return figures.gif_range(motion, start, float(self.prof["gif_seconds"]))

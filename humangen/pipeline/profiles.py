@@ -73,16 +73,30 @@ def resolve(profile: str | Path | dict, *, dataset: str | None = None, dataset_a
     return prof
 
 
-def mix_recipe(prof: dict, cmu_only: bool = False) -> tuple[str, dict, dict]:
-    """(dataset, dataset_args, in-betweener recipe) of notebook 42's walk-mix model, or with cmu_only of its
-    ablation: CMU's trials alone on the same body at the same rate (`mix.cmu_only`: its dataset_args and
-    val_subjects), trained with the same recipe otherwise."""
+def mix_recipe(prof: dict, ablation: str | None = None) -> tuple[str, dict, dict]:
+    """(dataset, dataset_args, in-betweener recipe) of notebook 42's walk-mix model, or of one of its ablations:
+    `mix.ablations.<name>` replaces entries of that recipe (dataset_args merged into the dataset's, anything else
+    into the `inbetween` section, nested dicts such as arch merged key by key), the rest trained the same way."""
     mix = prof["mix"]
     args, hp = dict(mix["dataset_args"]), dict(mix["inbetween"])
-    if cmu_only:
-        args.update(mix["cmu_only"].get("dataset_args", {}))
-        hp["val_subjects"] = list(mix["cmu_only"]["val_subjects"])
+    if ablation is not None:
+        known = mix.get("ablations") or {}
+        if ablation not in known:
+            raise ProfileError(f"profile {prof['name']}: mix.ablations has no {ablation!r}; known: {sorted(known)}")
+        change = copy.deepcopy(known[ablation])
+        args.update(change.pop("dataset_args", {}))
+        hp = merge(hp, change, strict=False)
     return mix["dataset"], args, hp
+
+
+def mix_ablation_of(target: str) -> str | None:
+    """The ablation a training target names: inbetween_mix -> None, inbetween_mix_<name> -> name."""
+    return target.removeprefix("inbetween_mix").removeprefix("_") or None
+
+
+def mix_ablations(prof: dict) -> list[str]:
+    """The names of the profile's walk-mix ablations (each one more training for notebook 42)."""
+    return list((prof.get("mix") or {}).get("ablations") or {})
 
 
 def relative(path: str | Path) -> str:

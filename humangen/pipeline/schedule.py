@@ -14,21 +14,25 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .profiles import mix_ablation_of, mix_ablations, mix_recipe
+
 # Seconds per training sample (optimiser steps x batch size), two trainings at a time on this project's 2-core
-# machine. vae, ae_small: 4.48 and 4.64 s per epoch with denormals flushed (the paper profile's trainings,
-# 2026-12-15); the others from an older run (the in-betweeners' not re-measured since).
+# machine, from one `make report` of the paper profile (2026-12-15, reports/timings.txt): vae and ae_small with
+# denormals flushed; the in-betweeners 1,876-2,007 s for 6,000 steps of 32 windows.
 SECONDS_PER_SAMPLE = {
-    "vae": 700 * 4.48 / (700 * 2023 * 8),  # 700 epochs of 2,023 steps of 8 poses
-    "ae_small": 400 * 4.64 / (400 * 2023 * 8),
-    "ae_large": 245 / (400 * 127 * 128),
-    "inbetween": 1118 / (6000 * 32),  # alone, the other core idle
-    "inbetween_mix": 1118 / (6000 * 32),  # not measured yet: the same recipe on windows of the same length
-    "inbetween_mix_cmu": 1118 / (6000 * 32),
+    "vae": 3289 / (700 * 2023 * 8),  # 700 epochs of 2,023 steps of 8 poses
+    "ae_small": 1980 / (400 * 2023 * 8),
+    "ae_large": 492 / (400 * 127 * 128),
+    "inbetween": 2007 / (6000 * 32),
+    "inbetween_mix": 1993 / (6000 * 32),
+    "inbetween_mix_cmu": 1876 / (6000 * 32),
+    # the small network's steps took 0.22 s against the default's 0.35 s (60 steps of each, alone)
+    "inbetween_mix_small": 0.61 * 1993 / (6000 * 32),
 }
 PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
-NOTEBOOK_S = {"00_data": 17, "10_train": 10, "20_autoencoding": 26, "30_inpainting": 29, "40_evaluation": 66,
-              "41_inbetweening": 46, "42_walk_mix": 120}  # the same run (10_train: loading a trained model, drawing its
-# figures); 42_walk_mix is an estimate, not yet measured
+# the same run (00_data and 10_train beside the trainings; 10_train: loading a trained model, drawing its figures)
+NOTEBOOK_S = {"00_data": 60, "10_train": 15, "20_autoencoding": 34, "30_inpainting": 77, "40_evaluation": 192,
+              "41_inbetweening": 114, "42_walk_mix": 326}
 BESIDE_TRAINING = ("00_data", "10_train")  # one thread each; the other notebooks run alone
 
 
@@ -47,10 +51,15 @@ class Step:
         return self.name.replace(" ", "-")
 
 
+def _mix_hp(prof: dict, target: str) -> dict:
+    """The in-betweener recipe of training target inbetween_mix or inbetween_mix_<ablation>."""
+    return mix_recipe(prof, mix_ablation_of(target))[2]
+
+
 def training_samples(prof: dict, model: str, n_train: int) -> int:
     """Optimiser steps x batch size of one training."""
     if model.startswith("inbetween"):
-        hp = prof["inbetween"] if model == "inbetween" else prof["mix"]["inbetween"]
+        hp = prof["inbetween"] if model == "inbetween" else _mix_hp(prof, model)
         return int(hp["steps"]) * int(hp["batch_size"])
     hp = prof["models"][model]
     return int(hp["epochs"]) * math.ceil(n_train / int(hp["batch_size"])) * int(hp["batch_size"])
@@ -58,13 +67,14 @@ def training_samples(prof: dict, model: str, n_train: int) -> int:
 
 def plan(prof: dict, n_train: int) -> list[Step]:
     """Every step of a run of the profile; n_train: the dataset's training poses (sets the pose models' steps)."""
-    mixes = ["inbetween_mix", *(["inbetween_mix_cmu"] if "cmu_only" in prof["mix"] else [])] if "mix" in prof else []
+    mixes = ["inbetween_mix", *(f"inbetween_mix_{a}" for a in mix_ablations(prof))] if "mix" in prof else []
     trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes]
     steps = []
     for m in trainings:
-        hp = prof["inbetween"] if m == "inbetween" else prof["mix"]["inbetween"] if m in mixes else None
+        hp = prof["inbetween"] if m == "inbetween" else _mix_hp(prof, m) if m in mixes else None
         cores = int(hp.get("threads", 1)) if hp else 1
-        cost = PROCESS_S + training_samples(prof, m, n_train) * SECONDS_PER_SAMPLE.get(m, SECONDS_PER_SAMPLE["vae"])
+        rate = SECONDS_PER_SAMPLE.get(m, SECONDS_PER_SAMPLE["inbetween_mix" if m in mixes else "vae"])
+        cost = PROCESS_S + training_samples(prof, m, n_train) * rate
         steps.append(Step(f"train {m}", "train", m, cores, cost))
     pose = tuple(f"train {m}" for m in prof["models"])
     steps.append(Step("00_data", "notebook", "00_data", 1, NOTEBOOK_S["00_data"]))

@@ -11,7 +11,7 @@ import json
 import sys
 
 from .. import paths
-from .profiles import mix_recipe, relative, resolve
+from .profiles import mix_ablation_of, mix_recipe, relative, resolve
 
 
 def train(spec: dict) -> None:
@@ -19,8 +19,8 @@ def train(spec: dict) -> None:
     from . import models
 
     prof = resolve(spec["profile"], out_dir=spec["out_dir"])
-    if spec["target"] in ("inbetween_mix", "inbetween_mix_cmu"):
-        name, args, hp = mix_recipe(prof, cmu_only=spec["target"] == "inbetween_mix_cmu")
+    if spec["target"].startswith("inbetween_mix"):  # inbetween_mix, or inbetween_mix_<ablation>
+        name, args, hp = mix_recipe(prof, mix_ablation_of(spec["target"]))
         models.inbetween_checkpoint(load_dataset(name, **args), hp, prof["models_dir"], prof["seed"])
         return
     ds = load_dataset(prof["dataset"], **prof["dataset_args"])

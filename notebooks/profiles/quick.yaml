@@ -17,7 +17,11 @@ mix:
   dataset: walk-mix
   dataset_args: {}
   gaps_s: [0.1, 0.25, 0.5, 1.0, 2.0, 4.0]
-  # the ablation: CMU's trials alone on the same body at the same rate, the same recipe (validation: CMU's 06)
-  cmu_only: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}
   inbetween: {steps: 600, batch_size: 32, lr: 1.0e-3, max_gap: 120, context: 10, threads: 1,
               val_subjects: ["06", "bandai-happy"]}
+  # ablations (Table 16): each this recipe with the entries given replaced, trained and scored the same way.
+  # cmu: walk-mix's CMU trials alone, on the same body at the same rate (validation: CMU's 06)
+  # small: a smaller network (d_model 64, 2 layers, d_ff 128: 94 k parameters against the default's 583 k)
+  ablations:
+    cmu: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}
+    small: {arch: {d_model: 64, n_layers: 2, d_ff: 128}}

@@ -17,7 +17,9 @@ mix:
   dataset: walk-mix
   dataset_args: {}
   gaps_s: [0.1, 0.5, 1.0]
-  # the ablation: CMU's trials alone on the same body at the same rate, the same recipe (validation: CMU's 06)
-  cmu_only: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}
   inbetween: {steps: 30, batch_size: 8, lr: 2.0e-3, max_gap: 30, context: 4, threads: 2,
               val_subjects: ["06", "bandai-happy"], arch: {d_model: 32, n_layers: 1, n_heads: 2, d_ff: 64}}
+  # ablations (Table 16): each this recipe with the entries given replaced, trained and scored the same way.
+  # cmu: walk-mix's CMU trials alone, on the same body at the same rate (validation: CMU's 06)
+  ablations:
+    cmu: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}
