@@ -90,18 +90,27 @@ def test_mix_ratios_and_goals_per_test_set():
         for gap, sec in ((3, 0.1), (30, 1.0), (60, 2.0)):
             for a in range(6):
                 base = 10.0 + rng.random()
-                for method, v in (("SLERP", base), ("mix", base * factor), ("other", base)):
+                for method, v in (("SLERP", base), ("mix", base * factor), ("mix, gated", base * factor * 0.8),
+                                  ("other", base)):
                     rows.append({"method": method, "protocol": "keyframes", "trial": f"{subject}_t", "subject": subject,
                                  "gap": gap, "gap_s": sec, "a": a, "pos_cm": v})
-    ratios = tables.mix_ratios(pd.DataFrame(rows), ["mix", "other"], n_boot=50, seed=0)
+    ratios = tables.mix_ratios(pd.DataFrame(rows), ["mix", "mix, gated", "other"], n_boot=50, seed=0)
     r = ratios[(ratios.model == "mix") & (ratios.gap == 30)].set_index("test set")["ratio"]
     assert r["CMU 08"] == pytest.approx(0.5) and r["CMU 09"] == pytest.approx(0.7)
     assert 0.5 < r["CMU"] < 0.7 and 0.6 < r["Bandai"] < 0.8  # pooled placements, not a mean of subjects
-    goal = E.mix_goal_table(ratios).set_index(["goal", "model"])
+    goal = E.mix_goal_table(ratios[ratios.model != "mix, gated"]).set_index(["goal", "model"])
     g = goal.loc[("CMU, keyframes: <= 0.5x SLERP at gaps >= 0.25 s", "mix")]
     assert not g["met"] and g["missed by"] == pytest.approx(g["worst ratio"] - 0.5) and g["worst ratio"] > 0.5
     assert goal.loc[("Bandai, keyframes: <= 0.75x SLERP at 2 s", "mix"), "met"]
     assert not goal.loc[("Bandai, keyframes: <= 0.6x SLERP at 1 s", "mix"), "met"]
     assert goal.loc[("CMU, keyframes: never worse than SLERP at every gap", "other"), "met"]  # a tie is not worse
-    ablation = tables.mix_ablation(ratios, from_s=0.25).set_index("test set")
-    assert ablation.loc["CMU 08", "mix"] == pytest.approx(0.5) and ablation.loc["CMU 08", "other"] == pytest.approx(1.0)
+    # one row per model and calibration, one column per protocol and test set, the gaps >= 0.25 s only
+    ablation = tables.mix_ablation(ratios, from_s=0.25)
+    assert list(ablation.columns[:2]) == ["model", "calibration"]
+    assert list(zip(ablation.model, ablation.calibration)) == [("mix", "per gap"), ("mix", "on/off per gap"),
+                                                               ("other", "per gap")]
+    ab = ablation.set_index(["model", "calibration"])
+    assert ab.loc[("mix", "per gap"), "keyframes, CMU 08"] == pytest.approx(0.5)
+    assert ab.loc[("mix", "on/off per gap"), "keyframes, CMU 08"] == pytest.approx(0.4)
+    assert ab.loc[("other", "per gap"), "keyframes, Bandai"] == pytest.approx(1.0)
+    assert {"keyframes, CMU", "keyframes, CMU 09", "keyframes, Bandai"} <= set(ablation.columns)

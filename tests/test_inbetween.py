@@ -220,6 +220,22 @@ def test_calibration_on_held_out_trials(small, tmp_path):
     for row in ("keyframes", "context"):
         for sh, gain in zip(cal[f"shrink_{row}"], cal[f"val_ratio_{row}"]):
             assert (sh == 0 and gain == 1) or gain < 0.99
+    # the on/off gate, refitted on the same held-out trial: factors 0 or 1 only, 1 only where the raw correction
+    # beat SLERP by the margin; the checkpoint it came from is left as it was
+    from humangen.pipeline.models import gated_checkpoint
+
+    before = {k: v.clone() for k, v in ck["model"].items()}
+    gated = gated_checkpoint(ck, short)
+    gcal = gated["config"]["calibration"]
+    assert gcal["grid"] == [0.0, 1.0] and gcal["val_ids"] == ["07_01"] and cal["grid"][-1] == 1.25
+    assert set(gcal["shrink_keyframes"] + gcal["shrink_context"]) <= {0.0, 1.0}
+    for row in ("keyframes", "context"):
+        for sh, gain in zip(gcal[f"shrink_{row}"], gcal[f"val_ratio_{row}"]):
+            assert (sh == 0 and gain == 1) or (sh == 1 and gain < 0.99)
+    assert np.allclose(gated["model"]["shrink"].numpy(), [gcal["shrink_keyframes"], gcal["shrink_context"]])
+    assert all(torch.equal(before[k], v) for k, v in ck["model"].items()) and ck["config"]["calibration"] == cal
+    with pytest.raises(ValueError, match="lacks the model's validation trials"):
+        gated_checkpoint(ck, replace(small, motions={k: v for k, v in small.motions.items() if k != "07_01"}))
     # shrink 0 everywhere: a trained model is plain SLERP again, exactly
     model.shrink.zero_()
     m = small.motions["08_01"]

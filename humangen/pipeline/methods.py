@@ -7,7 +7,7 @@ import pandas as pd
 
 from .. import evaluation as E
 from ..datasets import Dataset
-from ..fills import fill_hold, fill_lerp, fill_slerp
+from ..fills import InbetweenFill, RetargetedFill, fill_hold, fill_lerp, fill_slerp
 from . import registry
 
 
@@ -30,3 +30,37 @@ def baseline_rows(out: Path, ds: Dataset, latent_fills, gaps, stride_scale: floa
     methods = baselines(latent_fills())
     return pd.concat([E.evaluate(ds, methods, gaps, protocol=p, stride_scale=stride_scale, progress=progress)
                       for p in E.PROTOCOLS], ignore_index=True)
+
+
+# --- notebook 42 ---------------------------------------------------------------------------------------------------
+
+# each in-betweener is scored three ways: the suffix of its method name -> the calibration of its correction
+CALIBRATIONS = {"": "per gap", ", gated": "on/off per gap", ", uncalibrated": "none"}
+# the profile's mix.ablations -> the model's name in notebook 42's tables
+ABLATION_LABELS = {"cmu": "CMU only, 30 fps", "small": "walk-mix, small network"}
+
+
+def ablation_label(ablation: str) -> str:
+    return ABLATION_LABELS.get(ablation, f"walk-mix, {ablation}")
+
+
+def split_method(name: str) -> tuple[str, str]:
+    """A notebook 42 method name -> (model, calibration)."""
+    for suffix, calibration in CALIBRATIONS.items():
+        if suffix and name.endswith(suffix):
+            return name[:-len(suffix)], calibration
+    return name, CALIBRATIONS[""]
+
+
+def mix_methods(models: dict) -> dict:
+    """protocol -> {method name: fill}: SLERP and every model three ways (CALIBRATIONS), each through RetargetedFill
+    so it fills walk-mix's shared-body motions on the body it was trained on. models: name -> (checkpoint, the same
+    with its on/off gate fitted on its validation trials (models.gated_checkpoint), its body's Skeleton)."""
+    out = {}
+    for p, c in E.PROTOCOLS.items():
+        out[p] = {"SLERP": fill_slerp}
+        for name, (ck, gated, body) in models.items():
+            for suffix, (k, calibrated) in zip(CALIBRATIONS, ((ck, True), (gated, True), (ck, False))):
+                out[p][name + suffix] = RetargetedFill(InbetweenFill.from_checkpoint(k, context=c,
+                                                                                     calibrated=calibrated), body)
+    return out

@@ -9,6 +9,7 @@ and fills built from them, so a model always meets data through its own saved no
 from __future__ import annotations
 
 import contextlib
+import copy
 import fcntl
 import hashlib
 import json
@@ -24,7 +25,8 @@ RECORD = "run.json"
 
 
 def _trainers():
-    """The training entry points, imported in this one place and only when something is trained."""
+    """The training entry points, imported only when something is trained (gated_checkpoint imports the
+    calibration the same way)."""
     from ..training import train, train_inbetween
 
     return train, train_inbetween
@@ -138,6 +140,25 @@ def inbetween_checkpoint(ds: Dataset, hp: dict, models_dir: str | Path, seed: in
                         threads=int(hp.get("threads", 1)), resume=resume, **args)
 
     return _train_or_load(model_dir(models_dir, "inbetween", material), material, "inbetween", finished, train)
+
+
+def gated_checkpoint(ck: dict, ds: Dataset) -> dict:
+    """ck with its calibration refitted as the on/off gate (training.inbetween.GATE_GRID): per gap length and
+    protocol the correction as trained where it beats SLERP by the recipe's margin on the checkpoint's own
+    validation trials of ds (the training side it was calibrated on), else none. The ablation of the shrink table's
+    finer grid; ck itself is left as it was."""
+    from ..training.inbetween import GATE_GRID, calibrate
+
+    cfg = copy.deepcopy(ck["config"])
+    if not cfg.get("val_ids"):
+        raise ValueError(f"the in-betweener trained on {cfg.get('dataset')} has no validation trials to gate on")
+    missing = [t for t in cfg["val_ids"] if t not in ds.motions]
+    if missing:
+        raise ValueError(f"dataset {ds.name} lacks the model's validation trials {missing[:3]}: gate it on the "
+                         f"dataset it was trained on ({cfg.get('dataset')})")
+    model = InbetweenFill.from_checkpoint({**ck, "config": cfg}).model
+    cfg["calibration"] = calibrate(model, ds, cfg["val_ids"], cfg, grid=GATE_GRID)
+    return {**ck, "model": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}, "config": cfg}
 
 
 def inbetween_fills(ck: dict) -> dict:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from ..datasets import Dataset, load_dataset
 from . import figures, models
 from .artifacts import Outputs
-from .profiles import mix_recipe, resolve
+from .profiles import mix_ablations, mix_recipe, resolve
 
 
 @dataclass
@@ -57,6 +57,10 @@ class Run:
         its ablations (profiles.mix_recipe)."""
         name, args, _ = mix_recipe(self.prof, ablation)
         return load_dataset(name, **args)
+
+    def mix_ablations(self) -> list[str]:
+        """The names of the profile's walk-mix ablations (`mix.ablations`)."""
+        return mix_ablations(self.prof)
 
     def mix_checkpoint(self, ds: Dataset | None = None, ablation: str | None = None) -> dict:
         """The in-betweener trained on that dataset with the `mix` section's recipe (or an ablation's), or loaded

@@ -12,6 +12,7 @@ number back from its cell.
 """
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import re
@@ -175,14 +176,19 @@ def specs() -> list[Number]:
 
 
 MIX_MODELS = {"walk-mix": "mix", "CMU only": "cmu"}  # notebook 42's model names -> the numbers' name part
+# Table 16's rows: model and calibration names -> the numbers' name parts (abl_<model>_<calibration>_<set>_<protocol>)
+ABLATION_MODELS = {**MIX_MODELS, "walk-mix, small network": "small", "CMU only, 30 fps": "cmu30"}
+ABLATION_CALIBRATIONS = {"per gap": "cal", "on/off per gap": "gate", "none": "raw"}
+MIX_TEST_SETS = {"CMU": "cmu", "CMU 08": "cmu08", "CMU 09": "cmu09", "Bandai": "bandai"}
 
 
 def mix_specs() -> list[Number]:
-    """Notebook 42: each goal's worst ratio and verdict per model, and the ratios at 1 s and 2 s per test set."""
+    """Notebook 42: each goal's worst ratio and verdict per model, the ratios at 1 s and 2 s per test set, and Table
+    16's mean ratios per model, calibration, test set and protocol."""
     from ..evaluation import mix_goal_names
 
     out = []
-    goal, ratio = _file("table_mix_goal"), _file("table_mix_ratio")
+    goal, ratio, ablation = _file("table_mix_goal"), _file("table_mix_ratio"), _file("table_mix_ablation")
     for i, (*_, name) in enumerate(mix_goal_names(), start=1):
         for model, short in MIX_MODELS.items():
             out += [Number(f"mixgoal{i}_{short}_worst", goal, {"goal": name, "model": model}, "worst ratio", ".3f",
@@ -192,12 +198,15 @@ def mix_specs() -> list[Number]:
         out.append(Number(f"mixgoal{i}_limit", goal, {"goal": name, "model": "walk-mix"}, "limit", ".2f",
                           f"limit, {name}"))
     for p in PROTOCOLS:
-        for ts, tag in (("CMU", "cmu"), ("CMU 08", "cmu08"), ("CMU 09", "cmu09"), ("Bandai", "bandai")):
+        for ts, tag in MIX_TEST_SETS.items():
             for model, short in MIX_MODELS.items():
                 for seconds, sec in ((1.0, "1s"), (2.0, "2s")):  # by seconds: the gap in frames follows the rate
                     out.append(Number(f"mix_{short}_{tag}_{p}_{sec}", ratio, {"protocol": p, "test set": ts,
                                                                              "model": model, "gap_s": seconds},
                                       "ratio", ".3f", f"{model} / SLERP, {ts}, {p}, {sec}"))
+            for (model, ms), (cal, cs) in itertools.product(ABLATION_MODELS.items(), ABLATION_CALIBRATIONS.items()):
+                out.append(Number(f"abl_{ms}_{cs}_{tag}_{p}", ablation, {"model": model, "calibration": cal},
+                                  f"{p}, {ts}", ".3f", f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= 0.25 s"))
     return out
 
 

@@ -193,14 +193,16 @@ _add("fig21_mix_ratio", "figure", MIX, "42_walk_mix", "position error / SLERP's 
      "scale) for the in-betweener trained on CMU only (blue, dashed) and on every walking dataset (green), on "
      "{sets}; rows: protocols; paired 95% interval shaded; the goals' limits red (dotted over a range of gaps, a "
      "bar at one gap).", "Figure 21")
-_add("table_mix_ablation", "table", MIX, "42_walk_mix", "What the data, the frame rate and the calibration each "
-     "change: per protocol and test set, each model's mean of its per-gap ratios to SLERP over the gaps of 0.25 s "
-     "and longer. walk-mix: CMU and Bandai on the shared body at 30 fps; CMU only, 30 fps: its CMU trials alone, the "
-     "same recipe; CMU only: notebook 41's model (CMU skeleton, trained at 120 fps, resampled for scoring); "
-     "uncalibrated: the same model with its raw residual instead of the per-gap shrink chosen on validation.",
-     "Table 16")
+_add("table_mix_ablation", "table", MIX, "42_walk_mix", "What the data, the frame rate, the network's size and the "
+     "calibration each change: per model and calibration, its mean of the per-gap ratios to SLERP over the gaps of "
+     "0.25 s and longer, per protocol and test set. walk-mix: CMU and Bandai on the shared body at 30 fps; walk-mix, "
+     "small network: the same with a smaller network; CMU only, 30 fps: walk-mix's CMU trials alone, the same "
+     "recipe; CMU only: notebook 41's model (CMU skeleton, trained at 120 fps, resampled for scoring). Calibration "
+     "per gap: the shrink of the correction per gap chosen on the validation trials, as trained; on/off per gap: "
+     "per gap the correction as trained or none (SLERP), chosen on the same validation trials; none: the raw "
+     "correction.", "Table 16")
 _add("eval_windows_mix", "rows", MIX, "42_walk_mix", "Every gap placement's metrics on walk-mix's test split for "
-     "SLERP and both in-betweeners.", role="mix_rows")
+     "SLERP and every in-betweener, each with three calibrations.", role="mix_rows")
 _add("inbetween_mix", "model", MIX, "42_walk_mix", "The in-betweener trained on every walking dataset: "
      "`humangen inpaint`'s default model (weights and config, no optimiser state).", role="mix_model")
 

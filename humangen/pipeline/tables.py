@@ -6,6 +6,7 @@ import pandas as pd
 
 from .. import evaluation as E
 from ..datasets import Dataset
+from .methods import split_method
 
 
 def normalisation_table(ds: Dataset) -> pd.DataFrame:
@@ -99,10 +100,14 @@ def mix_ratios(rows: pd.DataFrame, models: list[str], n_boot: int, seed: int) ->
 
 
 def mix_ablation(ratios: pd.DataFrame, from_s: float = 0.25) -> pd.DataFrame:
-    """Per protocol and test set, each model variant's mean of its per-gap ratios to SLERP over the gaps of at
-    least `from_s` seconds (one number per variant: what mixing the datasets and the calibration each change)."""
+    """One row per model and calibration (methods.split_method), one column per protocol and test set: the mean of
+    its per-gap ratios to SLERP over the gaps of at least `from_s` seconds (what the data, the frame rate, the
+    network's size and the calibration each change)."""
     long = ratios[ratios["gap_s"] >= from_s - 1e-9]
-    table = long.pivot_table(index=["protocol", "test set"], columns="model", values="ratio", aggfunc="mean",
+    model, calibration = zip(*map(split_method, long["model"])) if len(long) else ((), ())
+    long = long.assign(model=list(model), calibration=list(calibration),
+                       column=long["protocol"] + ", " + long["test set"])
+    table = long.pivot_table(index=["model", "calibration"], columns="column", values="ratio", aggfunc="mean",
                              sort=False)
     table.columns.name = None
     return table.reset_index()

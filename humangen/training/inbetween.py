@@ -283,6 +283,7 @@ VAL_GAPS = (1, 4, 16, 32, 64, 128)
 # calibration fits factors on them, so it takes every window the evaluation engine places (1)
 VAL_STRIDE_SCALE, CALIBRATION_STRIDE_SCALE = 2.0, 1.0
 SHRINK_GRID = np.linspace(0.0, 1.25, 11)
+GATE_GRID = (0.0, 1.0)  # the on/off "gate": per gap the correction as trained, or none (SLERP)
 SHRINK_ROWS = ("keyframes", "context")  # the model's shrink table: row 0 for one known frame, row 1 for more
 
 
@@ -321,33 +322,38 @@ def validate(model: Inbetweener, ds, val_ids, cfg: dict) -> dict:
 
 
 @torch.no_grad()
-def calibrate(model: Inbetweener, ds, val_ids, cfg: dict) -> dict:
+def calibrate(model: Inbetweener, ds, val_ids, cfg: dict, grid=SHRINK_GRID) -> dict:
     """Fit the residual's shrink factor per gap length and protocol on held-out people (never the test split).
 
-    For each gap of the scale table and each protocol, the factor in SHRINK_GRID with the lowest mean position
-    error on the evaluation engine's windows of the held-out trials; 0 (plain SLERP, which is factor 0 exactly)
-    unless it beats SLERP there by calibrate_margin. Sets model.shrink and returns a plain summary for the config.
+    For each gap of the scale table and each protocol, the factor in `grid` with the lowest mean position error on
+    the evaluation engine's windows of the held-out trials; 0 (plain SLERP, which is factor 0 exactly) unless it
+    beats SLERP there by calibrate_margin. grid GATE_GRID: the on/off gate. Sets model.shrink and returns a plain
+    summary for the config.
     """
+    grid = np.asarray(grid, dtype=float)
+    if grid[0] != 0.0:
+        raise ValueError(f"calibration grid must start at 0 (SLERP), got {grid.tolist()}")
     gaps, margin = list(cfg["s_pos_gaps"]), cfg["hp"]["calibrate_margin"]
     table, gain = np.ones((2, len(gaps))), np.ones((2, len(gaps)))
     was = model.training
     try:
         for row, p in enumerate(SHRINK_ROWS):
             fill = InbetweenFill(model=model, config=cfg, context=evaluation.PROTOCOLS[p])
-            methods = fill.scaled(SHRINK_GRID)  # one network pass per motion for all the factors
+            methods = fill.scaled(grid)  # one network pass per motion for all the factors
             err = _mean_cm(ds, methods, gaps, p, val_ids, CALIBRATION_STRIDE_SCALE).to_numpy()  # (G, factors)
             for gi, e in enumerate(err):
                 if not np.isfinite(e).all():
                     continue  # no held-out window of this gap
                 best = int(np.argmin(e))
                 ok = e[best] < (1 - margin) * e[0]
-                table[row, gi] = SHRINK_GRID[best] if ok else 0.0
+                table[row, gi] = grid[best] if ok else 0.0
                 gain[row, gi] = e[best] / e[0] if ok else 1.0
     finally:
         model.train(was)
     model.shrink.copy_(torch.as_tensor(table, dtype=torch.float32))
     return {"gaps": gaps, "shrink_keyframes": table[0].tolist(), "shrink_context": table[1].tolist(),
-            "val_ratio_keyframes": gain[0].tolist(), "val_ratio_context": gain[1].tolist(), "val_ids": list(val_ids)}
+            "val_ratio_keyframes": gain[0].tolist(), "val_ratio_context": gain[1].tolist(), "val_ids": list(val_ids),
+            "grid": grid.tolist()}
 
 
 # --- configuration -----------------------------------------------------------------------------------------------
