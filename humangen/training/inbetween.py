@@ -53,6 +53,7 @@ DEFAULTS = {
     "p_keyframes": 0.4, "p_full_context": 0.4, "p_mirror": 0.5, "p_reverse": 0.3,
     "stat_batches": 16, "scale_windows": 96, "max_tokens": 32,
     "scale_aug": 0.1, "speeds": [0.85, 1.0, 1.18], "calibrate": True, "calibrate_margin": 0.01,
+    "calibrate_stride_scale": 1.0,
     "subject_power": 0.5, "feet_root": False,
 }
 # Changing any of these makes a checkpoint belong to another run; `steps` may grow (train further).
@@ -280,8 +281,9 @@ def losses(model: Inbetweener, batch, cfg: dict, raw: torch.Tensor | None = None
 
 VAL_GAPS = (1, 4, 16, 32, 64, 128)
 # windows every 2 x (gap + context) frames, as the paper profile evaluates: validation runs every eval_every steps;
-# calibration fits factors on them, so it takes every window the evaluation engine places (1)
-VAL_STRIDE_SCALE, CALIBRATION_STRIDE_SCALE = 2.0, 1.0
+# calibration fits factors on them, so by default (hp calibrate_stride_scale) it takes every window the evaluation
+# engine places (1)
+VAL_STRIDE_SCALE = 2.0
 SHRINK_GRID = np.linspace(0.0, 1.25, 11)
 GATE_GRID = (0.0, 1.0)  # the on/off "gate": per gap the correction as trained, or none (SLERP)
 SHRINK_ROWS = ("keyframes", "context")  # the model's shrink table: row 0 for one known frame, row 1 for more
@@ -334,13 +336,14 @@ def calibrate(model: Inbetweener, ds, val_ids, cfg: dict, grid=SHRINK_GRID) -> d
     if grid[0] != 0.0:
         raise ValueError(f"calibration grid must start at 0 (SLERP), got {grid.tolist()}")
     gaps, margin = list(cfg["s_pos_gaps"]), cfg["hp"]["calibrate_margin"]
+    stride = float(cfg["hp"].get("calibrate_stride_scale", DEFAULTS["calibrate_stride_scale"]))  # older checkpoints
     table, gain = np.ones((2, len(gaps))), np.ones((2, len(gaps)))
     was = model.training
     try:
         for row, p in enumerate(SHRINK_ROWS):
             fill = InbetweenFill(model=model, config=cfg, context=evaluation.PROTOCOLS[p])
             methods = fill.scaled(grid)  # one network pass per motion for all the factors
-            err = _mean_cm(ds, methods, gaps, p, val_ids, CALIBRATION_STRIDE_SCALE).to_numpy()  # (G, factors)
+            err = _mean_cm(ds, methods, gaps, p, val_ids, stride).to_numpy()  # (G, factors)
             for gi, e in enumerate(err):
                 if not np.isfinite(e).all():
                     continue  # no held-out window of this gap

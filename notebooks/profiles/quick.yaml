@@ -21,7 +21,7 @@ mix:
               val_subjects: ["06", "bandai-happy"]}
   # ablations (Table 16): each this recipe with the entries given replaced, trained and scored the same way.
   # cmu: walk-mix's CMU trials alone, on the same body at the same rate (validation: CMU's 06)
-  # small: a smaller network (d_model 64, 2 layers, d_ff 128: 94 k parameters against the default's 583 k)
+  # small: a smaller network than ARCH (humangen.training.inbetween; notebook 42 lists both parameter counts)
   ablations:
     cmu: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}
     small: {arch: {d_model: 64, n_layers: 2, d_ff: 128}}
