@@ -264,14 +264,22 @@ def walk_mix(bandai_root: str | Path | None = None, cmu_root: str | Path | None 
         raise DatasetError(f"walk-mix: sources must be 'cmu' and optionally 'bandai' (got {sources})")
     cmu = cmu_walk(cmu_root)
     trials = [replace(t, unit_cm=CMU_UNIT_CM, drop_first_frame=True) for t in cmu.trials]
-    if "bandai" not in sources:
-        return DatasetSpec(name="walk-mix", trials=trials, joints=list(SHARED_JOINTS), unit_cm=1.0,
-                           table_motion="08_01", unlike_motion="09_12", feet=list(SHARED_FEET), retarget=True,
-                           fps=WALK_MIX_FPS, description="CMU walks on the shared body, 30 fps")
-    root = Path(bandai_root) if bandai_root is not None else paths.DATA / "bandai-walk-1"
+    if "bandai" in sources:
+        trials += _bandai_walks(Path(bandai_root) if bandai_root is not None else paths.DATA / "bandai-walk-1")
+    what = "CMU walks and Bandai Namco dataset-1 walks on one body" if "bandai" in sources else \
+        "CMU walks on the shared body"
+    return DatasetSpec(name="walk-mix", trials=trials, joints=list(SHARED_JOINTS), unit_cm=1.0, table_motion="08_01",
+                       unlike_motion="09_12", feet=list(SHARED_FEET), retarget=True, fps=WALK_MIX_FPS,
+                       description=f"{what}, 30 fps")
+
+
+def _bandai_walks(root: Path) -> list[Trial]:
+    """Bandai Namco dataset-1's walk trials in root: test for the styles in BANDAI_TEST_STYLES; each style a
+    subject "bandai-<style>"."""
     if not root.is_dir():
         raise DatasetError(f"{root}: Bandai Namco folder not found (walk-mix reads its dataset-1_walk*.bvh files; "
                            "dataset_args={'bandai_root': '<folder>'})")
+    trials = []
     for f in sorted(root.glob("dataset-1_walk*.bvh")):
         m = _BANDAI_WALK.match(f.stem)
         if not m:
@@ -280,14 +288,12 @@ def walk_mix(bandai_root: str | Path | None = None, cmu_root: str | Path | None 
         trials.append(Trial(id=f"bandai/{f.stem.removeprefix('dataset-1_')}", subject=f"bandai-{style}", path=f,
                             split="test" if style in BANDAI_TEST_STYLES else "train",
                             description=f"Bandai {direction}, {style}", unit_cm=1.0, drop_first_frame=False))
-    found = {t.subject for t in trials if t.subject.startswith("bandai-")}
+    found = {t.subject for t in trials}
     missing = sorted(f"bandai-{s}" for s in [*BANDAI_TEST_STYLES, BANDAI_VAL_STYLE] if f"bandai-{s}" not in found)
     if missing:
         raise DatasetError(f"{root}: no dataset-1_walk*_<style>_NNN.bvh files for {', '.join(missing)} (is this "
                            "Bandai Namco's dataset-1 folder?)")
-    return DatasetSpec(name="walk-mix", trials=trials, joints=list(SHARED_JOINTS), unit_cm=1.0, table_motion="08_01",
-                       unlike_motion="09_12", feet=list(SHARED_FEET), retarget=True, fps=WALK_MIX_FPS,
-                       description="CMU walks and Bandai Namco dataset-1 walks on one body, 30 fps")
+    return trials
 
 
 REGISTRY = {"cmu-walk": cmu_walk, "amass-cmu-walk": amass_cmu_walk, "bvh-folder": bvh_folder,

@@ -203,10 +203,10 @@ class RetargetedFill:
         """A file that animates joint translations (Bandai: the trajectory on Hips, the root still at the origin)
         keeps them: its lerped translations, with the trajectory joint's moved so that joint lands where the
         retargeted fill puts it."""
-        from .retarget import _anchor, source_of
+        from .retarget import anchor
 
         sk = back.skeleton
-        a = _anchor(sk, source_of(sk))
+        a = anchor(sk)
         target = back.positions()[:, a]
         out = replace(back, root_pos=slerp.root_pos.copy(), joint_trans=slerp.joint_trans.copy())
         if a == 0:

@@ -449,7 +449,10 @@ def _pairs(src: Skeleton, smap: SourceMap, dst: Skeleton, dmap: SourceMap) -> di
     return {dst.names.index(d): s_of[t] for d, t in dmap.joints.items() if t in s_of and d in dst.names}
 
 
-def _anchor(sk: Skeleton, smap: SourceMap) -> int:
+def anchor(sk: Skeleton, smap: SourceMap | None = None) -> int:
+    """The index in sk of the joint that maps to the shared body's root (the one the trajectory is scaled on);
+    smap: sk's joint map, default the one its joint names choose (source_of)."""
+    smap = smap or source_of(sk)
     inv = {t: s for s, t in smap.joints.items()}
     return sk.names.index(inv[SHARED_ROOT])
 
@@ -486,7 +489,7 @@ def retarget(motion: Motion, target: Skeleton | None = None, up_axis: int | None
     lrot = _local_rotations(target, gt)
 
     # root trajectory: the joint on the shared Hips, scaled by the leg-length ratio about the world origin
-    a_s, a_t = _anchor(src, smap), _anchor(target, dmap)
+    a_s, a_t = anchor(src, smap), anchor(target, dmap)
     if a_s == 0:
         ps = motion.root_pos
     elif src.offsets_known:

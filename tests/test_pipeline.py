@@ -30,7 +30,8 @@ def test_resolve_applies_a_notebooks_overrides():
                          overrides={"models": {"vae": {"epochs": 5}}, "inbetween": {"hp": {"w_rot": 1.0}}})
     assert (p["dataset"], p["dataset_args"], p["out_dir"]) == ("bvh-folder", {"root": "x"}, "build/t")
     assert p["models"]["vae"] == {"epochs": 5, "batch_size": 8, "lr": 1e-4}
-    assert p["models"]["ae_large"]["epochs"] == 2 and p["inbetween"]["hp"] == {"w_rot": 1.0}
+    assert p["models"]["ae_large"]["epochs"] == 2
+    assert p["inbetween"]["hp"] == {"calibrate_stride_scale": 8.0, "w_rot": 1.0}  # nested entries merged
     assert p["evaluation"]["gaps"] == [2, 8, 32, 128]
     assert profiles.resolve("paper")["evaluation"]["gaps"] == profiles.load_profile("paper")["steps"]
     with pytest.raises(profiles.ProfileError, match="unknown profile entry 'epochs'"):
