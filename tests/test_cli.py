@@ -181,12 +181,14 @@ def test_user_errors_exit_2_without_a_traceback(tmp_path):
              [str(SHIPPED), *ok, "--model", str(tmp_path)],
              [str(SHIPPED), "--frames", "100:140", "--method", "slerp", "-o", str(tmp_path)],
              [str(SHIPPED), *ok, "--method", "slerp", "--device", "tpu"]]
-    for args in cases:
-        r = subprocess.run([sys.executable, "-m", "humangen", "inpaint", *args], capture_output=True, text=True,
-                           cwd=ROOT)
-        lines = r.stderr.strip().splitlines()
-        assert r.returncode == 2, (args, r.stderr)
-        assert "Traceback" not in r.stderr and len(lines) == 1, (args, r.stderr)
+    # all at once: each is a process of its own, and most of its time is importing torch
+    procs = [(args, subprocess.Popen([sys.executable, "-m", "humangen", "inpaint", *args], stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True, cwd=ROOT)) for args in cases]
+    for args, proc in procs:
+        _, err = proc.communicate(timeout=300)
+        lines = err.strip().splitlines()
+        assert proc.returncode == 2, (args, err)
+        assert "Traceback" not in err and len(lines) == 1, (args, err)
         assert lines[0].startswith("humangen inpaint: error: "), lines
     assert not (tmp_path / "o.bvh").exists()
 

@@ -114,3 +114,16 @@ def test_mix_ratios_and_goals_per_test_set():
     assert ab.loc[("mix", "on/off per gap"), "keyframes, CMU 08"] == pytest.approx(0.4)
     assert ab.loc[("other", "per gap"), "keyframes, Bandai"] == pytest.approx(1.0)
     assert {"keyframes, CMU", "keyframes, CMU 09", "keyframes, Bandai"} <= set(ablation.columns)
+
+
+def test_calibration_choices_list_each_models_factors_per_gap():
+    from humangen.pipeline import tables
+
+    def ck(gaps, kf, ctx):
+        return {"config": {"calibration": {"gaps": gaps, "shrink_keyframes": kf, "shrink_context": ctx}}}
+
+    t = tables.calibration_choices({("a", "per gap"): ck([1, 4], [0.0, 0.75], [0.0, 1.25]),
+                                    ("b", "on/off per gap"): ck([2, 8, 32], [0.0, 1.0, 1.0], [1.0, 1.0, 0.0])})
+    assert list(zip(t.model, t.calibration)) == [("a", "per gap")] * 2 + [("b", "on/off per gap")] * 2
+    assert list(t["factor per gap (frames)"]) == ["1: 0.00, 4: 0.75", "1: 0.00, 4: 1.25",
+                                                  "2: 0.00, 8: 1.00, 32: 1.00", "2: 1.00, 8: 1.00, 32: 0.00"]

@@ -32,7 +32,7 @@ SECONDS_PER_SAMPLE = {
 PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
 # the same run (00_data and 10_train beside the trainings; 10_train: loading a trained model, drawing its figures)
 NOTEBOOK_S = {"00_data": 60, "10_train": 15, "20_autoencoding": 34, "30_inpainting": 77, "40_evaluation": 192,
-              "41_inbetweening": 114, "42_walk_mix": 326}
+              "41_inbetweening": 114, "42_walk_mix": 684}
 BESIDE_TRAINING = ("00_data", "10_train")  # one thread each; the other notebooks run alone
 
 

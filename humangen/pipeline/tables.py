@@ -99,6 +99,22 @@ def mix_ratios(rows: pd.DataFrame, models: list[str], n_boot: int, seed: int) ->
     return out[["protocol", "test set", "model", "gap", "gap_s", "SLERP cm", "ratio", "lo", "hi", "n"]]
 
 
+def calibration_choices(checkpoints: dict) -> pd.DataFrame:
+    """What each calibration chose on its validation trials: one row per (model, calibration) and shrink row, the
+    factor on the correction per gap length ("gap: factor", gaps in frames at the model's rate, which differ between
+    models, hence one text column). checkpoints: (model, calibration) -> an in-betweener checkpoint with a
+    `calibration` in its config."""
+    rows = []
+    for (model, calibration), ck in checkpoints.items():
+        cal = ck["config"]["calibration"]
+        for known in ("keyframes", "context"):
+            rows.append({"model": model, "calibration": calibration, "frames known before the gap":
+                         "one" if known == "keyframes" else "more",
+                         "factor per gap (frames)": ", ".join(f"{g}: {f:.2f}" for g, f in
+                                                              zip(cal["gaps"], cal[f"shrink_{known}"]))})
+    return pd.DataFrame(rows)
+
+
 def mix_ablation(ratios: pd.DataFrame, from_s: float = 0.25) -> pd.DataFrame:
     """One row per model and calibration (methods.split_method), one column per protocol and test set: the mean of
     its per-gap ratios to SLERP over the gaps of at least `from_s` seconds (what the data, the frame rate, the
