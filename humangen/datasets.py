@@ -270,7 +270,7 @@ def walk_mix(bandai_root: str | Path | None = None, cmu_root: str | Path | None 
         "CMU walks on the shared body"
     return DatasetSpec(name="walk-mix", trials=trials, joints=list(SHARED_JOINTS), unit_cm=1.0, table_motion="08_01",
                        unlike_motion="09_12", feet=list(SHARED_FEET), retarget=True, fps=WALK_MIX_FPS,
-                       description=f"{what}, 30 fps")
+                       description=f"{what}, {WALK_MIX_FPS:g} fps")
 
 
 def _bandai_walks(root: Path) -> list[Trial]:

@@ -344,6 +344,7 @@ MIX_GOALS = [
     ("Bandai", None, 1.0, 1.0, 0.6),
     ("Bandai", None, 2.0, 2.0, 0.75),
 ]
+MIX_ABLATION_FROM_S = 0.25  # notebook 42's ablations average each model's ratios over the gaps this long and longer
 
 
 def _span(lo: float, hi: float) -> str:

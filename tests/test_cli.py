@@ -184,12 +184,18 @@ def test_user_errors_exit_2_without_a_traceback(tmp_path):
     # all at once: each is a process of its own, and most of its time is importing torch
     procs = [(args, subprocess.Popen([sys.executable, "-m", "humangen", "inpaint", *args], stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, text=True, cwd=ROOT)) for args in cases]
-    for args, proc in procs:
-        _, err = proc.communicate(timeout=300)
-        lines = err.strip().splitlines()
-        assert proc.returncode == 2, (args, err)
-        assert "Traceback" not in err and len(lines) == 1, (args, err)
-        assert lines[0].startswith("humangen inpaint: error: "), lines
+    try:
+        for args, proc in procs:
+            _, err = proc.communicate(timeout=300)
+            lines = err.strip().splitlines()
+            assert proc.returncode == 2, (args, err)
+            assert "Traceback" not in err and len(lines) == 1, (args, err)
+            assert lines[0].startswith("humangen inpaint: error: "), lines
+    finally:
+        for _, proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
     assert not (tmp_path / "o.bvh").exists()
 
 

@@ -127,3 +127,19 @@ def test_calibration_choices_list_each_models_factors_per_gap():
     assert list(zip(t.model, t.calibration)) == [("a", "per gap")] * 2 + [("b", "on/off per gap")] * 2
     assert list(t["factor per gap (frames)"]) == ["1: 0.00, 4: 0.75", "1: 0.00, 4: 1.25",
                                                   "2: 0.00, 8: 1.00, 32: 1.00", "2: 1.00, 8: 1.00, 32: 0.00"]
+
+
+def test_notebook42_method_names_split_back_into_model_and_calibration():
+    from humangen.pipeline import methods, numbers
+
+    labels = [methods.ablation_label(a) for a in ("cmu", "small", "longer_gaps")]
+    for model in ["walk-mix", "CMU only", *labels]:
+        for suffix, label, *_ in methods.CALIBRATIONS:
+            assert methods.split_method(model + suffix) == (model, label)
+    assert labels[-1] == "walk-mix, longer_gaps"
+    for bad in ("gated", "uncalibrated"):  # would read as walk-mix's own calibrations
+        with pytest.raises(ValueError, match="ends like a calibration"):
+            methods.ablation_label(bad)
+    # the book's numbers name every model and calibration notebook 42 writes into Table 16
+    assert set(numbers.ABLATION_MODELS) == {"walk-mix", "CMU only", *labels[:2]}
+    assert set(numbers.ABLATION_CALIBRATIONS) == {label for _, label, *_ in methods.CALIBRATIONS}

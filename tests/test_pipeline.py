@@ -31,7 +31,7 @@ def test_resolve_applies_a_notebooks_overrides():
     assert (p["dataset"], p["dataset_args"], p["out_dir"]) == ("bvh-folder", {"root": "x"}, "build/t")
     assert p["models"]["vae"] == {"epochs": 5, "batch_size": 8, "lr": 1e-4}
     assert p["models"]["ae_large"]["epochs"] == 2
-    assert p["inbetween"]["hp"] == {"calibrate_stride_scale": 8.0, "w_rot": 1.0}  # nested entries merged
+    assert p["inbetween"]["hp"] == {"w_rot": 1.0} and p["inbetween"]["arch"]["d_model"] == 32  # merged by key
     assert p["evaluation"]["gaps"] == [2, 8, 32, 128]
     assert profiles.resolve("paper")["evaluation"]["gaps"] == profiles.load_profile("paper")["steps"]
     with pytest.raises(profiles.ProfileError, match="unknown profile entry 'epochs'"):
@@ -404,3 +404,12 @@ def test_mix_ablation_replaces_only_its_own_entries():
     with pytest.raises(profiles.ProfileError, match="no 'nope'.*cmu"):
         profiles.mix_recipe(prof, "nope")
     assert [profiles.mix_ablation_of(t) for t in ("inbetween_mix", "inbetween_mix_cmu")] == [None, "cmu"]
+
+
+def test_mix_ablation_with_an_unknown_entry_fails_when_the_profile_is_read():
+    prof = profiles.resolve("smoke")
+    prof["mix"]["ablations"]["typo"] = {"arhc": {"d_model": 16}}
+    with pytest.raises(profiles.ProfileError, match=r"mix.ablations.typo changes \['arhc'\]"):
+        profiles.mix_recipe(prof, "typo")
+    assert [profiles.mix_target(a) for a in (None, "cmu")] == ["inbetween_mix", "inbetween_mix_cmu"]
+    assert all(profiles.mix_ablation_of(profiles.mix_target(a)) == a for a in (None, "cmu", "small"))

@@ -34,22 +34,30 @@ def baseline_rows(out: Path, ds: Dataset, latent_fills, gaps, stride_scale: floa
 
 # --- notebook 42 ---------------------------------------------------------------------------------------------------
 
-# each in-betweener is scored three ways: the suffix of its method name -> the calibration of its correction
-CALIBRATIONS = {"": "per gap", ", gated": "on/off per gap", ", uncalibrated": "none"}
+# Each in-betweener is scored three ways: (method-name suffix, calibration label, the numbers' short name, which
+# checkpoint: the one as trained or its on/off gate, whether its calibration applies).
+CALIBRATIONS = (("", "per gap", "cal", "trained", True),
+                (", gated", "on/off per gap", "gate", "gated", True),
+                (", uncalibrated", "none", "raw", "trained", False))
 # the profile's mix.ablations -> the model's name in notebook 42's tables
 ABLATION_LABELS = {"cmu": "CMU only, 30 fps", "small": "walk-mix, small network"}
 
 
 def ablation_label(ablation: str) -> str:
-    return ABLATION_LABELS.get(ablation, f"walk-mix, {ablation}")
+    """The model name of a walk-mix ablation; one that a calibration's suffix would end is refused (its methods
+    would be taken for another model's)."""
+    label = ABLATION_LABELS.get(ablation, f"walk-mix, {ablation}")
+    if split_method(label)[1] != CALIBRATIONS[0][1]:
+        raise ValueError(f"mix.ablations: the name {ablation!r} ends like a calibration's method names; rename it")
+    return label
 
 
 def split_method(name: str) -> tuple[str, str]:
-    """A notebook 42 method name -> (model, calibration)."""
-    for suffix, calibration in CALIBRATIONS.items():
-        if suffix and name.endswith(suffix):
-            return name[:-len(suffix)], calibration
-    return name, CALIBRATIONS[""]
+    """A notebook 42 method name -> (model, calibration label)."""
+    for suffix, label, *_ in CALIBRATIONS[1:]:
+        if name.endswith(suffix):
+            return name[:-len(suffix)], label
+    return name, CALIBRATIONS[0][1]
 
 
 def mix_methods(models: dict) -> dict:
@@ -60,7 +68,8 @@ def mix_methods(models: dict) -> dict:
     for p, c in E.PROTOCOLS.items():
         out[p] = {"SLERP": fill_slerp}
         for name, (ck, gated, body) in models.items():
-            for suffix, (k, calibrated) in zip(CALIBRATIONS, ((ck, True), (gated, True), (ck, False))):
-                out[p][name + suffix] = RetargetedFill(InbetweenFill.from_checkpoint(k, context=c,
-                                                                                     calibrated=calibrated), body)
+            for suffix, _, _, which, calibrated in CALIBRATIONS:
+                fill = InbetweenFill.from_checkpoint(gated if which == "gated" else ck, context=c,
+                                                     calibrated=calibrated)
+                out[p][name + suffix] = RetargetedFill(fill, body)
     return out

@@ -152,6 +152,9 @@ def gated_checkpoint(ck: dict, ds: Dataset) -> dict:
     cfg = copy.deepcopy(ck["config"])
     if not cfg.get("val_ids"):
         raise ValueError(f"the in-betweener trained on {cfg.get('dataset')} has no validation trials to gate on")
+    if cfg.get("dataset_key") and ds.key and cfg["dataset_key"] != ds.key:
+        raise ValueError(f"dataset {ds.name} ({ds.key}) is not the one the in-betweener was trained on "
+                         f"({cfg.get('dataset')}, {cfg['dataset_key']}): gate it on that one")
     missing = [t for t in cfg["val_ids"] if t not in ds.motions]
     if missing:
         raise ValueError(f"dataset {ds.name} lacks the model's validation trials {missing[:3]}: gate it on the "

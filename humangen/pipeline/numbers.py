@@ -23,8 +23,9 @@ from pathlib import Path
 import pandas as pd
 
 from ..atomic import write_text
-from ..evaluation import PROTOCOLS
+from ..evaluation import MIX_ABLATION_FROM_S, PROTOCOLS
 from . import registry
+from .methods import CALIBRATIONS, ablation_label
 
 NUMBERS = "numbers.json"
 GAPS = (1, 2, 4, 8, 16, 32, 64, 128)
@@ -177,8 +178,9 @@ def specs() -> list[Number]:
 
 MIX_MODELS = {"walk-mix": "mix", "CMU only": "cmu"}  # notebook 42's model names -> the numbers' name part
 # Table 16's rows: model and calibration names -> the numbers' name parts (abl_<model>_<calibration>_<set>_<protocol>)
-ABLATION_MODELS = {**MIX_MODELS, "walk-mix, small network": "small", "CMU only, 30 fps": "cmu30"}
-ABLATION_CALIBRATIONS = {"per gap": "cal", "on/off per gap": "gate", "none": "raw"}
+# (the profile's ablation cmu is "cmu30" here: "cmu" is notebook 41's CMU-only model)
+ABLATION_MODELS = {**MIX_MODELS, ablation_label("small"): "small", ablation_label("cmu"): "cmu30"}
+ABLATION_CALIBRATIONS = {label: short for _, label, short, *_ in CALIBRATIONS}
 MIX_TEST_SETS = {"CMU": "cmu", "CMU 08": "cmu08", "CMU 09": "cmu09", "Bandai": "bandai"}
 
 
@@ -206,7 +208,8 @@ def mix_specs() -> list[Number]:
                                       "ratio", ".3f", f"{model} / SLERP, {ts}, {p}, {sec}"))
             for (model, ms), (cal, cs) in itertools.product(ABLATION_MODELS.items(), ABLATION_CALIBRATIONS.items()):
                 out.append(Number(f"abl_{ms}_{cs}_{tag}_{p}", ablation, {"model": model, "calibration": cal},
-                                  f"{p}, {ts}", ".3f", f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= 0.25 s"))
+                                  f"{p}, {ts}", ".3f",
+                                  f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= {MIX_ABLATION_FROM_S:g} s"))
     return out
 
 

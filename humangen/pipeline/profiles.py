@@ -84,13 +84,23 @@ def mix_recipe(prof: dict, ablation: str | None = None) -> tuple[str, dict, dict
         if ablation not in known:
             raise ProfileError(f"profile {prof['name']}: mix.ablations has no {ablation!r}; known: {sorted(known)}")
         change = copy.deepcopy(known[ablation])
+        allowed = {"dataset_args", "arch", "hp", *mix["inbetween"]}
+        if set(change) - allowed:
+            raise ProfileError(f"profile {prof['name']}: mix.ablations.{ablation} changes "
+                               f"{sorted(set(change) - allowed)}; it may change {sorted(allowed)}")
         args.update(change.pop("dataset_args", {}))
         hp = merge(hp, change, strict=False)
     return mix["dataset"], args, hp
 
 
+def mix_target(ablation: str | None = None) -> str:
+    """The pipeline's training target of the walk-mix model (None) or of one of its ablations."""
+    return "inbetween_mix" + (f"_{ablation}" if ablation else "")
+
+
 def mix_ablation_of(target: str) -> str | None:
-    """The ablation a training target names: inbetween_mix -> None, inbetween_mix_<name> -> name."""
+    """The ablation a training target names (mix_target's inverse): inbetween_mix -> None,
+    inbetween_mix_<name> -> name."""
     return target.removeprefix("inbetween_mix").removeprefix("_") or None
 
 

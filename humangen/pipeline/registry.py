@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..evaluation import NOT_WORSE, PROTOCOLS
+from ..evaluation import MIX_ABLATION_FROM_S, NOT_WORSE, PROTOCOLS
 
 MODELS = ("ae_large", "ae_small", "vae")  # the report's three pose models, in the report's order
 
@@ -195,12 +195,15 @@ _add("fig21_mix_ratio", "figure", MIX, "42_walk_mix", "position error / SLERP's 
      "bar at one gap).", "Figure 21")
 _add("table_mix_ablation", "table", MIX, "42_walk_mix", "What the data, the frame rate, the network's size and the "
      "calibration each change: per model and calibration, its mean of the per-gap ratios to SLERP over the gaps of "
-     "0.25 s and longer, per protocol and test set. walk-mix: CMU and Bandai on the shared body at 30 fps; walk-mix, "
+     f"{MIX_ABLATION_FROM_S:g} s and longer, per protocol and test set. walk-mix: CMU and Bandai on the shared body at 30 fps; walk-mix, "
      "small network: the same with a smaller network; CMU only, 30 fps: walk-mix's CMU trials alone, the same "
      "recipe; CMU only: notebook 41's model (CMU skeleton, trained at 120 fps, resampled for scoring). Calibration "
      "per gap: the shrink of the correction per gap chosen on the validation trials, as trained; on/off per gap: "
      "per gap the correction as trained or none (SLERP), chosen on the same validation trials; none: the raw "
      "correction.", "Table 16")
+_add("table_mix_calibration", "table", MIX, "42_walk_mix", "What each calibration chose on its model's validation "
+     "trials before the test split was scored: the factor on the correction per gap length (frames at the model's "
+     "rate; 0: SLERP there), with one frame known before the gap and with more.", "Table 17")
 _add("eval_windows_mix", "rows", MIX, "42_walk_mix", "Every gap placement's metrics on walk-mix's test split for "
      "SLERP and every in-betweener, each with three calibrations.", role="mix_rows")
 _add("inbetween_mix", "model", MIX, "42_walk_mix", "The in-betweener trained on every walking dataset: "

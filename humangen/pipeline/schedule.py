@@ -1,8 +1,8 @@
 """The pipeline's steps, what each costs, and the order they run in on a few cores.
 
-Steps: one training per model (the three pose models and the in-betweener, each its own process) and the notebooks.
-A notebook that needs a model waits for its training; the in-betweener needs no pose model, so it trains beside
-them. Each step holds as many cores as it runs threads: a training one (the in-betweener the profile's `threads`),
+Steps: one training per model (the three pose models, notebook 41's in-betweener and notebook 42's walk-mix one and
+its ablations, each its own process) and the notebooks. A notebook that needs a model waits for its training; the
+in-betweeners need no pose model, so they train beside them. Each step holds as many cores as it runs threads: a training one (the in-betweener the profile's `threads`),
 00_data and 10_train one (they run beside the trainings), and the evaluation notebooks 20-41 every core, alone,
 with the libraries' default threads, as they always ran (so their numbers do not change with the schedule).
 
@@ -14,11 +14,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .profiles import mix_ablation_of, mix_ablations, mix_recipe
+from .profiles import mix_ablation_of, mix_ablations, mix_recipe, mix_target
 
 # Seconds per training sample (optimiser steps x batch size), two trainings at a time on this project's 2-core
-# machine, from one `make report` of the paper profile (2026-12-15, reports/timings.txt): vae and ae_small with
-# denormals flushed; the in-betweeners 1,876-2,007 s for 6,000 steps of 32 windows.
+# machine, from the paper profile's runs recorded in reports/timings.txt (2026-12-15): one `make report` (vae and
+# ae_small with denormals flushed; the in-betweeners 1,876-2,007 s for 6,000 steps of 32 windows), then the small
+# network's training alone.
 SECONDS_PER_SAMPLE = {
     "vae": 3289 / (700 * 2023 * 8),  # 700 epochs of 2,023 steps of 8 poses
     "ae_small": 1980 / (400 * 2023 * 8),
@@ -26,11 +27,11 @@ SECONDS_PER_SAMPLE = {
     "inbetween": 2007 / (6000 * 32),
     "inbetween_mix": 1993 / (6000 * 32),
     "inbetween_mix_cmu": 1876 / (6000 * 32),
-    # the small network's steps took 0.22 s against the default's 0.35 s (60 steps of each, alone)
-    "inbetween_mix_small": 0.61 * 1993 / (6000 * 32),
+    "inbetween_mix_small": 1236 / (6000 * 32),
 }
 PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
-# the same run (00_data and 10_train beside the trainings; 10_train: loading a trained model, drawing its figures)
+# the same runs (00_data and 10_train beside the trainings; 10_train: loading a trained model, drawing its figures;
+# 42_walk_mix: run alone after its ablations grew)
 NOTEBOOK_S = {"00_data": 60, "10_train": 15, "20_autoencoding": 34, "30_inpainting": 77, "40_evaluation": 192,
               "41_inbetweening": 114, "42_walk_mix": 684}
 BESIDE_TRAINING = ("00_data", "10_train")  # one thread each; the other notebooks run alone
@@ -67,7 +68,7 @@ def training_samples(prof: dict, model: str, n_train: int) -> int:
 
 def plan(prof: dict, n_train: int) -> list[Step]:
     """Every step of a run of the profile; n_train: the dataset's training poses (sets the pose models' steps)."""
-    mixes = ["inbetween_mix", *(f"inbetween_mix_{a}" for a in mix_ablations(prof))] if "mix" in prof else []
+    mixes = [mix_target(a) for a in [None, *mix_ablations(prof)]] if "mix" in prof else []
     trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes]
     steps = []
     for m in trainings:

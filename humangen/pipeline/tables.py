@@ -115,7 +115,7 @@ def calibration_choices(checkpoints: dict) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def mix_ablation(ratios: pd.DataFrame, from_s: float = 0.25) -> pd.DataFrame:
+def mix_ablation(ratios: pd.DataFrame, from_s: float = E.MIX_ABLATION_FROM_S) -> pd.DataFrame:
     """One row per model and calibration (methods.split_method), one column per protocol and test set: the mean of
     its per-gap ratios to SLERP over the gaps of at least `from_s` seconds (what the data, the frame rate, the
     network's size and the calibration each change)."""

@@ -53,7 +53,6 @@ DEFAULTS = {
     "p_keyframes": 0.4, "p_full_context": 0.4, "p_mirror": 0.5, "p_reverse": 0.3,
     "stat_batches": 16, "scale_windows": 96, "max_tokens": 32,
     "scale_aug": 0.1, "speeds": [0.85, 1.0, 1.18], "calibrate": True, "calibrate_margin": 0.01,
-    "calibrate_stride_scale": 1.0,
     "subject_power": 0.5, "feet_root": False,
 }
 # Changing any of these makes a checkpoint belong to another run; `steps` may grow (train further).
@@ -281,9 +280,9 @@ def losses(model: Inbetweener, batch, cfg: dict, raw: torch.Tensor | None = None
 
 VAL_GAPS = (1, 4, 16, 32, 64, 128)
 # windows every 2 x (gap + context) frames, as the paper profile evaluates: validation runs every eval_every steps;
-# calibration fits factors on them, so by default (hp calibrate_stride_scale) it takes every window the evaluation
-# engine places (1)
-VAL_STRIDE_SCALE = 2.0
+# calibration fits factors on them, so by default (train_inbetween's calibrate_stride_scale) it takes every window the
+# evaluation engine places (1)
+VAL_STRIDE_SCALE, CALIBRATION_STRIDE_SCALE = 2.0, 1.0
 SHRINK_GRID = np.linspace(0.0, 1.25, 11)
 GATE_GRID = (0.0, 1.0)  # the on/off "gate": per gap the correction as trained, or none (SLERP)
 SHRINK_ROWS = ("keyframes", "context")  # the model's shrink table: row 0 for one known frame, row 1 for more
@@ -336,7 +335,7 @@ def calibrate(model: Inbetweener, ds, val_ids, cfg: dict, grid=SHRINK_GRID) -> d
     if grid[0] != 0.0:
         raise ValueError(f"calibration grid must start at 0 (SLERP), got {grid.tolist()}")
     gaps, margin = list(cfg["s_pos_gaps"]), cfg["hp"]["calibrate_margin"]
-    stride = float(cfg["hp"].get("calibrate_stride_scale", DEFAULTS["calibrate_stride_scale"]))  # older checkpoints
+    stride = float(cfg.get("calibrate_stride_scale", CALIBRATION_STRIDE_SCALE))  # older checkpoints have none
     table, gain = np.ones((2, len(gaps))), np.ones((2, len(gaps)))
     was = model.training
     try:
@@ -494,11 +493,13 @@ def train_inbetween(ds, *, out_dir, steps: int, batch_size: int, lr: float, seed
                     context: int = 10, progress: bool | None = None, threads: int = 1,
                     time_limit_s: float | None = None, val_ids=(), arch: dict | None = None,
                     hp: dict | None = None, checkpoint_every: int = 100, eval_every: int = 250,
-                    resume: bool = True, device: str = "auto") -> tuple[Inbetweener, pd.DataFrame]:
+                    resume: bool = True, device: str = "auto",
+                    calibrate_stride_scale: float = CALIBRATION_STRIDE_SCALE) -> tuple[Inbetweener, pd.DataFrame]:
     """Train (or resume) an in-betweening model on ds's training trials; returns (model, history DataFrame).
 
     val_ids: training-split trials held out of training, scored every `eval_every` steps (model selection) and
-    used for the calibration after the last step; arch / hp: overrides of ARCH / DEFAULTS. Writes
+    used for the calibration after the last step (on every calibrate_stride_scale-th window the evaluation engine
+    places; not a run key, since it only acts after the last step); arch / hp: overrides of ARCH / DEFAULTS. Writes
     out_dir/history.csv and out_dir/checkpoint.pt (every `checkpoint_every` steps, at the end, and when
     time_limit_s runs out: a rerun then continues); the checkpoint loads with humangen.fills.InbetweenFill.
     Bit-exact resumption needs the same thread count and device. device: "auto", "cpu" or "cuda[:N]" (the
@@ -510,6 +511,9 @@ def train_inbetween(ds, *, out_dir, steps: int, batch_size: int, lr: float, seed
                ("context", context, 1), ("threads", threads, 1), ("checkpoint_every", checkpoint_every, 1),
                ("eval_every", eval_every, 1))
     lr = check_lr(lr)
+    if isinstance(calibrate_stride_scale, bool) or not isinstance(calibrate_stride_scale, (int, float)) \
+            or not np.isfinite(calibrate_stride_scale) or calibrate_stride_scale <= 0:
+        raise ValueError(f"calibrate_stride_scale must be a number > 0, got {calibrate_stride_scale!r}")
     val_ids = list(val_ids)
     bad = [t for t in val_ids if t not in ds.train_ids]
     if bad:
@@ -528,6 +532,7 @@ def train_inbetween(ds, *, out_dir, steps: int, batch_size: int, lr: float, seed
                           hp=hp, train_ids=train_ids, val_ids=val_ids, steps=steps)
         sampler = _sampler(ds, cfg)
         cfg["threads"] = int(threads)
+        cfg["calibrate_stride_scale"] = float(calibrate_stride_scale)
         ck = run.resume(cfg, RUN_KEYS, steps, resume)
         model = _init_model(cfg, ck, sampler, seed).to(run.device)
         opt = torch.optim.AdamW(model.net.parameters(), lr=lr, betas=tuple(hp["betas"]),

@@ -14,14 +14,14 @@ gif_seconds: 0.5
 evaluation: {gaps: [2, 8, 32, 128], stride_scale: 16.0, n_boot: 200}
 # calibrate_stride_scale 8: the calibration scores every 8th window the evaluation engine places (seconds, not a minute)
 inbetween: {steps: 30, batch_size: 8, lr: 2.0e-3, max_gap: 16, context: 4, threads: 2, val_subjects: ["06"], arch: {d_model: 32, n_layers: 1, n_heads: 2, d_ff: 64},
-            hp: {calibrate_stride_scale: 8.0}}
+            calibrate_stride_scale: 8.0}
 mix:
   dataset: walk-mix
   dataset_args: {}
   gaps_s: [0.1, 0.5, 1.0]
   inbetween: {steps: 30, batch_size: 8, lr: 2.0e-3, max_gap: 30, context: 4, threads: 2,
               val_subjects: ["06", "bandai-happy"], arch: {d_model: 32, n_layers: 1, n_heads: 2, d_ff: 64},
-              hp: {calibrate_stride_scale: 8.0}}
+              calibrate_stride_scale: 8.0}
   # ablations (Table 16): each this recipe with the entries given replaced, trained and scored the same way.
   # cmu: walk-mix's CMU trials alone, on the same body at the same rate (validation: CMU's 06)
   ablations:
