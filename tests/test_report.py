@@ -73,3 +73,9 @@ def test_stored_notebooks_are_clean():
             for o in c.get("outputs", []):
                 assert not (o.output_type == "stream" and o.name == "stderr"), f.name
                 assert "image/png" not in o.get("data", {}), f.name
+
+
+def test_committed_reports_hold_every_artefact_of_the_paper_profile():
+    """What `make report` checks after a run, on the committed reports/: every registered file (tables with their
+    .md), no empty one, and the book."""
+    assert runner.check(paths.REPORTS, profiles.resolve("paper")) == []
