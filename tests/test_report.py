@@ -56,9 +56,18 @@ def test_clean_strips_images_stderr_timings_and_machine_paths():
                  nbformat.v4.new_output("stream", name="stdout", text=f"wrote {paths.ROOT}/reports/x.png\n"),
                  nbformat.v4.new_output("display_data", data={"image/png": "AAAA",
                                                               "text/plain": "<IPython.core.display.Image object>"}),
-                 nbformat.v4.new_output("execute_result", data={"text/plain": "42"}, execution_count=1)]
-    nb.cells = [c]
+                 nbformat.v4.new_output("execute_result", data={"text/plain": "42"}, execution_count=1),
+                 nbformat.v4.new_output("execute_result", data={
+                     "text/html": "<table></table>", "text/plain": "<pandas.io.formats.style.Styler at 0x7fc6aa3fb350>"},
+                     execution_count=2)]
+    injected = nbformat.v4.new_code_cell('profile = "paper"')
+    injected.metadata["tags"] = ["injected-parameters"]
+    nb.cells = [c, injected]
     clean(nb)
+    # a run's random parts are gone: the Styler's address (its HTML stays), papermill's random cell id
+    assert nb.cells[0].outputs[-1].data == {"text/html": "<table></table>"}
+    assert nb.cells[1].id == "injected-parameters"
+    nb.cells[0].outputs.pop()
     assert [o.output_type for o in nb.cells[0].outputs] == ["stream", "execute_result"]
     assert nb.cells[0].outputs[0].text == "wrote reports/x.png\n"
     assert nb.cells[0].source == 'out_dir = "reports"'

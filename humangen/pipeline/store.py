@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -23,6 +24,8 @@ from .. import paths
 from ..atomic import atomic_path
 
 KEEP_MIME = ("text/plain", "text/html", "text/markdown")
+# an object's default repr, e.g. a pandas Styler's beside its HTML: its memory address changes every run
+_ADDRESS_REPR = re.compile(r"<[\w.]+ (object )?at 0x[0-9a-f]+>")
 
 
 def _relative(text):
@@ -42,6 +45,9 @@ def _clean_output(out):
         data = {k: _relative(v) for k, v in out.data.items() if k in KEEP_MIME}
         if not data or set(data) == {"text/plain"} and "<IPython.core.display" in str(data["text/plain"]):
             return None
+        plain = "".join(data.get("text/plain", ""))
+        if len(data) > 1 and _ADDRESS_REPR.fullmatch(plain.strip()):
+            del data["text/plain"]
         out.data = data
         out.metadata = {}
     return out
@@ -54,6 +60,8 @@ def clean(nb) -> None:
         cell.metadata.pop("papermill", None)
         cell.metadata.pop("execution", None)
         cell.source = _relative(cell.source)  # papermill's injected parameters, when given absolute paths
+        if "injected-parameters" in cell.metadata.get("tags", []):
+            cell.id = "injected-parameters"  # papermill gives it a random id every run
         if cell.cell_type == "code":
             cell.outputs = [o for o in (_clean_output(o) for o in cell.get("outputs", [])) if o is not None]
 
