@@ -22,15 +22,19 @@ venv: $(STAMP)
 report: $(STAMP)
 	$(BIN)/python -m humangen.pipeline --profile $(PROFILE)
 
-# unit tests, the stored notebooks under nbval, then a papermill smoke run of the whole pipeline
+# unit tests, then the stored notebooks under nbval beside a papermill smoke run of the whole pipeline: nbval runs
+# one notebook at a time on one core, so the pipeline takes the other; the model cache's lock lets one of them train
+# a model that the other then loads, and the pipeline writes into its own folder (no shared manifest)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests
-	$(BIN)/python -m pytest -q --nbval-lax notebooks/
-	$(MAKE) smoke
+	$(BIN)/python -m pytest -q --nbval-lax notebooks/ & nbval=$$!; \
+	  $(MAKE) smoke SMOKE_OUT=build/smoke-test; smoke=$$?; wait $$nbval; nb=$$?; \
+	  echo "nbval exit $$nb, smoke pipeline exit $$smoke"; test $$nb -eq 0 && test $$smoke -eq 0
 
 # the whole pipeline with seconds-long trainings, its book in build/smoke/book/
+SMOKE_OUT ?= build/smoke
 smoke: $(STAMP)
-	$(BIN)/python -m humangen.pipeline --profile smoke --out build/smoke --check
+	$(BIN)/python -m humangen.pipeline --profile smoke --out $(SMOKE_OUT) --check
 
 # rebuild only the book from an existing run: make book OUT=reports
 OUT ?= build/smoke
