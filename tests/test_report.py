@@ -58,7 +58,8 @@ def test_clean_strips_images_stderr_timings_and_machine_paths():
                                                               "text/plain": "<IPython.core.display.Image object>"}),
                  nbformat.v4.new_output("execute_result", data={"text/plain": "42"}, execution_count=1),
                  nbformat.v4.new_output("execute_result", data={
-                     "text/html": "<table></table>", "text/plain": "<pandas.io.formats.style.Styler at 0x7fc6aa3fb350>"},
+                     "text/html": "<table></table>",
+                     "text/plain": "<pandas.io.formats.style.Styler at 0x7fc6aa3fb350>"},
                      execution_count=2)]
     injected = nbformat.v4.new_code_cell('profile = "paper"')
     injected.metadata["tags"] = ["injected-parameters"]

@@ -195,8 +195,8 @@ _add("fig21_mix_ratio", "figure", MIX, "42_walk_mix", "position error / SLERP's 
      "bar at one gap).", "Figure 21")
 _add("table_mix_ablation", "table", MIX, "42_walk_mix", "What the data, the frame rate, the network's size and the "
      "calibration each change: per model and calibration, its mean of the per-gap ratios to SLERP over the gaps of "
-     f"{MIX_ABLATION_FROM_S:g} s and longer, per protocol and test set. walk-mix: CMU and Bandai on the shared body at 30 fps; walk-mix, "
-     "small network: the same with a smaller network; CMU only, 30 fps: walk-mix's CMU trials alone, the same "
+     f"{MIX_ABLATION_FROM_S:g} s and longer, per protocol and test set. walk-mix: CMU and Bandai on the shared body "
+     "at 30 fps; walk-mix, small network: the same with a smaller network; CMU only, 30 fps: walk-mix's CMU trials alone, the same "
      "recipe; CMU only: notebook 41's model (CMU skeleton, trained at 120 fps, resampled for scoring). Calibration "
      "per gap: the shrink of the correction per gap chosen on the validation trials, as trained; on/off per gap: "
      "per gap the correction as trained or none (SLERP), chosen on the same validation trials; none: the raw "
