@@ -4,7 +4,8 @@ Steps: one training per model (the three pose models, notebook 41's in-betweener
 its ablations, each its own process) and the notebooks. A notebook that needs a model waits for its training; the
 in-betweeners need no pose model, so they train beside them. Each step holds as many cores as it runs threads: a
 training one (an in-betweener the profile's `threads`), 00_data and 10_train one (they run beside the trainings),
-and the evaluation notebooks 20-42 every core, alone, with the libraries' default threads, as they always ran (so their numbers do not change with the schedule).
+and the evaluation notebooks 20-42 every core, alone, with the libraries' default threads, as they always ran (so
+their numbers do not change with the schedule).
 
 Whenever cores are free, the ready step with the longest expected path to the end of the run starts (a greedy
 longest-first list schedule); expected seconds come from the profile's sizes and the costs measured below.
