@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 BENCH_STAMP := $(VENV)/.bench-installed
 PROFILE ?= paper
 
-.PHONY: report test smoke unit bench clean venv fuzz book
+.PHONY: report reproduce test smoke unit bench clean venv fuzz book
 
 $(STAMP): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -17,10 +17,17 @@ $(STAMP): requirements.txt pyproject.toml
 
 venv: $(STAMP)
 
-# every model trained and every notebook executed under the profile, then the book (reports/book/index.html);
-# the planned schedule is printed first
+# every model loaded from the store (reports/store/) or, when missing or stale, trained and stored; every notebook
+# executed under the profile, then the book (reports/book/index.html). RETRAIN="vae inbetween_mix" (or all) trains
+# those anew. The planned schedule is printed first.
+RETRAIN ?=
 report: $(STAMP)
-	$(BIN)/python -m humangen.pipeline --profile $(PROFILE)
+	$(BIN)/python -m humangen.pipeline --profile $(PROFILE) $(if $(strip $(RETRAIN)),--retrain $(RETRAIN))
+
+# every model retrained from the data and the whole report run again, then compared with what it replaced
+# (reports/reproduction.json and .md)
+reproduce: $(STAMP)
+	$(BIN)/python -m humangen.pipeline --profile $(PROFILE) --reproduce
 
 # unit tests, then the stored notebooks under nbval beside a papermill smoke run of the whole pipeline: nbval runs
 # one notebook at a time on one core, so the pipeline takes the other; the model cache's lock lets one of them train

@@ -238,6 +238,9 @@ class InbetweenFill:
         self.name = name or f"inbetween-c{context}{'' if calibrated else '-uncalibrated'}"
         self.batch_size = batch_size
         self.calibrated = bool(calibrated)  # False: the raw residual (factor 1), for the calibration's ablation
+        # fills of networks with the same weights that differ only in calibration (notebook 42 scores each model as
+        # trained, gated and uncalibrated) may share one dict: the network then runs once per motion and gaps
+        self.shared: dict | None = None
 
     @classmethod
     def from_checkpoint(cls, ck_or_path, context: int | None = None, name: str | None = None,
@@ -272,7 +275,7 @@ class InbetweenFill:
         rate = float(self.config["fps"])
         if not np.isclose(motion.fps, rate):
             return self._at_model_rate(motion, gaps, root, rate)
-        return self._fill(motion, gaps, root, factor=None if self.calibrated else 1.0)
+        return self._fill(motion, gaps, root, factor=None if self.calibrated else 1.0, shared=self.shared)
 
     def _at_model_rate(self, motion: Motion, gaps: list[Gap], root: str, rate: float) -> Motion:
         """A motion at another frame rate: resampled to the model's, filled, resampled back; the known frames are
@@ -302,8 +305,8 @@ class InbetweenFill:
                 raise ValueError(f"{self.name}: {where} come from frames {frames}, which must be known (not inside "
                                  "this or another gap); leave more known frames between gaps")
             hgaps.append((ha, hb))
-        back = resample(bridge_unknown(self._fill(hi, hgaps, root, factor=None if self.calibrated else 1.0)),
-                        motion.fps)
+        back = resample(bridge_unknown(self._fill(hi, hgaps, root, factor=None if self.calibrated else 1.0,
+                                                  shared=self.shared)), motion.fps)
         n = min(back.n_frames, motion.n_frames)
         return splice(motion, replace(back, lrot=back.lrot[:n], root_pos=back.root_pos[:n],
                                       joint_trans=None if back.joint_trans is None else back.joint_trans[:n]), gaps)

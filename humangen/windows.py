@@ -103,9 +103,32 @@ def interp_matrix(f_tok: np.ndarray, f_all: np.ndarray) -> np.ndarray:
     return w
 
 
-def _one_window(it: WindowItem, fr: np.ndarray, c: int, parents) -> dict:
+def _gap_slerps(items: list[WindowItem], sel: list[np.ndarray], c: int) -> list[np.ndarray | None]:
+    """Per window, SLERP of its keyframes' local rotations at its gap tokens (n_gap, J, 3, 3), or None without
+    any: the same conversions rot.slerp makes, done in two calls for the whole batch (one call per window cost
+    more than the rest of building it)."""
+    keys = [(it.lrot[c - 1], it.lrot[c + int(it.g)]) for it in items]
+    if not keys:
+        return []
+    q = rot.matrix_to_quat(np.stack([np.stack(k) for k in keys]))  # (B, 2, J, 4)
+    out, counts = [], []
+    for i, (it, fr) in enumerate(zip(items, sel)):
+        g = int(it.g)
+        ig = (fr >= c) & (fr < c + g)
+        counts.append(int(ig.sum()))
+        if counts[-1]:
+            q0, q1 = np.broadcast_arrays(q[i, 0], q[i, 1])
+            out.append(rot.quat_slerp(q0, q1, (fr[ig] - (c - 1)) / (g + 1)))
+    if not out:
+        return [None] * len(items)
+    m = iter(np.split(rot.quat_to_matrix(np.concatenate(out)), np.cumsum([n for n in counts if n])[:-1]))
+    return [next(m) if n else None for n in counts]
+
+
+def _one_window(it: WindowItem, fr: np.ndarray, c: int, parents, slerped: np.ndarray | None) -> dict:
     """One window at its tokens fr (n,): the interpolation baseline (real pose on known tokens, SLERP / lerp on
-    gap tokens), translations, known positions (FK), masks. World frame; (n, ...) arrays."""
+    gap tokens; slerped: _gap_slerps' rotations), translations, known positions (FK), masks. World frame; (n, ...)
+    arrays."""
     g = int(it.g)
     a, bb = c - 1, c + g
     kn_all = np.asarray(it.known, dtype=bool).copy()
@@ -120,8 +143,7 @@ def _one_window(it: WindowItem, fr: np.ndarray, c: int, parents) -> dict:
     src_r = np.where(kn[:, None], it.root[fr], ra)
     tau = (fr - a) / (g + 1)
     if g:
-        # one conversion of the two keyframes per window, not one per gap frame
-        src_l[ig] = rot.slerp(la, lb, tau[ig])
+        src_l[ig] = slerped
         src_r[ig] = (1 - tau[ig, None]) * ra + tau[ig, None] * rb
     j = it.lrot.shape[1]
     if it.trans is not None:
@@ -153,9 +175,9 @@ def _padded(items: list[WindowItem], sel: list[np.ndarray], c: int, parents, wit
     if with_target:
         out.update(t_lrot=np.empty((b_, t_max, j, 3, 3)), t_root=np.empty((b_, t_max, 3)),
                    t_gpos=np.empty((b_, t_max, j, 3)))
-    for i, (it, fr) in enumerate(zip(items, sel)):
+    for i, (it, fr, sl) in enumerate(zip(items, sel, _gap_slerps(items, sel, c))):
         n, bb = len(fr), c + int(it.g)
-        w = _one_window(it, fr, c, parents)
+        w = _one_window(it, fr, c, parents, sl)
         out["known"][i, :n], out["gap"][i, :n], out["pad"][i, :n] = w["known"], w["gap"], False
         out["frame"][i, :n] = fr
         out["frame"][i, n:] = bb + 1 + np.arange(t_max - n)  # keeps spacings positive; padding is masked anyway

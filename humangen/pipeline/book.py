@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import html as htmllib
 import importlib.metadata
+import json
 import math
 import os
 import platform
@@ -325,6 +326,32 @@ def environment_block(out: Path) -> str:
     return "\n".join(lines)
 
 
+def models_block(out: Path) -> str:
+    """Which run trained each model of this run (models.json, written by the pipeline from the store), and the
+    last `make reproduce` record when the run left one."""
+    f = Path(out) / "models.json"
+    if not f.exists():
+        return "This run used no model store: it trained every model it needed.\n"
+    rec = json.loads(f.read_text())
+    rows = []
+    for m in rec["models"]:
+        p = m.get("provenance") or {}
+        rows.append({"model": m["target"], "this run": m["this_run"], "file": m.get("file") or "–",
+                     "MB": (m.get("bytes") or 0) / 1e6, "trained": (p.get("date") or "–")[:10],
+                     "commit": p.get("commit", "–"), "wall s": p.get("wall_s"),
+                     "steps/s": p.get("steps_per_s"), "threads": p.get("threads"),
+                     "machine": p.get("machine", "–"), "torch": p.get("torch", "–")})
+    text = [f"Every model comes from the model store `{rec['store']}` (`humangen/pipeline/modelstore.py`): this run "
+            "loaded the ones marked loaded, verified by their SHA-256, and trained and stored the others. Which run "
+            "trained each, as its store record says:", "",
+            table_block(pd.DataFrame(rows), "table_model_store", "The models of this run and the run that trained "
+                        "each (the store's records).", literal=("commit", "trained", "machine", "torch", "file"))]
+    rep = Path(out) / "reproduction.md"
+    text += ["", "### The last reproduction", "",
+             rep.read_text() if rep.exists() else "No `make reproduce` record is in this run's folder yet.", ""]
+    return "\n".join(text)
+
+
 def notebooks_of(chapter: str, out: Path) -> list[Path]:
     nb = Path(out) / "notebooks"
     found = sorted(nb.glob("*.ipynb")) if nb.is_dir() else []
@@ -377,6 +404,7 @@ def prepare(out: Path, src: Path, rel_out: str) -> dict:
     blocks = {
         "numbers": lambda ch: numbers_block(nums),
         "environment": lambda ch: environment_block(out),
+        "models": lambda ch: models_block(out),
         "published_vs_ours": lambda ch: published_block(out),
         "claims": lambda ch: claims_block(out),
         "notebooks": lambda ch: notebooks_block(ch, out),

@@ -68,8 +68,10 @@ def mix_methods(models: dict) -> dict:
     for p, c in E.PROTOCOLS.items():
         out[p] = {"SLERP": fill_slerp}
         for name, (ck, gated, body) in models.items():
+            shared: dict = {}  # the gate changes only the calibration: one network pass serves all three
             for suffix, _, _, which, calibrated in CALIBRATIONS:
                 fill = InbetweenFill.from_checkpoint(gated if which == "gated" else ck, context=c,
                                                      calibrated=calibrated)
+                fill.shared = shared
                 out[p][name + suffix] = RetargetedFill(fill, body)
     return out

@@ -1,24 +1,34 @@
-"""The model cache: the report's pose models and the in-betweener, trained once per dataset and recipe, then loaded.
+"""Trained models: the report's pose models and the in-betweener, trained once per dataset, recipe and code, then
+loaded.
 
-A model lives in <models_dir>/<name>-<digest>/, the digest taken over the dataset's content key (its files and every
-loading parameter: `Dataset.key`) and every hyperparameter, so two datasets or two recipes never share (or
-overwrite) a folder. run.json there records what the digest was taken over; a finished checkpoint is reused only
-when that record equals the request, an unfinished one of the same record is resumed. Callers get checkpoint dicts
-and fills built from them, so a model always meets data through its own saved normaliser.
+A request is its material (pose_material, inbetween_material): the dataset's content key (its files and every
+loading parameter: `Dataset.key`), every hyperparameter with the defaults that live in code resolved, the seed and
+the fingerprint of the code the training runs (modelstore.fingerprint). Its digest names both places a model lives:
+
+- the profile's store (reports/store/ for the paper profile; modelstore.Store): committed, verified by hash,
+  loaded first. A request it lacks is trained, and the finished model stored, with a line saying why (missing, or
+  which input differs from the nearest stored model);
+- <models_dir>/<name>-<digest>/, where a training runs: run.json records the material, checkpoint.pt is resumed
+  when an interrupted run of the same material is found, and a finished one is loaded when no store is set.
+
+Callers get checkpoint dicts and fills built from them, so a model always meets data through its own saved
+normaliser.
 """
 from __future__ import annotations
 
 import contextlib
 import copy
 import fcntl
-import hashlib
 import json
+import math
 from pathlib import Path
 
 from .. import checkpoints, paths
 from ..atomic import write_text
 from ..datasets import Dataset
 from ..fills import InbetweenFill, LatentFill
+from . import modelstore
+from .profiles import mix_ablation_of, mix_recipe, relative
 
 CHECKPOINT = "checkpoint.pt"
 RECORD = "run.json"
@@ -37,13 +47,11 @@ def resolve(path: str | Path) -> Path:
     return p if p.is_absolute() else paths.ROOT / p
 
 
-def _canonical(material: dict) -> str:
-    return json.dumps(material, sort_keys=True)
+_canonical = modelstore.canonical
 
 
 def model_dir(models_dir: str | Path, name: str, material: dict) -> Path:
-    digest = hashlib.blake2b(_canonical(material).encode(), digest_size=6).hexdigest()
-    return resolve(models_dir) / f"{name}-{digest}"
+    return resolve(models_dir) / f"{name}-{modelstore.digest(material)}"
 
 
 def _dataset_fields(ds: Dataset) -> dict:
@@ -53,14 +61,30 @@ def _dataset_fields(ds: Dataset) -> dict:
 
 
 def pose_material(ds: Dataset, name: str, hparams: dict, seed: int) -> dict:
+    """The pose model's request: its network and every default of its training live in the fingerprinted code."""
     return {"kind": "pose", "model": name, **_dataset_fields(ds), "epochs": int(hparams["epochs"]),
-            "batch_size": int(hparams["batch_size"]), "lr": float(hparams["lr"]), "seed": int(seed)}
+            "batch_size": int(hparams["batch_size"]), "lr": float(hparams["lr"]), "seed": int(seed),
+            "code": modelstore.fingerprint("pose")}
+
+
+# train_inbetween's keyword defaults that change what it computes (the rest say how often it writes files)
+INBETWEEN_ARGS = ("max_gap", "context", "calibrate_stride_scale")
 
 
 def inbetween_material(ds: Dataset, hp: dict, seed: int) -> dict:
-    """Every entry of the profile's `inbetween` section but `threads` (how fast, not what, it trains)."""
+    """Every entry of the profile's `inbetween` section but `threads` (how fast, not what, it trains), with arch
+    and hp resolved against the code's ARCH and DEFAULTS and train_inbetween's defaults filled in."""
+    import inspect
+
+    from ..training.inbetween import ARCH, DEFAULTS, train_inbetween
+
+    defaults = inspect.signature(train_inbetween).parameters
     recipe = {k: v for k, v in hp.items() if k != "threads"}
-    return json.loads(json.dumps({"kind": "inbetween", **_dataset_fields(ds), "seed": int(seed), **recipe}))
+    recipe.update({k: defaults[k].default for k in INBETWEEN_ARGS if k not in recipe})
+    recipe["arch"] = {**ARCH, **dict(hp.get("arch") or {})}
+    recipe["hp"] = {**DEFAULTS, **dict(hp.get("hp") or {})}
+    return json.loads(json.dumps({"kind": "inbetween", **_dataset_fields(ds), "seed": int(seed), **recipe,
+                                  "code": modelstore.fingerprint("inbetween")}))
 
 
 @contextlib.contextmanager
@@ -84,20 +108,41 @@ def _cached(folder: Path, material: dict, kind: str, finished) -> tuple[dict | N
     return (ck if finished(ck) else None), True
 
 
-def _train_or_load(folder: Path, material: dict, kind: str, finished, train) -> dict:
-    with _locked(folder):
-        ck, resumable = _cached(folder, material, kind, finished)
+def _train_or_load(folder: Path, name: str, material: dict, kind: str, finished, train, store, retrain: bool,
+                   optimizer_steps) -> dict:
+    """The finished checkpoint of this request: from the store when it has it (verified), else trained in folder
+    (resumed when an interrupted run of the same material is there) and then stored. retrain: train anew even
+    when a finished model exists (the store's entry of this digest is replaced)."""
+    st = modelstore.Store(store) if store else None
+    if st is not None and not retrain:
+        ck = st.load(name, material, kind)
         if ck is not None:
             return ck
-        write_text(folder / RECORD, _canonical(material) + "\n")
-        train(folder, resume=resumable)
-        return checkpoints.load(folder / CHECKPOINT, kind)
+        print(f"{name}: training ({st.why_missing(name, material)})", flush=True)
+    with _locked(folder):
+        if retrain:
+            for f in (CHECKPOINT, "checkpoint.prev.pt", "history.csv"):
+                (folder / f).unlink(missing_ok=True)
+        ck, resumable = _cached(folder, material, kind, finished)
+        if ck is None:
+            write_text(folder / RECORD, _canonical(material) + "\n")
+            train(folder, resume=resumable)
+            ck = checkpoints.load(folder / CHECKPOINT, kind)
+        if st is not None and (retrain or st.record(name, material) is None):
+            env = ck.get("env") or {}
+            prov = modelstore.provenance(profile=str(store), seed=int(material["seed"]),
+                                         wall_s=float(ck.get("train_s", 0.0)), steps=optimizer_steps(ck),
+                                         threads=int(env.get("threads", 1)), resumed=resumable)
+            path = st.put(name, material, ck, kind, prov)
+            print(f"{name}: stored {relative(path)}", flush=True)
+        return ck
 
 
 def pose_checkpoint(ds: Dataset, name: str, hparams: dict, models_dir: str | Path, seed: int = 0,
-                    progress: bool | None = None) -> dict:
+                    progress: bool | None = None, store: str | Path | None = None, retrain: bool = False) -> dict:
     """The finished checkpoint of pose model `name` trained on ds with these hyperparameters (epochs, batch_size,
-    lr) and seed: loaded when it exists, else trained (resuming an interrupted run) on one thread."""
+    lr) and seed: loaded from the store or models_dir when it was trained, else trained (resuming an interrupted
+    run) on one thread and stored."""
     material = pose_material(ds, name, hparams, seed)
 
     def train(folder, resume):
@@ -107,13 +152,16 @@ def pose_checkpoint(ds: Dataset, name: str, hparams: dict, models_dir: str | Pat
                    normalizer=ds.normalizer.to_dict(), progress=progress, threads=1, resume=resume,
                    config={**_dataset_fields(ds), "joints": list(ds.joints), "rep": ds.rep})
 
-    return _train_or_load(model_dir(models_dir, name, material), material, "pose",
-                          lambda ck: int(ck["epoch"]) >= material["epochs"], train)
+    per_epoch = math.ceil(len(ds.split_features("train")) / material["batch_size"])
+    return _train_or_load(model_dir(models_dir, name, material), name, material, "pose",
+                          lambda ck: int(ck["epoch"]) >= material["epochs"], train, store, retrain,
+                          lambda ck: int(ck["epoch"]) * per_epoch)
 
 
 def pose_fill(ds: Dataset, name: str, hparams: dict, models_dir: str | Path, seed: int = 0,
-              progress: bool | None = None) -> LatentFill:
-    return LatentFill.from_checkpoint(pose_checkpoint(ds, name, hparams, models_dir, seed, progress), name=name)
+              progress: bool | None = None, store: str | Path | None = None) -> LatentFill:
+    return LatentFill.from_checkpoint(pose_checkpoint(ds, name, hparams, models_dir, seed, progress, store),
+                                      name=name)
 
 
 def validation_ids(ds: Dataset, subjects) -> list[str]:
@@ -123,9 +171,11 @@ def validation_ids(ds: Dataset, subjects) -> list[str]:
 
 
 def inbetween_checkpoint(ds: Dataset, hp: dict, models_dir: str | Path, seed: int = 0,
-                         progress: bool | None = None) -> dict:
+                         progress: bool | None = None, store: str | Path | None = None, retrain: bool = False,
+                         name: str = "inbetween") -> dict:
     """The finished (and, with validation subjects, calibrated) in-betweener for the profile's `inbetween` section
-    hp (steps, batch_size, lr, max_gap, context, threads, val_subjects, optional arch and hp)."""
+    hp (steps, batch_size, lr, max_gap, context, threads, val_subjects, optional arch and hp); name: its name in
+    the store (the pipeline's training target: inbetween, inbetween_mix, inbetween_mix_<ablation>)."""
     material = inbetween_material(ds, hp, seed)
     args = {k: v for k, v in hp.items() if k not in ("val_subjects", "threads")}
     val_ids = validation_ids(ds, hp.get("val_subjects"))
@@ -139,7 +189,8 @@ def inbetween_checkpoint(ds: Dataset, hp: dict, models_dir: str | Path, seed: in
         train_inbetween(ds, out_dir=folder, seed=int(seed), val_ids=val_ids, progress=progress,
                         threads=int(hp.get("threads", 1)), resume=resume, **args)
 
-    return _train_or_load(model_dir(models_dir, "inbetween", material), material, "inbetween", finished, train)
+    return _train_or_load(model_dir(models_dir, name, material), name, material, "inbetween", finished, train, store,
+                          retrain, lambda ck: int(ck["step"]))
 
 
 def gated_checkpoint(ck: dict, ds: Dataset) -> dict:
@@ -170,3 +221,68 @@ def inbetween_fills(ck: dict) -> dict:
     from ..evaluation import PROTOCOLS
 
     return {p: InbetweenFill.from_checkpoint(ck, context=c) for p, c in PROTOCOLS.items()}
+
+
+# --- a profile's trainings, by the pipeline's target names ---------------------------------------------------
+
+
+def targets(prof: dict) -> list[str]:
+    """Every training a run of the profile makes: its pose models, `inbetween`, and `inbetween_mix` with one
+    `inbetween_mix_<ablation>` per walk-mix ablation."""
+    from .profiles import mix_ablations, mix_target
+
+    mixes = [mix_target(a) for a in [None, *mix_ablations(prof)]] if "mix" in prof else []
+    return [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes]
+
+
+def _target_recipe(prof: dict, target: str, load) -> tuple[str, Dataset, dict]:
+    """(kind, dataset, hyperparameters) of a training target; load(name, args) gives the dataset."""
+    if target.startswith("inbetween_mix"):  # inbetween_mix, or inbetween_mix_<ablation>
+        name, args, hp = mix_recipe(prof, mix_ablation_of(target))
+        return "inbetween", load(name, args), hp
+    ds = load(prof["dataset"], prof["dataset_args"])
+    if target == "inbetween":
+        return "inbetween", ds, prof["inbetween"]
+    if target not in prof["models"]:
+        raise ValueError(f"profile {prof['name']} trains no {target!r}; it trains {targets(prof)}")
+    return "pose", ds, prof["models"][target]
+
+
+def _loader():
+    from ..datasets import load_dataset
+
+    cache: dict = {}
+
+    def load(name, args):
+        key = json.dumps([name, args], sort_keys=True)
+        if key not in cache:
+            cache[key] = load_dataset(name, **args)
+        return cache[key]
+
+    return load
+
+
+def train_target(prof: dict, target: str, retrain: bool = False, progress: bool | None = None) -> dict:
+    """Train (or load) one of the profile's trainings by its target name."""
+    kind, ds, hp = _target_recipe(prof, target, _loader())
+    where = dict(models_dir=prof["models_dir"], seed=int(prof["seed"]), progress=progress, store=prof.get("store"),
+                 retrain=retrain)
+    if kind == "inbetween":
+        return inbetween_checkpoint(ds, hp, name=target, **where)
+    return pose_checkpoint(ds, target, hp, **where)
+
+
+def store_status(prof: dict) -> list[dict]:
+    """Per training target of the profile: {target, digest, stored (a verified record or None), why (when not
+    stored)}; a stored file that does not verify raises modelstore.StoreError."""
+    if not prof.get("store"):
+        raise ValueError(f"profile {prof['name']} has no store")
+    st, load, out = modelstore.Store(prof["store"]), _loader(), []
+    for t in targets(prof):
+        kind, ds, hp = _target_recipe(prof, t, load)
+        material = inbetween_material(ds, hp, int(prof["seed"])) if kind == "inbetween" else \
+            pose_material(ds, t, hp, int(prof["seed"]))
+        rec = st.record(t, material)
+        out.append({"target": t, "digest": modelstore.digest(material), "stored": rec,
+                    "why": None if rec else st.why_missing(t, material)})
+    return out

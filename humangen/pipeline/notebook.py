@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from ..datasets import Dataset, load_dataset
 from . import figures, models
 from .artifacts import Outputs
-from .profiles import mix_ablations, mix_recipe, resolve
+from .profiles import mix_ablations, mix_recipe, mix_target, resolve
 
 
 @dataclass
@@ -24,6 +24,11 @@ class Run:
     @property
     def seed(self) -> int:
         return int(self.prof["seed"])
+
+    @property
+    def store(self) -> str | None:
+        """The profile's model store (models.py): trained models are loaded from it, never trained again."""
+        return self.prof.get("store")
 
     @property
     def models(self) -> dict:
@@ -42,15 +47,17 @@ class Run:
 
     def pose_checkpoint(self, name: str) -> dict:
         """Trained on this dataset with the profile's hyperparameters, or loaded when it was."""
-        return models.pose_checkpoint(self.ds, name, self.models[name], self.prof["models_dir"], self.seed)
+        return models.pose_checkpoint(self.ds, name, self.models[name], self.prof["models_dir"], self.seed,
+                                      store=self.store)
 
     def pose_fills(self, names=None) -> dict:
         """name -> LatentFill of the profile's pose models (or of `names`), each with its own normaliser."""
-        return {m: models.pose_fill(self.ds, m, self.models[m], self.prof["models_dir"], self.seed)
+        return {m: models.pose_fill(self.ds, m, self.models[m], self.prof["models_dir"], self.seed, store=self.store)
                 for m in (names or self.models)}
 
     def inbetween_checkpoint(self) -> dict:
-        return models.inbetween_checkpoint(self.ds, self.prof["inbetween"], self.prof["models_dir"], self.seed)
+        return models.inbetween_checkpoint(self.ds, self.prof["inbetween"], self.prof["models_dir"], self.seed,
+                                           store=self.store)
 
     def mix_dataset(self, ablation: str | None = None) -> Dataset:
         """The profile's `mix` dataset (walk-mix: every walking dataset on one body, at one rate), or that of one of
@@ -66,7 +73,8 @@ class Run:
         """The in-betweener trained on that dataset with the `mix` section's recipe (or an ablation's), or loaded
         when it was."""
         _, _, hp = mix_recipe(self.prof, ablation)
-        return models.inbetween_checkpoint(ds or self.mix_dataset(ablation), hp, self.prof["models_dir"], self.seed)
+        return models.inbetween_checkpoint(ds or self.mix_dataset(ablation), hp, self.prof["models_dir"], self.seed,
+                                           store=self.store, name=mix_target(ablation))
 
     def gif_range(self, motion, start: int = 0) -> range:
         return figures.gif_range(motion, start, float(self.prof["gif_seconds"]))

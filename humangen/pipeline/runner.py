@@ -45,10 +45,12 @@ def step_env(step: schedule.Step) -> dict:
     return env
 
 
-def run_step(step: schedule.Step, profile: str, out: Path, kernel: str | None, log: Path) -> float:
-    """Run one step in its own process (group, so a failure elsewhere can stop it); returns its wall seconds."""
+def run_step(step: schedule.Step, profile: str, out: Path, kernel: str | None, log: Path,
+             retrain: frozenset = frozenset()) -> float:
+    """Run one step in its own process (group, so a failure elsewhere can stop it); returns its wall seconds.
+    retrain: the training targets to train anew whatever the store holds."""
     spec = {"kind": step.kind, "target": step.target, "model": step.model, "profile": profile,
-            "out_dir": relative(out), "kernel": kernel}
+            "out_dir": relative(out), "kernel": kernel, "retrain": step.kind == "train" and step.target in retrain}
     log.parent.mkdir(parents=True, exist_ok=True)
     t = time.perf_counter()
     with open(log, "w") as f:
@@ -82,7 +84,7 @@ def _stop_running() -> None:
 
 
 def execute(steps: list[schedule.Step], cores: int, profile: str, out: Path, kernel: str | None, logs: Path,
-            times: list) -> None:
+            times: list, retrain: frozenset = frozenset()) -> None:
     """Run the steps on `cores` cores in the scheduler's order, appending (step, start s, wall s) to `times` as
     each ends; the first failure stops the others and raises SystemExit."""
     sched, t0, futures = schedule.Scheduler(steps, cores), time.perf_counter(), {}
@@ -92,7 +94,7 @@ def execute(steps: list[schedule.Step], cores: int, profile: str, out: Path, ker
                 step, lanes = started
                 print(f"[{time.perf_counter() - t0:6.0f} s] start {step.name} (core {','.join(map(str, lanes))})",
                       flush=True)
-                fut = pool.submit(run_step, step, profile, out, kernel, logs / f"{step.slug}.log")
+                fut = pool.submit(run_step, step, profile, out, kernel, logs / f"{step.slug}.log", retrain)
                 futures[fut] = (step, time.perf_counter() - t0)
             finished, _ = wait(list(futures), return_when=FIRST_COMPLETED)
             for fut in finished:
@@ -155,26 +157,102 @@ def profile_arg(profile: str) -> str:
     return profile if not Path(profile).suffix else relative(Path(profile).resolve())
 
 
+def _retrain_set(prof: dict, retrain) -> frozenset:
+    from .models import targets
+
+    names = [n for r in (retrain or []) for n in str(r).replace(",", " ").split()]
+    known = targets(prof)
+    if "all" in names:
+        return frozenset(known)
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise SystemExit(f"humangen pipeline: --retrain {' '.join(unknown)}: profile {prof['name']} trains "
+                         f"{', '.join(known)} (or say all)")
+    return frozenset(names)
+
+
+def store_plan(prof: dict, retrain: frozenset) -> list[dict]:
+    """The profile's trainings against its store (models.store_status), printed: what is loaded, what is trained
+    and why. A stored file that does not verify stops the run, naming it."""
+    from .modelstore import StoreError
+    from .models import store_status
+
+    try:
+        status = store_status(prof)
+    except StoreError as e:
+        raise SystemExit(f"humangen pipeline: model store: {e}") from None
+    print(f"model store {prof['store']}:")
+    for s in status:
+        rec = s["stored"]
+        if s["target"] in retrain:
+            s["action"] = "retrain"
+            print(f"  train {s['target']}: retrain asked for" + (f" (replacing {rec['file']})" if rec else ""))
+        elif rec:
+            s["action"] = "load"
+            p = rec["provenance"]
+            print(f"  load  {s['target']}: {rec['file']} (trained {p['date'][:10]} at {p['commit']}, "
+                  f"{p['wall_s']:.0f} s on {p['machine'].split(',')[0]})")
+        else:
+            s["action"] = "train"
+            print(f"  train {s['target']}: {s['why']}")
+    return status
+
+
+def write_models(out: Path, prof: dict, status: list[dict]) -> Path:
+    """<out>/models.json: per training of the run, whether this run trained or loaded it and its store record's
+    provenance (which run trained it), as the store holds it after the run."""
+    from .models import store_status
+
+    after = {s["target"]: s for s in store_status(prof)}
+    rows = []
+    for s in status:
+        rec = after[s["target"]]["stored"] or {}
+        rows.append({"target": s["target"], "digest": s["digest"], "this_run": "loaded" if s["action"] == "load"
+                     else "trained", "file": rec.get("file"), "bytes": rec.get("bytes"),
+                     "provenance": rec.get("provenance")})
+    path = out / "models.json"
+    write_text(path, json.dumps({"store": prof["store"], "models": rows}, indent=1) + "\n")
+    return path
+
+
 def run(profile: str, out: str | None = None, only: list[str] | None = None, cores: int | None = None,
-        kernel: str | None = None, plan_only: bool = False) -> Path:
+        kernel: str | None = None, plan_only: bool = False, retrain=None, reproduce: bool = False) -> Path:
     from ..datasets import load_dataset
 
     t0 = time.perf_counter()
     prof = resolve(profile, out_dir=out)
     cores = cores or os.cpu_count() or 1
     ds = load_dataset(prof["dataset"], **prof["dataset_args"])  # fails early on a bad dataset; warms its cache
-    steps = schedule.select(schedule.plan(prof, len(ds.split_features("train"))), only)
+    steps = schedule.plan(prof, len(ds.split_features("train")))
+    retrain = _retrain_set(prof, ["all"] if reproduce else retrain)
+    status = store_plan(prof, retrain) if prof.get("store") else None
+    if status is not None:  # stored models are loaded by the notebooks: no training step for them
+        steps = schedule.drop(steps, {f"train {s['target']}" for s in status if s["action"] == "load"})
+    steps = schedule.select(steps, only)
     out_path = make_out_dir(prof["out_dir"])
     print(f"humangen pipeline, profile {prof['name']}: {len(steps)} steps into {relative(out_path)}")
     print(schedule.format_plan(schedule.simulate(steps, cores), cores), flush=True)
     if plan_only:
         return out_path
+    before = None
+    if reproduce:
+        from .reproduce import snapshot
+
+        before = snapshot(prof, out_path)
     times = []
     try:
-        execute(steps, cores, profile_arg(profile), out_path, kernel, paths.BUILD / "logs" / prof["name"], times)
+        execute(steps, cores, profile_arg(profile), out_path, kernel, paths.BUILD / "logs" / prof["name"], times,
+                retrain)
     finally:  # a failed run's timings too: what finished, and how long it took
         total_s = time.perf_counter() - t0
         write_timings(out_path, prof, times, total_s, cores, only, complete=len(times) == len(steps))
+    if status is not None and not only:
+        write_models(out_path, prof, status)
+    if before is not None and not only:
+        from .reproduce import compare
+
+        record = compare(before, prof, out_path, total_s)
+        print(f"reproduction record: {relative(record)}", flush=True)
     if not only:  # the book quotes timings.txt, so it comes after it
         from .book import build_book
 
@@ -202,8 +280,13 @@ def main(argv=None) -> int:
     ap.add_argument("--kernel", default=None, help="Jupyter kernel name (default: the notebook's own)")
     ap.add_argument("--check", action="store_true", help="fail unless every registered artefact was written")
     ap.add_argument("--plan", action="store_true", help="print the planned schedule and stop")
+    ap.add_argument("--retrain", nargs="*", default=None,
+                    help="train these models anew whatever the store holds (vae inbetween_mix ..., or all)")
+    ap.add_argument("--reproduce", action="store_true",
+                    help="retrain every model, then compare each with the stored one it replaces and every table "
+                         "with the one it overwrote: <out>/reproduction.json and .md")
     args = ap.parse_args(argv)
-    out = run(args.profile, args.out, args.only, args.jobs, args.kernel, args.plan)
+    out = run(args.profile, args.out, args.only, args.jobs, args.kernel, args.plan, args.retrain, args.reproduce)
     if args.check and not args.plan:
         problems = check(out, resolve(args.profile, out_dir=args.out))
         if problems:

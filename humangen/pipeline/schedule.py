@@ -94,6 +94,13 @@ def plan(prof: dict, n_train: int) -> list[Step]:
     return steps
 
 
+def drop(steps: list[Step], names) -> list[Step]:
+    """The steps but those named (stored models: nothing to train), and needs on them dropped."""
+    names = set(names)
+    return [Step(s.name, s.kind, s.target, s.cores, s.cost_s, tuple(n for n in s.needs if n not in names), s.model)
+            for s in steps if s.name not in names]
+
+
 def select(steps: list[Step], only: list[str] | None) -> list[Step]:
     """The steps named by `only` (step names, notebook names, or "train" for every training); needs on steps left
     out are dropped (a notebook trains a missing model itself)."""

@@ -11,24 +11,14 @@ import json
 import sys
 
 from .. import paths
-from .profiles import mix_ablation_of, mix_recipe, relative, resolve
+from .profiles import relative, resolve
 
 
 def train(spec: dict) -> None:
-    from ..datasets import load_dataset
     from . import models
 
     prof = resolve(spec["profile"], out_dir=spec["out_dir"])
-    if spec["target"].startswith("inbetween_mix"):  # inbetween_mix, or inbetween_mix_<ablation>
-        name, args, hp = mix_recipe(prof, mix_ablation_of(spec["target"]))
-        models.inbetween_checkpoint(load_dataset(name, **args), hp, prof["models_dir"], prof["seed"])
-        return
-    ds = load_dataset(prof["dataset"], **prof["dataset_args"])
-    if spec["target"] == "inbetween":
-        models.inbetween_checkpoint(ds, prof["inbetween"], prof["models_dir"], prof["seed"])
-    else:
-        name = spec["target"]
-        models.pose_checkpoint(ds, name, prof["models"][name], prof["models_dir"], prof["seed"])
+    models.train_target(prof, spec["target"], retrain=bool(spec.get("retrain")))
 
 
 def notebook(spec: dict) -> None:

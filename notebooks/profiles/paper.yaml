@@ -12,6 +12,8 @@ models:
 steps: [1, 2, 4, 8, 16, 32, 64, 128]
 out_dir: reports
 models_dir: build/models/paper
+# the model store (humangen/pipeline/modelstore.py): every model this profile trains, committed, loaded by digest
+store: reports/store
 gif_seconds: 3.0
 evaluation: {stride_scale: 2.0, n_boot: 1000}
 # threads: intra-op threads of the in-betweener's training (it holds that many cores of the schedule)

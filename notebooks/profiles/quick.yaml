@@ -10,6 +10,8 @@ models:
 steps: [1, 2, 4, 8, 16, 32, 64, 128]
 out_dir: build/quick
 models_dir: build/models/quick
+# the model store (humangen/pipeline/modelstore.py); the paper profile's is committed, this one is not
+store: build/store/quick
 gif_seconds: 2.0
 evaluation: {stride_scale: 2.0, n_boot: 500}
 inbetween: {steps: 600, batch_size: 32, lr: 1.0e-3, max_gap: 128, context: 10, threads: 1, val_subjects: ["06"]}

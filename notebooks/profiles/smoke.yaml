@@ -10,6 +10,8 @@ models:
 steps: [1, 2, 4, 8, 16, 32, 64, 128]
 out_dir: build/smoke
 models_dir: build/models/smoke
+# the model store (humangen/pipeline/modelstore.py); the paper profile's is committed, this one is not
+store: build/store/smoke
 gif_seconds: 0.5
 evaluation: {gaps: [2, 8, 32, 128], stride_scale: 16.0, n_boot: 200}
 # calibrate_stride_scale 8: the calibration scores every 8th window the evaluation engine places (seconds, not a minute)
