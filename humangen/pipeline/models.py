@@ -109,7 +109,7 @@ def _cached(folder: Path, material: dict, kind: str, finished) -> tuple[dict | N
 
 
 def _train_or_load(folder: Path, name: str, material: dict, kind: str, finished, train, store, retrain: bool,
-                   optimizer_steps) -> dict:
+                   optimizer_steps, profile: str | None) -> dict:
     """The finished checkpoint of this request: from the store when it has it (verified), else trained in folder
     (resumed when an interrupted run of the same material is there) and then stored. retrain: train anew even
     when a finished model exists (the store's entry of this digest is replaced)."""
@@ -124,13 +124,14 @@ def _train_or_load(folder: Path, name: str, material: dict, kind: str, finished,
             for f in (CHECKPOINT, "checkpoint.prev.pt", "history.csv"):
                 (folder / f).unlink(missing_ok=True)
         ck, resumable = _cached(folder, material, kind, finished)
+        commit = modelstore.git_commit()  # the code as the training starts
         if ck is None:
             write_text(folder / RECORD, _canonical(material) + "\n")
             train(folder, resume=resumable)
             ck = checkpoints.load(folder / CHECKPOINT, kind)
         if st is not None and (retrain or st.record(name, material) is None):
             env = ck.get("env") or {}
-            prov = modelstore.provenance(profile=str(store), seed=int(material["seed"]),
+            prov = modelstore.provenance(commit=commit, profile=profile or str(store), seed=int(material["seed"]),
                                          wall_s=float(ck.get("train_s", 0.0)), steps=optimizer_steps(ck),
                                          threads=int(env.get("threads", 1)), resumed=resumable)
             path = st.put(name, material, ck, kind, prov)
@@ -139,7 +140,8 @@ def _train_or_load(folder: Path, name: str, material: dict, kind: str, finished,
 
 
 def pose_checkpoint(ds: Dataset, name: str, hparams: dict, models_dir: str | Path, seed: int = 0,
-                    progress: bool | None = None, store: str | Path | None = None, retrain: bool = False) -> dict:
+                    progress: bool | None = None, store: str | Path | None = None, retrain: bool = False,
+                    profile: str | None = None) -> dict:
     """The finished checkpoint of pose model `name` trained on ds with these hyperparameters (epochs, batch_size,
     lr) and seed: loaded from the store or models_dir when it was trained, else trained (resuming an interrupted
     run) on one thread and stored."""
@@ -155,13 +157,13 @@ def pose_checkpoint(ds: Dataset, name: str, hparams: dict, models_dir: str | Pat
     per_epoch = math.ceil(len(ds.split_features("train")) / material["batch_size"])
     return _train_or_load(model_dir(models_dir, name, material), name, material, "pose",
                           lambda ck: int(ck["epoch"]) >= material["epochs"], train, store, retrain,
-                          lambda ck: int(ck["epoch"]) * per_epoch)
+                          lambda ck: int(ck["epoch"]) * per_epoch, profile)
 
 
 def pose_fill(ds: Dataset, name: str, hparams: dict, models_dir: str | Path, seed: int = 0,
-              progress: bool | None = None, store: str | Path | None = None) -> LatentFill:
-    return LatentFill.from_checkpoint(pose_checkpoint(ds, name, hparams, models_dir, seed, progress, store),
-                                      name=name)
+              progress: bool | None = None, store: str | Path | None = None, profile: str | None = None) -> LatentFill:
+    return LatentFill.from_checkpoint(pose_checkpoint(ds, name, hparams, models_dir, seed, progress, store,
+                                                      profile=profile), name=name)
 
 
 def validation_ids(ds: Dataset, subjects) -> list[str]:
@@ -172,7 +174,7 @@ def validation_ids(ds: Dataset, subjects) -> list[str]:
 
 def inbetween_checkpoint(ds: Dataset, hp: dict, models_dir: str | Path, seed: int = 0,
                          progress: bool | None = None, store: str | Path | None = None, retrain: bool = False,
-                         name: str = "inbetween") -> dict:
+                         name: str = "inbetween", profile: str | None = None) -> dict:
     """The finished (and, with validation subjects, calibrated) in-betweener for the profile's `inbetween` section
     hp (steps, batch_size, lr, max_gap, context, threads, val_subjects, optional arch and hp); name: its name in
     the store (the pipeline's training target: inbetween, inbetween_mix, inbetween_mix_<ablation>)."""
@@ -190,7 +192,7 @@ def inbetween_checkpoint(ds: Dataset, hp: dict, models_dir: str | Path, seed: in
                         threads=int(hp.get("threads", 1)), resume=resume, **args)
 
     return _train_or_load(model_dir(models_dir, name, material), name, material, "inbetween", finished, train, store,
-                          retrain, lambda ck: int(ck["step"]))
+                          retrain, lambda ck: int(ck["step"]), profile)
 
 
 def gated_checkpoint(ck: dict, ds: Dataset) -> dict:
@@ -266,7 +268,7 @@ def train_target(prof: dict, target: str, retrain: bool = False, progress: bool 
     """Train (or load) one of the profile's trainings by its target name."""
     kind, ds, hp = _target_recipe(prof, target, _loader())
     where = dict(models_dir=prof["models_dir"], seed=int(prof["seed"]), progress=progress, store=prof.get("store"),
-                 retrain=retrain)
+                 retrain=retrain, profile=prof["name"])
     if kind == "inbetween":
         return inbetween_checkpoint(ds, hp, name=target, **where)
     return pose_checkpoint(ds, target, hp, **where)

@@ -153,11 +153,13 @@ def git_commit() -> str:
     return (head or "unknown") + ("+changes" if dirty else "")
 
 
-def provenance(*, profile: str, seed: int, wall_s: float, steps: int, threads: int, resumed: bool) -> dict:
+def provenance(*, commit: str, profile: str, seed: int, wall_s: float, steps: int, threads: int,
+               resumed: bool) -> dict:
+    """commit: the code's when the training started (git_commit)."""
     from .runner import machine
     import torch
 
-    return {"commit": git_commit(), "profile": profile, "seed": int(seed),
+    return {"commit": commit, "profile": profile, "seed": int(seed),
             "date": datetime.datetime.now().isoformat(timespec="seconds"), "wall_s": round(float(wall_s), 1),
             "optimizer_steps": int(steps), "steps_per_s": round(steps / wall_s, 2) if wall_s > 0 else None,
             "machine": machine(), "torch": str(torch.__version__), "python": platform.python_version(),

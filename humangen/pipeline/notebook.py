@@ -48,16 +48,16 @@ class Run:
     def pose_checkpoint(self, name: str) -> dict:
         """Trained on this dataset with the profile's hyperparameters, or loaded when it was."""
         return models.pose_checkpoint(self.ds, name, self.models[name], self.prof["models_dir"], self.seed,
-                                      store=self.store)
+                                      store=self.store, profile=self.prof["name"])
 
     def pose_fills(self, names=None) -> dict:
         """name -> LatentFill of the profile's pose models (or of `names`), each with its own normaliser."""
-        return {m: models.pose_fill(self.ds, m, self.models[m], self.prof["models_dir"], self.seed, store=self.store)
-                for m in (names or self.models)}
+        return {m: models.pose_fill(self.ds, m, self.models[m], self.prof["models_dir"], self.seed, store=self.store,
+                                    profile=self.prof["name"]) for m in (names or self.models)}
 
     def inbetween_checkpoint(self) -> dict:
         return models.inbetween_checkpoint(self.ds, self.prof["inbetween"], self.prof["models_dir"], self.seed,
-                                           store=self.store)
+                                           store=self.store, profile=self.prof["name"])
 
     def mix_dataset(self, ablation: str | None = None) -> Dataset:
         """The profile's `mix` dataset (walk-mix: every walking dataset on one body, at one rate), or that of one of
@@ -74,7 +74,8 @@ class Run:
         when it was."""
         _, _, hp = mix_recipe(self.prof, ablation)
         return models.inbetween_checkpoint(ds or self.mix_dataset(ablation), hp, self.prof["models_dir"], self.seed,
-                                           store=self.store, name=mix_target(ablation))
+                                           store=self.store, name=mix_target(ablation),
+                                           profile=self.prof["name"])
 
     def gif_range(self, motion, start: int = 0) -> range:
         return figures.gif_range(motion, start, float(self.prof["gif_seconds"]))
