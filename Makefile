@@ -64,6 +64,7 @@ bench: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/bench_load.py
 	$(BIN)/python benchmarks/bench_train.py
 	$(BIN)/python benchmarks/bench_denormal.py
+	$(BIN)/python benchmarks/bench_inbetween_step.py
 
 clean:
 	rm -rf build

@@ -1,0 +1,170 @@
+"""Where an in-betweener training step spends its time, and what batching the windows' SLERP saves.
+
+    .venv/bin/python benchmarks/bench_inbetween_step.py            # prints; rewrites the README's speed block
+    .venv/bin/python benchmarks/bench_inbetween_step.py --no-readme
+
+On the paper recipe (cmu-walk, batch 32, max gap 128, context 10, one thread), in one run:
+1. building a batch of windows (humangen.windows.build_windows) as the code does it, one SLERP conversion for the
+   whole batch (windows._gap_slerps), against the way it was done before, rot.slerp once per window (the
+   reference below): the batches must be bit-equal, the ratio is printed;
+2. whole optimiser steps (windows, network, losses, backward, AdamW) with each of the two, the ratio printed;
+3. torch.profiler's top operators of the steps, and the share of a step each part takes.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ.setdefault("HUMANGEN_PROGRESS", "0")
+
+from humangen import rotations as rot  # noqa: E402
+from humangen import windows  # noqa: E402
+from humangen.atomic import write_text  # noqa: E402
+from humangen.datasets import load_dataset  # noqa: E402
+from humangen.training import inbetween as ib  # noqa: E402
+
+BEGIN = "<!-- speed: written by benchmarks/bench_inbetween_step.py; do not edit by hand -->"
+END = "<!-- end of speed -->"
+
+
+def per_window_slerps(items, sel, c):
+    """The reference: rot.slerp per window, as build_windows did before _gap_slerps."""
+    out = []
+    for it, fr in zip(items, sel):
+        g = int(it.g)
+        ig = (fr >= c) & (fr < c + g)
+        out.append(rot.slerp(it.lrot[c - 1], it.lrot[c + g], (fr[ig] - (c - 1)) / (g + 1)) if ig.any() else None)
+    return out
+
+
+def setup(seed: int = 0):
+    ds = load_dataset("cmu-walk")
+    val = [t.id for t in ds.spec.trials if t.split == "train" and t.subject == "06"]
+    train_ids = [t for t in ds.train_ids if t not in val]
+    cfg = ib.make_config(ds, batch_size=32, lr=1e-3, seed=seed, max_gap=128, context=10, arch=ib.ARCH,
+                         hp=dict(ib.DEFAULTS), train_ids=train_ids, val_ids=val, steps=1000)
+    sampler = ib._sampler(ds, cfg)
+    model = ib._init_model(cfg, None, sampler, seed)
+    return cfg, sampler, model
+
+
+def best_of(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--batches", type=int, default=20)
+    ap.add_argument("--steps", type=int, default=12)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-readme", action="store_true")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    cfg, sampler, model = setup()
+    gen = torch.Generator().manual_seed(1)
+    draws = [sampler.draw(gen, 32, sampler.gap_band(gen)) for _ in range(max(args.batches, args.steps))]
+    batched = windows._gap_slerps
+
+    # 1. windows, both ways, bit-equal
+    def build(items):
+        return ib._batch(items, cfg)
+
+    windows._gap_slerps = per_window_slerps
+    ref = [build(d) for d in draws[:args.batches]]
+    t_ref = best_of(lambda: [build(d) for d in draws[:args.batches]], args.repeats)
+    windows._gap_slerps = batched
+    new = [build(d) for d in draws[:args.batches]]
+    t_new = best_of(lambda: [build(d) for d in draws[:args.batches]], args.repeats)
+    for a, b in zip(ref, new):
+        for f in ("x", "lrot", "root", "yaw", "origin", "offsets", "env", "tau"):
+            assert np.array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f))), f"{f} differs"
+        for k in a.target:
+            assert np.array_equal(a.target[k], b.target[k]), f"target {k} differs"
+
+    # 2. whole steps, both ways (the same batches, the same starting weights)
+    state = {k: v.clone() for k, v in model.state_dict().items()}
+
+    def steps(slerps):
+        windows._gap_slerps = slerps
+        model.load_state_dict(state)
+        model.train()
+        opt = torch.optim.AdamW(model.net.parameters(), lr=1e-3)
+
+        def run():
+            for d in draws[:args.steps]:
+                b = ib._batch(d, cfg)
+                loss = ib.losses(model, b, cfg, raw=model(b))["total"]
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(model.net.parameters(), 1.0)
+                opt.step()
+        return best_of(run, args.repeats) / args.steps
+
+    s_ref, s_new = steps(per_window_slerps), steps(batched)
+
+    # 3. the profile of the steps as the code runs them
+    from torch.profiler import ProfilerActivity, profile
+
+    model.load_state_dict(state)
+    opt = torch.optim.AdamW(model.net.parameters(), lr=1e-3)
+    parts = {"windows": 0.0, "forward": 0.0, "losses": 0.0, "backward": 0.0, "optimiser": 0.0}
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for d in draws[:args.steps]:
+            t0 = time.perf_counter()
+            b = ib._batch(d, cfg)
+            t1 = time.perf_counter()
+            raw = model(b)
+            t2 = time.perf_counter()
+            loss = ib.losses(model, b, cfg, raw=raw)["total"]
+            t3 = time.perf_counter()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            t4 = time.perf_counter()
+            torch.nn.utils.clip_grad_norm_(model.net.parameters(), 1.0)
+            opt.step()
+            t5 = time.perf_counter()
+            for k, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
+                parts[k] += dt
+    total = sum(parts.values())
+    ops = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)[:8]
+    op_total = sum(e.self_cpu_time_total for e in prof.key_averages())
+
+    load = os.getloadavg()[0]
+    lines = [f"In-betweener training step, paper recipe (batch 32, max gap 128, context 10), one thread, "
+             f"{os.cpu_count()} cores, load average {load:.1f} while it ran (other processes share the cores "
+             "when it is above 1):", "",
+             f"- building the windows of a batch: {t_ref / args.batches * 1e3:.1f} ms with one SLERP per window, "
+             f"{t_new / args.batches * 1e3:.1f} ms with one per batch: **{t_ref / t_new:.2f}x**, bit-equal "
+             f"({args.batches} batches, best of {args.repeats});",
+             f"- a whole optimiser step: {s_ref * 1e3:.0f} ms against {s_new * 1e3:.0f} ms: "
+             f"**{s_ref / s_new:.2f}x** ({args.steps} steps, best of {args.repeats});",
+             "- where a step's time goes: " + ", ".join(f"{k} {v / total:.0%}" for k, v in parts.items()) + ";",
+             "- its top operators (torch.profiler, share of all operator time): "
+             + ", ".join(f"`{e.key}` {e.self_cpu_time_total / op_total:.0%}" for e in ops) + "."]
+    text = "\n".join(lines)
+    print(text)
+    if not args.no_readme:
+        readme = Path(__file__).resolve().parents[1] / "README.md"
+        s = readme.read_text()
+        if BEGIN in s and END in s:
+            head, rest = s.split(BEGIN, 1)
+            write_text(readme, head + BEGIN + "\n" + text + "\n" + END + rest.split(END, 1)[1])
+            print(f"wrote the speed block of {readme.name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
