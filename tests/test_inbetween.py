@@ -236,6 +236,19 @@ def test_calibration_on_held_out_trials(small, tmp_path):
     assert all(torch.equal(before[k], v) for k, v in ck["model"].items()) and ck["config"]["calibration"] == cal
     with pytest.raises(ValueError, match="lacks the model's validation trials"):
         gated_checkpoint(ck, replace(small, motions={k: v for k, v in small.motions.items() if k != "07_01"}))
+    # with a store the gate is fitted once, then loaded: the same calibration, no evaluation run again
+    import humangen.training.inbetween as tib
+
+    short = replace(short, key=ck["config"].get("dataset_key") or "short-07_01")  # a content key, as load_dataset gives
+    kept = gated_checkpoint(ck, short, store=tmp_path / "store")
+    assert kept["config"]["calibration"] == gcal
+    real = tib.calibrate
+    try:
+        tib.calibrate = None  # a second fit would fail here
+        again = gated_checkpoint(ck, short, store=tmp_path / "store")
+    finally:
+        tib.calibrate = real
+    assert again["config"]["calibration"] == gcal and torch.equal(again["model"]["shrink"], kept["model"]["shrink"])
     # shrink 0 everywhere: a trained model is plain SLERP again, exactly
     model.shrink.zero_()
     m = small.motions["08_01"]

@@ -19,8 +19,10 @@ from __future__ import annotations
 import contextlib
 import copy
 import fcntl
+import hashlib
 import json
 import math
+import time
 from pathlib import Path
 
 from .. import checkpoints, paths
@@ -195,11 +197,22 @@ def inbetween_checkpoint(ds: Dataset, hp: dict, models_dir: str | Path, seed: in
                           retrain, lambda ck: int(ck["step"]), profile)
 
 
-def gated_checkpoint(ck: dict, ds: Dataset) -> dict:
+def weights_digest(ck: dict) -> str:
+    """A digest of a checkpoint's weights and config: what a model derived from it (its gate) depends on."""
+    h = hashlib.blake2b(digest_size=8)
+    h.update(_canonical(ck["config"]).encode())
+    for k in sorted(ck["model"]):
+        h.update(k.encode())
+        h.update(ck["model"][k].detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+def gated_checkpoint(ck: dict, ds: Dataset, store: str | Path | None = None, profile: str | None = None) -> dict:
     """ck with its calibration refitted as the on/off gate (training.inbetween.GATE_GRID): per gap length and
     protocol the correction as trained where it beats SLERP by the recipe's margin on the checkpoint's own
     validation trials of ds (the training side it was calibrated on), else none. The ablation of the shrink table's
-    finer grid; ck itself is left as it was."""
+    finer grid; ck itself is left as it was. With a store, the gate is kept there (name "gate") under a digest of
+    ck's weights, the data, the grid and the calibration's code, and loaded on the next run."""
     from ..training.inbetween import GATE_GRID, calibrate
 
     cfg = copy.deepcopy(ck["config"])
@@ -212,9 +225,30 @@ def gated_checkpoint(ck: dict, ds: Dataset) -> dict:
     if missing:
         raise ValueError(f"dataset {ds.name} lacks the model's validation trials {missing[:3]}: gate it on the "
                          f"dataset it was trained on ({cfg.get('dataset')})")
+    st = modelstore.Store(store) if store and ds.key else None  # data without a content key: not stored
+    material = {"kind": "gate", "of": weights_digest(ck), **_dataset_fields(ds), "grid": list(GATE_GRID),
+                "code": modelstore.fingerprint("inbetween")} if st is not None else None
+    if st is not None:
+        stored = st.load("gate", material, "inbetween")
+        if stored is not None:
+            return stored
+    t = time.perf_counter()
     model = InbetweenFill.from_checkpoint({**ck, "config": cfg}).model
     cfg["calibration"] = calibrate(model, ds, cfg["val_ids"], cfg, grid=GATE_GRID)
-    return {**ck, "model": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}, "config": cfg}
+    gated = {**ck, "model": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}, "config": cfg}
+    if st is not None:
+        prov = modelstore.provenance(commit=modelstore.git_commit(), profile=profile or str(store),
+                                     seed=int(cfg["seed"]),
+                                     wall_s=time.perf_counter() - t, steps=0, threads=torch_threads(),
+                                     resumed=False)
+        st.put("gate", material, gated, "inbetween", prov)
+    return gated
+
+
+def torch_threads() -> int:
+    import torch
+
+    return int(torch.get_num_threads())
 
 
 def inbetween_fills(ck: dict) -> dict:
@@ -288,3 +322,22 @@ def store_status(prof: dict) -> list[dict]:
         out.append({"target": t, "digest": modelstore.digest(material), "stored": rec,
                     "why": None if rec else st.why_missing(t, material)})
     return out
+
+
+def prune_store(prof: dict) -> list[str]:
+    """After a complete run: remove the store's stale entries (a training target's other digests, gates of models
+    no longer stored); returns the files removed."""
+    st, gone = modelstore.Store(prof["store"]), []
+    status = store_status(prof)
+    current = set()
+    for s in status:
+        if s["stored"] is not None:
+            gone += st.remove_others(s["target"], s["digest"])
+            r = s["stored"]
+            current.add(weights_digest(checkpoints.load(st.dir / r["file"], r["kind"])))
+    for r in st.records():
+        if r.get("name") == "gate" and r.get("material", {}).get("of") not in current:
+            for f in (st.dir / r["file"], r["_record"]):
+                Path(f).unlink(missing_ok=True)
+            gone.append(r["file"])
+    return gone

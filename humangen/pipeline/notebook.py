@@ -77,6 +77,11 @@ class Run:
                                            store=self.store, name=mix_target(ablation),
                                            profile=self.prof["name"])
 
+    def gated_checkpoint(self, ck: dict, ds: Dataset) -> dict:
+        """ck with its on/off gate fitted on its validation trials of ds (models.gated_checkpoint), kept in the
+        profile's store."""
+        return models.gated_checkpoint(ck, ds, store=self.store, profile=self.prof["name"])
+
     def gif_range(self, motion, start: int = 0) -> range:
         return figures.gif_range(motion, start, float(self.prof["gif_seconds"]))
 

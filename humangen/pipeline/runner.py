@@ -248,6 +248,10 @@ def run(profile: str, out: str | None = None, only: list[str] | None = None, cor
         write_timings(out_path, prof, times, total_s, cores, only, complete=len(times) == len(steps))
     if status is not None and not only:
         write_models(out_path, prof, status)
+        from .models import prune_store
+
+        for f in prune_store(prof):
+            print(f"removed {prof['store']}/{f}: stale (no model of this run)", flush=True)
     if before is not None and not only:
         from .reproduce import compare
 
