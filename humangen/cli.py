@@ -56,8 +56,14 @@ def up_axis(choice: str, source) -> int:
 
 
 def _output_path(args) -> Path:
-    """-o checked before any work: not a folder, not under a file, not the input unless --force."""
+    """-o checked before any work: not a folder, not under a file, not a device, FIFO or socket, not the input
+    unless --force. A symbolic link is written through: its target is replaced (atomically), the link kept."""
     out = Path(args.output)
+    if out.is_symlink():
+        out = out.resolve()
+    if out.exists() and not out.is_dir() and not out.is_file():
+        raise ValueError(f"-o {args.output}: is not a regular file (a device, FIFO or socket); humangen writes "
+                         "files only: give a file name")
     if out.is_dir():
         raise ValueError(f"-o {out}: is a folder; give a file name, e.g. {out / 'filled.bvh'}")
     parent = next((p for p in out.absolute().parents if p.exists()), None)
@@ -68,6 +74,26 @@ def _output_path(args) -> Path:
     return out
 
 
+def _trained(ckpt: Path) -> dict:
+    """The checkpoint at ckpt; one of no optimiser step is an untrained network: refused, never used as a model."""
+    from . import checkpoints
+
+    ck = checkpoints.load(ckpt, "inbetween")
+    if int(ck.get("step", 0)) < 1:
+        raise ValueError(f"{ckpt}: an untrained model (0 optimiser steps); train it first, or pass --method slerp")
+    return ck
+
+
+def _warn_long_gaps(gaps, fps: float, cfg: dict) -> None:
+    """Gaps longer than the model was trained on are filled, with a warning naming them."""
+    longest = int(cfg["max_gap"]) / float(cfg["fps"])
+    long = [(a + 1, b) for a, b in gaps if (b - a - 1) / fps > longest + 1e-9]
+    if long:
+        print(f"humangen inpaint: warning: gap(s) {', '.join(f'{a}:{b}' for a, b in long)} are longer than the "
+              f"{longest:g} s the model was trained on; its fill there is an extrapolation (compare with "
+              "--method slerp)", file=sys.stderr)
+
+
 def cmd_inpaint(args) -> int:
     from .device import resolve as resolve_device
     from .fills import InbetweenFill, RetargetedFill, fill_slerp
@@ -76,6 +102,10 @@ def cmd_inpaint(args) -> int:
 
     out_path = _output_path(args)
     resolve_device(args.device)  # a bad --device fails before any work, whatever the method
+    src = Path(args.input)
+    if src.exists() and not src.is_dir() and not src.is_file():
+        raise ValueError(f"{args.input}: not a regular file (a pipe, device or socket); humangen reads BVH files: "
+                         "save the stream to a file first")
     motion = read_bvh(args.input)
     gaps = parse_frames(args.frames, motion.n_frames)
     if args.method == "slerp":
@@ -88,8 +118,10 @@ def cmd_inpaint(args) -> int:
         if not ckpt.exists():
             raise FileNotFoundError(f"{ckpt}: model checkpoint not found (train one with `make report`, or pass "
                                     "--model CKPT, e.g. --model reports/models/inbetween.pt, or --method slerp)")
+        _trained(ckpt)  # read twice: from_checkpoint names the file in its errors
         fill = InbetweenFill.from_checkpoint(ckpt, device=args.device)
         rate = float(fill.config["fps"])
+        _warn_long_gaps(gaps, motion.fps, fill.config)
         body = shared_body()
         on_shared = fill.config["skeleton"] == body.signature()
         try:

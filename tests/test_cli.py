@@ -230,3 +230,53 @@ def test_a_missing_default_model_says_what_to_pass(tmp_path, capsys, monkeypatch
     assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:140", "-o", str(tmp_path / "o.bvh")]) == 2
     line = _one_error_line(capsys)
     assert "absent.pt" in line and "--model" in line and "--method slerp" in line
+
+
+# --- issue 20's second sweep: what -o and the input may be, untrained and too-long cases ---------------------------
+
+
+def test_o_through_a_symlink_writes_its_target_and_keeps_the_link(tmp_path):
+    target, link = tmp_path / "target.bvh", tmp_path / "link.bvh"
+    target.write_text("old")
+    link.symlink_to(target)
+    assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:110", "--method", "slerp", "-o", str(link)]) == 0
+    assert link.is_symlink() and link.resolve() == target.resolve()
+    assert read_bvh(target).n_frames == read_bvh(SHIPPED).n_frames
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+def test_o_or_input_that_is_not_a_regular_file_is_refused(tmp_path, kind, capsys):
+    import os
+
+    if kind == "fifo":
+        special = tmp_path / "pipe"
+        os.mkfifo(special)
+    else:
+        special = tmp_path / "null"
+        os.symlink("/dev/null", special)  # a link to a device node: refused like the node itself
+    assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:110", "--method", "slerp", "-o", str(special)]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+    if kind == "fifo":  # reading a FIFO would block forever: refused at once
+        assert cli.main(["inpaint", str(special), "--frames", "100:110", "--method", "slerp",
+                         "-o", str(tmp_path / "o.bvh")]) == 2
+        assert "not a regular file" in capsys.readouterr().err
+
+
+def test_an_untrained_checkpoint_is_refused(tmp_path, capsys):
+    from humangen import checkpoints
+
+    if not CMU_MODEL.exists():
+        pytest.skip(f"{CMU_MODEL} is written by the paper profile's notebook 41")
+    ck = checkpoints.load(CMU_MODEL, "inbetween")
+    checkpoints.save(tmp_path / "untrained.pt", "inbetween", {**{k: v for k, v in ck.items()
+                                                                if k not in ("format", "torch")}, "step": 0})
+    assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:110", "--model", str(tmp_path / "untrained.pt"),
+                     "-o", str(tmp_path / "o.bvh")]) == 2
+    assert "untrained model" in capsys.readouterr().err and not (tmp_path / "o.bvh").exists()
+
+
+def test_a_gap_longer_than_the_training_warns(capsys):
+    cli._warn_long_gaps([(99, 700)], 120.0, {"max_gap": 120, "fps": 30.0})
+    assert "100:700 are longer than the 4 s" in capsys.readouterr().err
+    cli._warn_long_gaps([(99, 500)], 120.0, {"max_gap": 120, "fps": 30.0})
+    assert capsys.readouterr().err == ""

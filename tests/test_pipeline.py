@@ -413,3 +413,29 @@ def test_mix_ablation_with_an_unknown_entry_fails_when_the_profile_is_read():
         profiles.mix_recipe(prof, "typo")
     assert [profiles.mix_target(a) for a in (None, "cmu")] == ["inbetween_mix", "inbetween_mix_cmu"]
     assert all(profiles.mix_ablation_of(profiles.mix_target(a)) == a for a in (None, "cmu", "small"))
+
+
+@pytest.mark.parametrize("text, msg", [("name: [unclosed", "not valid YAML at line 1"), ("42", "holds int"),
+                                       ("", "holds NoneType"), ("name dataset models", "holds str")])
+def test_a_broken_profile_is_one_line_naming_the_file(tmp_path, text, msg):
+    p = tmp_path / "p.yaml"
+    p.write_text(text)
+    with pytest.raises(SystemExit, match=f"humangen pipeline: {p}: {msg}"):
+        runner.main(["--profile", str(p), "--plan"])
+
+
+@pytest.mark.parametrize("path, value", [("models.ae_large.batch_size", 0), ("models.vae.lr", -1.0),
+                                         ("inbetween.steps", 0), ("mix.inbetween.batch_size", "8")])
+def test_profile_sizes_must_be_positive(tmp_path, path, value):
+    import yaml
+
+    prof = profiles.load_profile("smoke")
+    node = prof
+    *parents, last = path.split(".")
+    for k in parents:
+        node = node[k]
+    node[last] = value
+    p = tmp_path / "p.yaml"
+    p.write_text(yaml.safe_dump(prof))
+    with pytest.raises(profiles.ProfileError, match=f"{path} must be a positive"):
+        profiles.load_profile(p)

@@ -230,8 +230,8 @@ def gated_checkpoint(ck: dict, ds: Dataset, store: str | Path | None = None, pro
                 "code": modelstore.fingerprint("inbetween")} if st is not None else None
     if st is not None:
         stored = st.load("gate", material, "inbetween")
-        if stored is not None:
-            return stored
+        if stored is not None:  # the gate's record holds its config and shrink table; the weights are ck's
+            return {**ck, "model": {**ck["model"], "shrink": stored["model"]["shrink"]}, "config": stored["config"]}
     t = time.perf_counter()
     model = InbetweenFill.from_checkpoint({**ck, "config": cfg}).model
     cfg["calibration"] = calibrate(model, ds, cfg["val_ids"], cfg, grid=GATE_GRID)
@@ -241,7 +241,7 @@ def gated_checkpoint(ck: dict, ds: Dataset, store: str | Path | None = None, pro
                                      seed=int(cfg["seed"]),
                                      wall_s=time.perf_counter() - t, steps=0, threads=torch_threads(),
                                      resumed=False)
-        st.put("gate", material, gated, "inbetween", prov)
+        st.put("gate", material, {"config": cfg, "model": {"shrink": gated["model"]["shrink"]}}, "inbetween", prov)
     return gated
 
 

@@ -34,11 +34,52 @@ def load_profile(name_or_path: str | Path) -> dict:
     if not p.exists():
         known = sorted(x.stem for x in paths.PROFILES.glob("*.yaml"))
         raise ProfileError(f"profile {str(name_or_path)!r} not found ({p}); known profiles: {known}")
-    prof = yaml.safe_load(p.read_text())
+    if not p.is_file():
+        raise ProfileError(f"profile {p}: is not a file")
+    try:
+        prof = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise ProfileError(f"{p}: not valid YAML{where}: {getattr(e, 'problem', None) or e}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ProfileError(f"{p}: cannot be read ({type(e).__name__}: {e})") from None
+    if not isinstance(prof, dict):
+        raise ProfileError(f"{p}: holds {type(prof).__name__} {str(prof)[:40]!r}, not a profile (a mapping with "
+                           f"{', '.join(REQUIRED)})")
     missing = [k for k in REQUIRED if k not in prof]
     if missing:
         raise ProfileError(f"{p}: profile lacks {missing}")
+    check_numbers(prof, p)
     return prof
+
+
+def _positive(where: str, v, kind=int) -> None:
+    ok = not isinstance(v, bool) and isinstance(v, (int, float) if kind is float else int)
+    if not ok or not v > 0 or (kind is float and v != v):
+        raise ProfileError(f"{where} must be a positive {'number' if kind is float else 'integer'}, got {v!r}")
+
+
+def check_numbers(prof: dict, where) -> None:
+    """The sizes a run divides by or loops over: positive, before any work starts."""
+    if not isinstance(prof["models"], dict):
+        raise ProfileError(f"{where}: models must be a mapping of model name to its hyperparameters")
+    for name, hp in prof["models"].items():
+        if not isinstance(hp, dict):
+            raise ProfileError(f"{where}: models.{name} must be a mapping (epochs, batch_size, lr)")
+        for k in ("epochs", "batch_size"):
+            _positive(f"{where}: models.{name}.{k}", hp.get(k))
+        _positive(f"{where}: models.{name}.lr", hp.get("lr"), float)
+    sections = [("inbetween", prof.get("inbetween"))] + [("mix.inbetween", (prof.get("mix") or {}).get("inbetween"))]
+    for name, hp in sections:
+        if hp is None:
+            continue
+        if not isinstance(hp, dict):
+            raise ProfileError(f"{where}: {name} must be a mapping")
+        for k in ("steps", "batch_size", "max_gap", "context"):
+            if k in hp or k in ("steps", "batch_size"):
+                _positive(f"{where}: {name}.{k}", hp.get(k))
+        _positive(f"{where}: {name}.lr", hp.get("lr"), float)
 
 
 def merge(base: dict, overrides: dict, strict: bool = True) -> dict:

@@ -290,7 +290,12 @@ def main(argv=None) -> int:
                     help="retrain every model, then compare each with the stored one it replaces and every table "
                          "with the one it overwrote: <out>/reproduction.json and .md")
     args = ap.parse_args(argv)
-    out = run(args.profile, args.out, args.only, args.jobs, args.kernel, args.plan, args.retrain, args.reproduce)
+    from .profiles import ProfileError
+
+    try:
+        out = run(args.profile, args.out, args.only, args.jobs, args.kernel, args.plan, args.retrain, args.reproduce)
+    except ProfileError as e:
+        raise SystemExit(f"humangen pipeline: {e}") from None
     if args.check and not args.plan:
         problems = check(out, resolve(args.profile, out_dir=args.out))
         if problems:

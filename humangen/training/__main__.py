@@ -10,6 +10,8 @@ process); rank 0 writes out/checkpoint.pt and out/history.csv. Rerunning the sam
 from __future__ import annotations
 
 import argparse
+import math
+from pathlib import Path
 
 from ..models.pose_ae import MODELS
 
@@ -37,7 +39,35 @@ def _args(argv=None) -> argparse.Namespace:
     need = "steps" if args.model == "inbetween" else "epochs"
     if getattr(args, need) is None:
         ap.error(f"--{need} is required for --model {args.model}")
+    _check(ap, args, need)
     return args
+
+
+def _check(ap: argparse.ArgumentParser, a: argparse.Namespace, need: str) -> None:
+    """Every argument checked before any data is loaded (loading takes seconds, training much longer)."""
+    from ..datasets import DatasetError, get_spec
+
+    for flag, v, lo in ((need, getattr(a, need), 1), ("batch-size", a.batch_size, 1), ("threads", a.threads, 1),
+                        ("max-gap", a.max_gap, 1), ("context", a.context, 1), ("seed", a.seed, 0)):
+        if v < lo:
+            ap.error(f"--{flag} must be >= {lo}, got {v}" + (" (a model trained for no step is untrained)"
+                                                            if flag == need else ""))
+    if not (math.isfinite(a.lr) and a.lr > 0):
+        ap.error(f"--lr must be a positive finite number, got {a.lr}")
+    if a.time_limit is not None and not (math.isfinite(a.time_limit) and a.time_limit > 0):
+        ap.error(f"--time-limit must be a positive number of seconds, got {a.time_limit}")
+    out = Path(a.out)
+    if out.exists() and not out.is_dir():
+        ap.error(f"--out {out}: is a file; give a folder (it will hold checkpoint.pt and history.csv)")
+    try:
+        spec = get_spec(a.dataset)
+    except DatasetError as e:
+        ap.error(f"--dataset {a.dataset}: {e.args[0] if e.args else e}")
+    train_subjects = {t.subject for t in spec.trials if t.split == "train"}
+    unknown = [s for s in a.val_subjects if s not in train_subjects]
+    if unknown:
+        ap.error(f"--val-subjects {' '.join(unknown)}: not training subjects of {a.dataset} "
+                 f"(its training subjects: {' '.join(sorted(train_subjects))})")
 
 
 def main(argv=None) -> int:
