@@ -3,7 +3,8 @@ import pandas as pd
 import pytest
 
 from humangen import evaluation as E
-from humangen.evaluation import goal_table
+from humangen import summaries as S
+from humangen.summaries import goal_table
 from humangen.fills import fill_hold, fill_slerp
 
 
@@ -42,16 +43,16 @@ def test_evaluation_cannot_be_cheated_and_scores_slerp(cmu):
                     protocol="keyframes", trials=trials, stride_scale=4.0, with_l2p=False, progress=False)
     assert set(df["method"]) == {"SLERP", "hold"}
     assert df["pos_cm"].notna().all() and (df["gap_s"] == df["gap"] / 120).all()
-    s = E.summarize(df, "pos_cm", n_boot=100)
+    s = S.summarize(df, "pos_cm", n_boot=100)
     by = s.set_index(["method", "gap"])["mean"]
     assert by["SLERP", 32] < by["hold", 32] and by["SLERP", 4] < by["SLERP", 32]
-    r = E.ratio_to(df, "SLERP", n_boot=100)
+    r = S.ratio_to(df, "SLERP", n_boot=100)
     assert r.set_index(["method", "gap"]).loc[("SLERP", 4), "ratio"] == pytest.approx(1.0)
-    t = E.method_table(s)
+    t = S.method_table(s)
     assert list(t.columns) == ["method", "pos_cm gap 4", "pos_cm gap 32"]
     assert t.drop(columns="method").dtypes.map(pd.api.types.is_float_dtype).all()  # numbers, no markup
     assert t.loc[t.method == "SLERP", "pos_cm gap 32"].item() == pytest.approx(by["SLERP", 32])
-    best = E.best_per_gap(t)
+    best = S.best_per_gap(t)
     assert best.loc[t.method == "SLERP", "pos_cm gap 32"].item() and not best["method"].any()
     assert not best.loc[t.method == "hold", "pos_cm gap 32"].item()
 
@@ -98,7 +99,7 @@ def test_mix_ratios_and_goals_per_test_set():
     r = ratios[(ratios.model == "mix") & (ratios.gap == 30)].set_index("test set")["ratio"]
     assert r["CMU 08"] == pytest.approx(0.5) and r["CMU 09"] == pytest.approx(0.7)
     assert 0.5 < r["CMU"] < 0.7 and 0.6 < r["Bandai"] < 0.8  # pooled placements, not a mean of subjects
-    goal = E.mix_goal_table(ratios[ratios.model != "mix, gated"]).set_index(["goal", "model"])
+    goal = S.mix_goal_table(ratios[ratios.model != "mix, gated"]).set_index(["goal", "model"])
     g = goal.loc[("CMU, keyframes: <= 0.5x SLERP at gaps >= 0.25 s", "mix")]
     assert not g["met"] and g["missed by"] == pytest.approx(g["worst ratio"] - 0.5) and g["worst ratio"] > 0.5
     assert goal.loc[("Bandai, keyframes: <= 0.75x SLERP at 2 s", "mix"), "met"]

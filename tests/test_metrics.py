@@ -6,6 +6,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from humangen import evaluation as E
+from humangen import summaries as S
 from humangen import metrics as M
 from humangen.motion import Motion
 from humangen.rotations import axis_angle_to_matrix
@@ -443,21 +444,21 @@ def test_mismatched_motions_raise():
 
 def test_aggregate_is_deterministic_and_brackets_the_mean():
     x = np.random.default_rng(1).normal(2.0, 1.0, size=40)
-    a, b = E.mean_ci(x, seed=3), E.mean_ci(x, seed=3)
+    a, b = S.mean_ci(x, seed=3), S.mean_ci(x, seed=3)
     assert a == b
-    assert E.mean_ci(x, seed=4)["lo"] != a["lo"]
+    assert S.mean_ci(x, seed=4)["lo"] != a["lo"]
     assert a["mean"] == pytest.approx(x.mean()) and a["n"] == 40
     assert a["lo"] < a["mean"] < a["hi"]
-    one = E.mean_ci([5.0])
+    one = S.mean_ci([5.0])
     assert one["lo"] == one["mean"] == one["hi"] == 5.0
-    assert E.mean_ci([1.0, np.nan, 3.0])["n"] == 2  # NaN (foot_skate without contact) is left out
+    assert S.mean_ci([1.0, np.nan, 3.0])["n"] == 2  # NaN (foot_skate without contact) is left out
 
 
 def test_aggregate_coverage_of_a_known_mean():
     rng = np.random.default_rng(0)
     hits = 0
     for i in range(200):
-        r = E.mean_ci(rng.normal(10.0, 3.0, size=40), n_boot=400, seed=i)
+        r = S.mean_ci(rng.normal(10.0, 3.0, size=40), n_boot=400, seed=i)
         hits += r["lo"] <= 10.0 <= r["hi"]
     assert 0.88 <= hits / 200 <= 0.99  # nominal 95%; the percentile bootstrap runs a little short at n = 40
 
@@ -466,7 +467,7 @@ def test_aggregate_coverage_of_a_known_mean():
                                 dict(values=[1.0], ci=1.0), dict(values=[1.0], n_boot=0)])
 def test_aggregate_rejects_bad_input(kw):
     with pytest.raises(ValueError):
-        E.mean_ci(**kw)
+        S.mean_ci(**kw)
 
 
 # --- one real motion ---------------------------------------------------------------------------------------------

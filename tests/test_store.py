@@ -81,6 +81,7 @@ def test_the_real_trainings_fingerprint_their_code():
             "humangen/io/bvh.py"} <= set(pose)
     assert {"humangen/training/inbetween.py", "humangen/windows.py", "humangen/evaluation.py"} <= set(inb)
     assert "humangen/training/inbetween.py" not in pose  # a change to the in-betweener keeps the pose models
+    assert "humangen/summaries.py" not in inb  # the report side of the evaluation: never what a training computes
     assert not any(m.startswith(("humangen/viz/", "humangen/pipeline/")) for m in {*pose, *inb})
 
 

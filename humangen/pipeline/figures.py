@@ -99,7 +99,7 @@ def eval_figures(out: Outputs, role: str, results: dict, n_boot: int, seed: int,
                  methods: list[str] | None = None, what: str = "Every metric against gap length") -> list:
     """One small-multiples figure per protocol (results: protocol -> per-window rows): a panel per metric the rows
     have values for, every method with its bootstrap interval, gap length in seconds (frames on top)."""
-    from .. import evaluation as E
+    from .. import summaries as S
     from ..viz import plots
 
     files = []
@@ -108,7 +108,7 @@ def eval_figures(out: Outputs, role: str, results: dict, n_boot: int, seed: int,
         for metric, (label, unit) in E.METRICS.items():
             if metric not in df or not df[metric].notna().any():
                 continue  # foot skating needs feet the dataset names
-            s = E.summarize(df, metric, n_boot=n_boot, seed=seed)
+            s = S.summarize(df, metric, n_boot=n_boot, seed=seed)
             panels.append({"summary": s, "label": label, "unit": unit, "log_y": bool((s["lo"] > 0).all()),
                            "metric": metric})
         number = out.artifact(role, protocol=p).number
@@ -147,7 +147,7 @@ def mix_ratio_figure(out: Outputs, role: str, ratios, goals, test_sets=("CMU", "
     95% interval shaded, 1 (SLERP) grey, each goal's limit red over its gaps (a bar where it is one gap)."""
     import matplotlib.pyplot as plt
 
-    from .. import evaluation as E
+    from .. import summaries as S
 
     protocols = list(dict.fromkeys(ratios["protocol"]))
     fig, axes = plt.subplots(len(protocols), len(test_sets), figsize=(4.2 * len(test_sets), 3.4 * len(protocols)),
@@ -164,7 +164,7 @@ def mix_ratio_figure(out: Outputs, role: str, ratios, goals, test_sets=("CMU", "
                 ax.plot(m["gap_s"], m["ratio"], label=model, **{"color": band.get_facecolor()[0][:3], **style})
             ax.axhline(1.0, color="0.4", lw=1)
             xmin, xmax = (d["gap_s"].min(), d["gap_s"].max()) if len(d) else (0.1, 4.0)
-            for set_, prot, lo, hi, limit in E.MIX_GOALS:
+            for set_, prot, lo, hi, limit in S.MIX_GOALS:
                 if set_ != ts or prot not in (None, p) or limit >= 1:
                     continue
                 if lo == hi:

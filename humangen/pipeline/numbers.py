@@ -23,7 +23,8 @@ from pathlib import Path
 import pandas as pd
 
 from ..atomic import write_text
-from ..evaluation import MIX_ABLATION_FROM_S, PROTOCOLS
+from ..evaluation import PROTOCOLS
+from ..summaries import MIX_ABLATION_FROM_S
 from . import registry
 from .methods import CALIBRATIONS, ablation_label
 
@@ -187,7 +188,7 @@ MIX_TEST_SETS = {"CMU": "cmu", "CMU 08": "cmu08", "CMU 09": "cmu09", "Bandai": "
 def mix_specs() -> list[Number]:
     """Notebook 42: each goal's worst ratio and verdict per model, the ratios at 1 s and 2 s per test set, and Table
     16's mean ratios per model, calibration, test set and protocol."""
-    from ..evaluation import mix_goal_names
+    from ..summaries import mix_goal_names
 
     out = []
     goal, ratio, ablation = _file("table_mix_goal"), _file("table_mix_ratio"), _file("table_mix_ablation")
@@ -303,7 +304,7 @@ def headlines(numbers: dict) -> dict:
         out["headline_goal"] = ("The goal we set is met." if all(met) else
                                 "The goal we set is not reached." if not any(met) else
                                 "The goal we set is reached in one protocol only.")
-    from ..evaluation import mix_goal_names
+    from ..summaries import mix_goal_names
 
     n_goals = len(mix_goal_names())
     mine = [v.get(f"mixgoal{i}_mix_met") for i in range(1, n_goals + 1)]

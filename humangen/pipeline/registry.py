@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..evaluation import MIX_ABLATION_FROM_S, NOT_WORSE, PROTOCOLS
+from ..evaluation import PROTOCOLS
+from ..summaries import MIX_ABLATION_FROM_S, NOT_WORSE
 
 MODELS = ("ae_large", "ae_small", "vae")  # the report's three pose models, in the report's order
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from .. import evaluation as E
+from .. import summaries as S
 from ..datasets import Dataset
 from .methods import split_method
 
@@ -31,7 +31,7 @@ def history(ck: dict) -> pd.DataFrame:
 
 def inbetween_ratios(results: dict, n_boot: int, seed: int) -> pd.DataFrame:
     """In-betweener / SLERP per protocol and gap, with paired bootstrap intervals (results: protocol -> rows)."""
-    table = E.ratio_table(results, "in-betweener", n_boot=n_boot, seed=seed)
+    table = S.ratio_table(results, "in-betweener", n_boot=n_boot, seed=seed)
     seconds = pd.concat(results.values()).groupby("gap")["gap_s"].first()  # the data's frame rate, not a constant
     table["gap_s"] = table["gap"].map(seconds)
     return table[["protocol", "gap", "gap_s", "ratio", "lo", "hi", "n"]]
@@ -39,7 +39,7 @@ def inbetween_ratios(results: dict, n_boot: int, seed: int) -> pd.DataFrame:
 
 def per_subject_ratios(results: dict, n_boot: int, seed: int) -> pd.DataFrame:
     """The same per test subject, with SLERP's own error in cm beside each ratio."""
-    return E.ratio_table(results, "in-betweener", by="subject", n_boot=n_boot, seed=seed)
+    return S.ratio_table(results, "in-betweener", by="subject", n_boot=n_boot, seed=seed)
 
 
 def jumpiness(errors: pd.DataFrame) -> pd.DataFrame:
@@ -55,9 +55,9 @@ def jumpiness(errors: pd.DataFrame) -> pd.DataFrame:
 
 
 def show_best(table: pd.DataFrame, precision: int = 3, uid: str = "t"):
-    """A method_table for display: fixed decimals, the best per gap in bold (evaluation.best_per_gap), no index;
+    """A method_table for display: fixed decimals, the best per gap in bold (summaries.best_per_gap), no index;
     a fixed uid keeps a stored notebook's HTML the same from run to run."""
-    best = E.best_per_gap(table)
+    best = S.best_per_gap(table)
     return (table.style.format(precision=precision).hide(axis="index").set_uuid(uid)
             .apply(lambda _: best.map(lambda b: "font-weight: bold" if b else ""), axis=None))
 
@@ -88,7 +88,7 @@ def mix_ratios(rows: pd.DataFrame, models: list[str], n_boot: int, seed: int) ->
             d = rows[mask & rows["protocol"].eq(p)]
             if not len(d):
                 continue
-            r = E.ratio_to(d, "SLERP", n_boot=n_boot, seed=seed)
+            r = S.ratio_to(d, "SLERP", n_boot=n_boot, seed=seed)
             r = r[r.method.isin(models)].rename(columns={"method": "model"})
             r.insert(0, "test set", name)
             r.insert(0, "protocol", p)
@@ -115,7 +115,7 @@ def calibration_choices(checkpoints: dict) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def mix_ablation(ratios: pd.DataFrame, from_s: float = E.MIX_ABLATION_FROM_S) -> pd.DataFrame:
+def mix_ablation(ratios: pd.DataFrame, from_s: float = S.MIX_ABLATION_FROM_S) -> pd.DataFrame:
     """One row per model and calibration (methods.split_method), one column per protocol and test set: the mean of
     its per-gap ratios to SLERP over the gaps of at least `from_s` seconds (what the data, the frame rate, the
     network's size and the calibration each change)."""

@@ -1,0 +1,202 @@
+"""Summaries of the evaluation's rows (humangen.evaluation.evaluate): bootstrap intervals, ratios to a baseline,
+method tables, and the goals decided on them. The report's side of the evaluation: no training reads it, so a
+change here never makes a stored model stale (humangen.pipeline.modelstore).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .evaluation import PROTOCOLS
+
+
+def _interval(samples: tuple, statistic, n_boot: int, seed: int, ci: float) -> tuple[float, float]:
+    """Percentile-bootstrap interval of statistic(*samples, axis) with scipy (rows resampled together when there
+    are several samples: a paired bootstrap); a single value is its own interval."""
+    from scipy import stats
+
+    if samples[0].size < 2:
+        v = float(statistic(*samples, axis=-1))
+        return v, v
+    res = stats.bootstrap(samples, statistic, n_resamples=n_boot, confidence_level=ci, method="percentile",
+                          paired=len(samples) > 1, vectorized=True, random_state=np.random.default_rng(seed))
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def mean_ci(values, n_boot: int = 1000, seed: int = 0, ci: float = 0.95) -> dict:
+    """Mean of values with a percentile-bootstrap interval (seeded: same inputs, same interval); NaN values (e.g.
+    foot_skate with no contact frames) are left out, n says how many were used. Returns dict(mean, lo, hi, n)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[~np.isnan(v)]
+    if v.size == 0:
+        raise ValueError("mean_ci: no (non-NaN) values")
+    if not np.all(np.isfinite(v)):
+        raise ValueError("mean_ci: values contain infinities")
+    if not 0 < ci < 1:
+        raise ValueError(f"ci must lie in (0, 1), got {ci}")
+    if n_boot < 1:
+        raise ValueError(f"n_boot must be >= 1, got {n_boot}")
+    lo, hi = _interval((v,), np.mean, n_boot, seed, ci)
+    return {"mean": float(v.mean()), "lo": lo, "hi": hi, "n": int(v.size)}
+
+
+def summarize(df, metric: str = "pos_cm", by=("method", "gap"), n_boot: int = 1000, seed: int = 0):
+    """Mean with a bootstrap 95% interval over gap placements, per group."""
+    import pandas as pd
+
+    out = []
+    for key, d in df.groupby(list(by), sort=False):
+        vals = d[metric].to_numpy(dtype=float)
+        vals = vals[np.isfinite(vals)]
+        if not vals.size:
+            continue
+        agg = mean_ci(vals, n_boot=n_boot, seed=seed)
+        out.append({**dict(zip(by, key if isinstance(key, tuple) else (key,))), "metric": metric,
+                    "mean": agg["mean"], "lo": agg["lo"], "hi": agg["hi"], "n": int(vals.size)})
+    return pd.DataFrame(out)
+
+
+def _ratio_of_means(v, b, axis=-1):
+    return v.mean(axis=axis) / b.mean(axis=axis)
+
+
+def ratio_to(df, baseline: str = "SLERP", metric: str = "pos_cm", n_boot: int = 1000, seed: int = 0):
+    """Per method and gap: mean(method) / mean(baseline) over the same gap placements, with a paired bootstrap
+    95% interval (placements resampled together for both)."""
+    import pandas as pd
+
+    keys = ["trial", "gap", "a"]
+    base = df[df["method"] == baseline].set_index(keys)[metric]
+    out = []
+    for (method, gap), d in df.groupby(["method", "gap"], sort=False):
+        d = d.set_index(keys)[metric]
+        b = base.reindex(d.index).to_numpy(float)
+        v = d.to_numpy(float)
+        ok = np.isfinite(v) & np.isfinite(b)
+        v, b = v[ok], b[ok]
+        if not v.size or b.mean() == 0:
+            continue
+        lo, hi = _interval((v, b), _ratio_of_means, n_boot, seed, 0.95)
+        out.append({"method": method, "gap": gap, "ratio": v.mean() / b.mean(), "lo": lo, "hi": hi, "n": int(v.size)})
+    return pd.DataFrame(out, columns=["method", "gap", "ratio", "lo", "hi", "n"])
+
+
+def ratio_table(results: dict, method: str, baseline: str = "SLERP", by: str | None = None, n_boot: int = 1000,
+                seed: int = 0):
+    """`method` / `baseline` position error per protocol (and per `by` group, e.g. "subject") and gap, with paired
+    intervals and the baseline's own error in cm. results: protocol -> evaluate() rows of both methods."""
+    import pandas as pd
+
+    parts = []
+    for p, df in results.items():
+        for grp, d in (df.groupby(by) if by else [(None, df)]):
+            r = ratio_to(d, baseline, n_boot=n_boot, seed=seed)
+            r = r[r.method == method].assign(protocol=p)
+            if by:
+                r[by] = grp
+            r[f"{baseline} cm"] = r["gap"].map(d[d.method == baseline].groupby("gap")["pos_cm"].mean())
+            parts.append(r)
+    cols = ["protocol"] + ([by] if by else []) + ["gap", f"{baseline} cm", "ratio", "lo", "hi", "n"]
+    return pd.concat(parts, ignore_index=True)[cols]
+
+
+def method_table(summary, value: str = "mean"):
+    """method x gap of one metric's `value`, numeric (the best per column is for a renderer to mark, see
+    best_per_gap): a `method` column, then one column per gap named by the metric and the gap in frames, e.g.
+    "pos_cm gap 32" (the metric's name carries its unit)."""
+    metric = str(summary["metric"].iloc[0]) if "metric" in summary and len(summary) else value
+    pv = summary.pivot(index="method", columns="gap", values=value)
+    pv = pv.reindex(list(dict.fromkeys(summary["method"])))
+    pv.columns = [f"{metric} gap {c}" for c in pv.columns]
+    pv.columns.name = None
+    return pv.reset_index()
+
+
+def best_per_gap(table, lower_is_better: bool = True):
+    """For a method_table: a boolean frame of the same shape, True where a method is the best of its gap column
+    (ties all True); the `method` column is False. For renderers that bold the best value."""
+    values = table.drop(columns="method")
+    best = values.min() if lower_is_better else values.max()
+    marks = values.eq(best) & values.notna()
+    marks.insert(0, "method", False)
+    return marks
+
+
+GOALS = {"keyframes": 0.5, "context": 0.4}  # model / SLERP position error at gaps >= 32 frames (the issue's goal)
+NOT_WORSE = 1.0005  # "never worse than SLERP": a mean ratio within 0.05% of 1 counts as a tie, not a loss
+
+
+def goal_table(ratios, protocol_col: str = "protocol"):
+    """Per protocol: worst ratio to SLERP at any gap, and the worst at gaps >= 32, against the goals."""
+    import pandas as pd
+
+    rows = []
+    for p, d in ratios.groupby(protocol_col, sort=False):
+        long = d[d["gap"] >= 32]
+        worst_any = d.loc[d["ratio"].idxmax()]
+        worst_long = long.loc[long["ratio"].idxmax()] if len(long) else None
+        goal = GOALS[p]
+        rows.append({"protocol": p,
+                     "worst ratio, any gap": round(float(worst_any["ratio"]), 4),
+                     "at gap": int(worst_any["gap"]),
+                     "never worse than SLERP": bool(worst_any["ratio"] <= NOT_WORSE),
+                     "worst ratio, gaps >= 32": round(float(worst_long["ratio"]), 3) if worst_long is not None
+                     else float("nan"),
+                     "goal, gaps >= 32": goal,
+                     "goal met": bool(worst_long is not None and worst_long["ratio"] <= goal
+                                      and worst_any["ratio"] <= NOT_WORSE)})
+    return pd.DataFrame(rows)
+
+
+# Issue 10's goals for the model trained on every walking dataset, on each test set (model / SLERP position error):
+# (test set, protocol or None for both, shortest gap s, longest gap s, at most). Test sets: "CMU" (subjects 08 and
+# 09 together), "CMU 09", "Bandai" (its held-out styles); see pipeline.tables.test_set.
+MIX_GOALS = [
+    ("CMU", None, 0.0, math.inf, NOT_WORSE),
+    ("Bandai", None, 0.0, math.inf, NOT_WORSE),
+    ("CMU", "keyframes", 0.25, math.inf, GOALS["keyframes"]),
+    ("CMU", "context", 0.25, math.inf, GOALS["context"]),
+    ("CMU 09", None, 0.25, math.inf, 0.6),
+    ("Bandai", None, 1.0, 1.0, 0.6),
+    ("Bandai", None, 2.0, 2.0, 0.75),
+]
+MIX_ABLATION_FROM_S = 0.25  # notebook 42's ablations average each model's ratios over the gaps this long and longer
+
+
+def _span(lo: float, hi: float) -> str:
+    if lo == hi:
+        return f"at {lo:g} s"
+    return "at every gap" if lo == 0 and math.isinf(hi) else f"at gaps >= {lo:g} s"
+
+
+def mix_goal_names(goals=MIX_GOALS) -> list[tuple[str, str, float, float, float, str]]:
+    """(test set, protocol, lo s, hi s, limit, name) per goal and protocol, in order: a goal for both protocols is
+    two rows. The names are the `goal` column of mix_goal_table."""
+    out = []
+    for test_set, protocol, lo, hi, limit in goals:
+        for p in ([protocol] if protocol else list(PROTOCOLS)):
+            what = "never worse than SLERP" if limit == NOT_WORSE else f"<= {limit:g}x SLERP"
+            out.append((test_set, p, lo, hi, limit, f"{test_set}, {p}: {what} {_span(lo, hi)}"))
+    return out
+
+
+def mix_goal_table(ratios, goals=MIX_GOALS):
+    """One row per goal, protocol and model: the worst mean ratio over the goal's gaps (and its gap and interval),
+    the limit, whether it is met and by how much it is missed (worst - limit; <= 0 when met). ratios: rows with
+    protocol, test set, model, gap_s, ratio, lo, hi (pipeline.tables.mix_ratios)."""
+    import pandas as pd
+
+    rows = []
+    for test_set, p, lo, hi, limit, name in mix_goal_names(goals):
+        for model, d in ratios[(ratios["test set"] == test_set) & (ratios["protocol"] == p)].groupby(
+                "model", sort=False):
+            d = d[(d["gap_s"] >= lo - 1e-9) & (d["gap_s"] <= hi + 1e-9)]
+            if not len(d):
+                continue
+            w = d.loc[d["ratio"].idxmax()]
+            rows.append({"goal": name, "test set": test_set, "protocol": p, "model": model,
+                         "worst ratio": float(w["ratio"]), "at gap s": float(w["gap_s"]), "lo": float(w["lo"]),
+                         "hi": float(w["hi"]), "limit": float(limit), "met": bool(w["ratio"] <= limit),
+                         "missed by": float(w["ratio"] - limit)})
+    return pd.DataFrame(rows)
