@@ -78,8 +78,10 @@ def ratio_to(df, baseline: str = "SLERP", metric: str = "pos_cm", n_boot: int = 
         if not v.size or b.mean() == 0:
             continue
         lo, hi = _interval((v, b), _ratio_of_means, n_boot, seed, 0.95)
-        out.append({"method": method, "gap": gap, "ratio": v.mean() / b.mean(), "lo": lo, "hi": hi, "n": int(v.size)})
-    return pd.DataFrame(out, columns=["method", "gap", "ratio", "lo", "hi", "n"])
+        trials = d.index.get_level_values("trial")[ok].nunique()
+        out.append({"method": method, "gap": gap, "ratio": v.mean() / b.mean(), "lo": lo, "hi": hi, "n": int(v.size),
+                    "trials": int(trials)})
+    return pd.DataFrame(out, columns=["method", "gap", "ratio", "lo", "hi", "n", "trials"])
 
 
 def ratio_table(results: dict, method: str, baseline: str = "SLERP", by: str | None = None, n_boot: int = 1000,
@@ -97,7 +99,7 @@ def ratio_table(results: dict, method: str, baseline: str = "SLERP", by: str | N
                 r[by] = grp
             r[f"{baseline} cm"] = r["gap"].map(d[d.method == baseline].groupby("gap")["pos_cm"].mean())
             parts.append(r)
-    cols = ["protocol"] + ([by] if by else []) + ["gap", f"{baseline} cm", "ratio", "lo", "hi", "n"]
+    cols = ["protocol"] + ([by] if by else []) + ["gap", f"{baseline} cm", "ratio", "lo", "hi", "n", "trials"]
     return pd.concat(parts, ignore_index=True)[cols]
 
 
@@ -124,28 +126,71 @@ def best_per_gap(table, lower_is_better: bool = True):
 
 
 GOALS = {"keyframes": 0.5, "context": 0.4}  # model / SLERP position error at gaps >= 32 frames (the issue's goal)
-NOT_WORSE = 1.0005  # "never worse than SLERP": a mean ratio within 0.05% of 1 counts as a tie, not a loss
+NOT_WORSE = 1.0005  # "never worse than SLERP": within 0.05% of 1 counts as a tie, not a loss
+
+# --- verdict rules: every goal and claim of the report is decided here, on one metric per family ---------------
+# A ratio decides a limit only through its interval's far end (the upper end of the paired 95% bootstrap interval
+# for "at most" limits), and only from enough evidence: a cell of fewer than MIN_PLACEMENTS gap placements or
+# MIN_TRIALS trials decides nothing and reads "too few (n=...)". A goal over several gaps is met only when every
+# gap's cell meets it; one cell that fails decides "not met"; otherwise one cell with too little evidence leaves it
+# "too few".
+MIN_PLACEMENTS = 10
+MIN_TRIALS = 2
+MET, NOT_MET, TOO_FEW = "met", "not met", "too few"
+
+
+def cell_verdict(hi: float, limit: float, n: int, trials: int) -> str:
+    """One ratio's verdict against an "at most `limit`" goal (see the rules above)."""
+    if n < MIN_PLACEMENTS or trials < MIN_TRIALS:
+        return TOO_FEW
+    return MET if hi <= limit else NOT_MET
+
+
+def span_verdict(cells) -> tuple[str, object]:
+    """(verdict, the deciding row) over a goal's cells: rows with hi, limit, n, trials (see the rules above)."""
+    cells = list(cells)
+    verdicts = [cell_verdict(float(c["hi"]), float(c["limit"]), int(c["n"]), int(c.get("trials", MIN_TRIALS)))
+                for c in cells]
+    for want in (NOT_MET, TOO_FEW):
+        hits = [c for c, v in zip(cells, verdicts) if v == want]
+        if hits:
+            return want, max(hits, key=lambda c: float(c["hi"])) if want == NOT_MET else min(hits, key=lambda c: c["n"])
+    return MET, max(cells, key=lambda c: float(c["hi"]))
+
+
+def shown(verdict: str, row) -> str:
+    """The verdict as a table shows it: "too few" with its n and trials."""
+    return f"{TOO_FEW} (n={int(row['n'])}, {int(row.get('trials', 0))} trials)" if verdict == TOO_FEW else verdict
 
 
 def goal_table(ratios, protocol_col: str = "protocol"):
-    """Per protocol: worst ratio to SLERP at any gap, and the worst at gaps >= 32, against the goals."""
+    """Per protocol: never worse than SLERP at any gap, and at most GOALS[protocol] at gaps >= 32, each decided by
+    the verdict rules (the interval's upper end, enough placements and trials); the worst mean ratios beside."""
     import pandas as pd
 
     rows = []
     for p, d in ratios.groupby(protocol_col, sort=False):
+        d = d.assign(trials=d["trials"] if "trials" in d else MIN_TRIALS, hi=d["hi"] if "hi" in d else d["ratio"],
+                     n=d["n"] if "n" in d else MIN_PLACEMENTS)
         long = d[d["gap"] >= 32]
         worst_any = d.loc[d["ratio"].idxmax()]
         worst_long = long.loc[long["ratio"].idxmax()] if len(long) else None
+        never, never_row = span_verdict({**r.to_dict(), "limit": NOT_WORSE} for _, r in d.iterrows())
         goal = GOALS[p]
+        at_long, long_row = span_verdict({**r.to_dict(), "limit": goal} for _, r in long.iterrows()) if len(long) else \
+            (TOO_FEW, {"n": 0, "trials": 0})
+        met = never == MET and at_long == MET
         rows.append({"protocol": p,
                      "worst ratio, any gap": round(float(worst_any["ratio"]), 4),
                      "at gap": int(worst_any["gap"]),
-                     "never worse than SLERP": bool(worst_any["ratio"] <= NOT_WORSE),
+                     "never worse than SLERP": never == MET,
+                     "never worse, verdict": shown(never, never_row),
                      "worst ratio, gaps >= 32": round(float(worst_long["ratio"]), 3) if worst_long is not None
                      else float("nan"),
+                     "worst upper end, gaps >= 32": round(float(long["hi"].max()), 3) if len(long) else float("nan"),
                      "goal, gaps >= 32": goal,
-                     "goal met": bool(worst_long is not None and worst_long["ratio"] <= goal
-                                      and worst_any["ratio"] <= NOT_WORSE)})
+                     "goal met": met,
+                     "verdict": shown(at_long, long_row) if never == MET else shown(never, never_row)})
     return pd.DataFrame(rows)
 
 
@@ -182,9 +227,10 @@ def mix_goal_names(goals=MIX_GOALS) -> list[tuple[str, str, float, float, float,
 
 
 def mix_goal_table(ratios, goals=MIX_GOALS):
-    """One row per goal, protocol and model: the worst mean ratio over the goal's gaps (and its gap and interval),
-    the limit, whether it is met and by how much it is missed (worst - limit; <= 0 when met). ratios: rows with
-    protocol, test set, model, gap_s, ratio, lo, hi (pipeline.tables.mix_ratios)."""
+    """One row per goal, protocol and model, decided by the verdict rules: the verdict, the deciding gap's mean ratio,
+    interval, placements and trials, the limit, and by how much the interval's upper end misses it (hi - limit; <= 0
+    when met). ratios: rows with protocol, test set, model, gap_s, ratio, lo, hi, n, trials (pipeline.tables
+    .mix_ratios)."""
     import pandas as pd
 
     rows = []
@@ -194,9 +240,10 @@ def mix_goal_table(ratios, goals=MIX_GOALS):
             d = d[(d["gap_s"] >= lo - 1e-9) & (d["gap_s"] <= hi + 1e-9)]
             if not len(d):
                 continue
-            w = d.loc[d["ratio"].idxmax()]
+            verdict, w = span_verdict({**r.to_dict(), "limit": limit} for _, r in d.iterrows())
             rows.append({"goal": name, "test set": test_set, "protocol": p, "model": model,
-                         "worst ratio": float(w["ratio"]), "at gap s": float(w["gap_s"]), "lo": float(w["lo"]),
-                         "hi": float(w["hi"]), "limit": float(limit), "met": bool(w["ratio"] <= limit),
-                         "missed by": float(w["ratio"] - limit)})
+                         "verdict": shown(verdict, w), "worst ratio": float(d["ratio"].max()),
+                         "at gap s": float(w["gap_s"]), "ratio": float(w["ratio"]), "lo": float(w["lo"]),
+                         "hi": float(w["hi"]), "n": int(w["n"]), "trials": int(w["trials"]), "limit": float(limit),
+                         "met": verdict == MET, "missed by": float(w["hi"] - limit)})
     return pd.DataFrame(rows)

@@ -153,7 +153,7 @@ def test_rendered_tables_are_clean(built):
     assert not [c for c in cells if re.search(r"\bnan\b", c, re.I)]
 
 
-def _cell(csv: Path, row: dict, column: str) -> float:
+def _cell(csv: Path, row: dict, column: str, text: bool = False) -> float | str:
     """The cell read with plain pandas (not the code under test): rows matched on the CSV's text."""
     import pandas as pd
 
@@ -166,6 +166,8 @@ def _cell(csv: Path, row: dict, column: str) -> float:
             mask &= df[col or df.columns[0]] == str(val)
         (r,) = [x for _, x in df[mask].iterrows()]
     to = lambda v: float(v == "True") if v in ("True", "False") else float(v.strip("*"))  # noqa: E731
+    if text:
+        return r[column].strip("*").strip()
     if column in df.columns:
         return to(r[column])
     a, b = column.split(" / ")
@@ -178,7 +180,9 @@ def test_numbers_equal_their_csv_cells(built):
     assert "ratio_vae_step2" in got and "inbetween_ratio_context_gap128" in got and got["run_wall_time"]["value"] == 42
     text = " ".join(" ".join(p.text) for _, p in _pages(dest))
     for name, n in got.items():
-        if n["source"].endswith(".csv"):
+        if n["source"].endswith(".csv") and isinstance(n["value"], str):  # a verdict: the cell's text
+            assert _cell(out / n["source"], n["row"], n["column"], text=True) == n["value"], name
+        elif n["source"].endswith(".csv"):
             assert _cell(out / n["source"], n["row"], n["column"]) == pytest.approx(n["value"], rel=1e-12), name
         assert n["text"] in text, f"{name} ({n['text']}) is not in the book"
     page = _Page()  # the front page quotes the 2020 models' ratios and the in-betweener's

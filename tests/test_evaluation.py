@@ -71,11 +71,31 @@ def test_protocol_refuses_a_method_that_reads_more_context(cmu):
 
 
 def test_goal_table():
+    """The far end decides: a mean within the goal whose interval reaches past it is not met; too few placements
+    decide nothing."""
     r = pd.DataFrame({"protocol": ["keyframes"] * 3 + ["context"] * 3, "gap": [4, 32, 128] * 2,
-                      "ratio": [0.9, 0.45, 0.5, 1.01, 0.3, 0.39]})
+                      "ratio": [0.9, 0.45, 0.5, 1.01, 0.3, 0.39], "lo": [0.8, 0.4, 0.45, 1.0, 0.25, 0.3],
+                      "hi": [0.95, 0.48, 0.5, 1.02, 0.35, 0.45], "n": [40] * 6, "trials": [5] * 6})
     g = goal_table(r).set_index("protocol")
     assert bool(g.loc["keyframes", "goal met"]) and g.loc["keyframes", "worst ratio, gaps >= 32"] == 0.5
     assert not g.loc["context", "never worse than SLERP"] and not g.loc["context", "goal met"]
+    r.loc[5, "ratio"] = 0.39  # context: its mean meets 0.4, its upper end (0.45) does not
+    r.loc[3, ["ratio", "hi"]] = 0.9, 0.95
+    g = goal_table(r).set_index("protocol")
+    assert g.loc["context", "never worse than SLERP"] and not g.loc["context", "goal met"]
+    assert g.loc["context", "verdict"] == "not met"
+    r.loc[r.protocol == "keyframes", "n"] = [40, 40, 3]  # gap 128 on 3 placements: decides nothing
+    g = goal_table(r).set_index("protocol")
+    assert not g.loc["keyframes", "goal met"] and g.loc["keyframes", "verdict"] == "too few (n=3, 5 trials)"
+
+
+def test_span_verdict_rules():
+    cell = {"hi": 0.9, "limit": 1.0, "n": 40, "trials": 3}
+    assert S.span_verdict([cell])[0] == "met"
+    assert S.span_verdict([cell, {**cell, "hi": 1.2}])[0] == "not met"  # one failing cell decides
+    assert S.span_verdict([cell, {**cell, "n": S.MIN_PLACEMENTS - 1}])[0] == "too few"
+    assert S.span_verdict([{**cell, "trials": 1}])[0] == "too few"  # one trial: one person's walk decides nothing
+    assert S.span_verdict([{**cell, "n": 2}, {**cell, "hi": 1.2}])[0] == "not met"  # a failure outranks too few
 
 
 def test_mix_ratios_and_goals_per_test_set():
@@ -89,11 +109,12 @@ def test_mix_ratios_and_goals_per_test_set():
     rows = []
     for subject, factor in (("08", 0.5), ("09", 0.7), ("bandai-sad", 0.8), ("bandai-musical", 0.6)):
         for gap, sec in ((3, 0.1), (30, 1.0), (60, 2.0)):
-            for a in range(6):
+            for a in range(24):
                 base = 10.0 + rng.random()
                 for method, v in (("SLERP", base), ("mix", base * factor), ("mix, gated", base * factor * 0.8),
                                   ("other", base)):
-                    rows.append({"method": method, "protocol": "keyframes", "trial": f"{subject}_t", "subject": subject,
+                    rows.append({"method": method, "protocol": "keyframes", "trial": f"{subject}_t{a % 2}",
+                                 "subject": subject,
                                  "gap": gap, "gap_s": sec, "a": a, "pos_cm": v})
     ratios = tables.mix_ratios(pd.DataFrame(rows), ["mix", "mix, gated", "other"], n_boot=50, seed=0)
     r = ratios[(ratios.model == "mix") & (ratios.gap == 30)].set_index("test set")["ratio"]
@@ -101,7 +122,8 @@ def test_mix_ratios_and_goals_per_test_set():
     assert 0.5 < r["CMU"] < 0.7 and 0.6 < r["Bandai"] < 0.8  # pooled placements, not a mean of subjects
     goal = S.mix_goal_table(ratios[ratios.model != "mix, gated"]).set_index(["goal", "model"])
     g = goal.loc[("CMU, keyframes: <= 0.5x SLERP at gaps >= 0.25 s", "mix")]
-    assert not g["met"] and g["missed by"] == pytest.approx(g["worst ratio"] - 0.5) and g["worst ratio"] > 0.5
+    assert not g["met"] and g["missed by"] == pytest.approx(g["hi"] - 0.5) and g["worst ratio"] > 0.5
+    assert g["n"] == 48 and g["trials"] == 4
     assert goal.loc[("Bandai, keyframes: <= 0.75x SLERP at 2 s", "mix"), "met"]
     assert not goal.loc[("Bandai, keyframes: <= 0.6x SLERP at 1 s", "mix"), "met"]
     assert goal.loc[("CMU, keyframes: never worse than SLERP at every gap", "other"), "met"]  # a tie is not worse

@@ -5,9 +5,13 @@ import re
 import numpy as np
 import pytest
 
+from humangen import paths
+from humangen.io.bvh import read_bvh
 from humangen.motion import Motion
 from humangen.skeleton import Skeleton
-from humangen.viz import player, poses
+from humangen.viz import player, poses, show
+
+from conftest import shipped
 
 
 def skeleton(extra: bool = False) -> Skeleton:
@@ -144,3 +148,69 @@ def test_html_animation_is_the_same_bytes_every_time():
     c = player.show(motion(shift=5.0), frames=range(0, 4), step=1, backend="html", renderer="matplotlib").data
     ids = [re.search(r"_anim_img([0-9a-f]{32})", h).group(1) for h in (a, b, c)]
     assert a == b and ids[0] == ids[1] != ids[2]
+
+
+# --- nothing the project shows loads from the network --------------------------------------------------------------
+
+# (a stored notebook holds the HTML JSON-escaped: a quote may follow a backslash)
+EXTERNAL = re.compile(r"""<(?:link|script)\b[^>]*\b(?:href|src)\s*=\s*\\?["']?(?:https?:)?//"""
+                      r"""|url\(\s*\\?["']?(?:https?:)?//|@import\s+\\?["'](?:https?:)?//""", re.I)
+
+
+def test_the_html_player_needs_no_network():
+    m = read_bvh(shipped("data/cmu-walk/08/08_01.bvh"))
+    page = show(m, frames=range(0, 6), backend="html", renderer="matplotlib").data
+    assert not EXTERNAL.search(page) and "font-awesome" not in page and 'class="fa ' not in page
+    assert page.count("\u25b6") >= 1  # the play button has its symbol
+
+
+def test_offline_refuses_an_icon_it_does_not_know():
+    from humangen.viz.player import offline
+
+    with pytest.raises(ValueError, match="network"):
+        offline('<button><i class="fa fa-new-icon"></i></button>')
+
+
+@pytest.mark.parametrize("where", ["notebooks", "reports/notebooks", "reports/book"])
+def test_no_stored_notebook_or_book_page_loads_from_the_network(where):
+    root = paths.ROOT / where
+    files = sorted(root.rglob("*.ipynb" if "notebooks" in where else "*.html"))
+    assert files, f"nothing under {where}"
+    bad = [f.relative_to(paths.ROOT).as_posix() for f in files if EXTERNAL.search(f.read_text(errors="replace"))]
+    assert not bad, f"these load scripts, styles or fonts from the network: {bad}"
+
+
+def test_show_takes_the_unit_from_the_shipped_dataset():
+    from humangen.viz.player import unit_of
+
+    cmu = read_bvh(shipped("data/cmu-walk/08/08_01.bvh"))  # read_bvh's default: unit 1
+    assert cmu.skeleton.unit_cm == 1.0 and unit_of(cmu) == pytest.approx(5.644)
+    assert unit_of(read_bvh(shipped("data/bandai-walk-1/dataset-1_walk-back_sad_001.bvh"))) == 1.0
+    assert unit_of(read_bvh(shipped("data/cmu-walk/08/08_01.bvh"), unit_cm=2.5)) == 2.5  # a unit given wins
+
+
+def test_a_draw_asked_for_from_another_thread_runs_on_the_owners_loop():
+    """What JupyterLab's comm subshells do to the slider's callback: it arrives on another thread. The draw must
+    run on the thread that built the player (its asyncio loop), and a burst of requests draws the latest once."""
+    import asyncio
+    import threading
+
+    from humangen.viz.player import MainThreadDraw
+
+    drawn = []
+
+    async def main():
+        handoff = MainThreadDraw(lambda t: drawn.append((t, threading.get_ident())))
+        workers = [threading.Thread(target=handoff.request, args=(t,)) for t in range(5)]
+        for w in workers:
+            w.start()
+        for w in workers:
+            w.join()
+        for _ in range(10):
+            await asyncio.sleep(0.01)
+        handoff.request(99)  # from the owner's own thread: drawn at once
+        return threading.get_ident()
+
+    owner = asyncio.run(main())
+    assert drawn and all(tid == owner for _, tid in drawn)
+    assert drawn[-1][0] == 99 and len(drawn) <= 3  # the burst coalesced: no backlog of draws

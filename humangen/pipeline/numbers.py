@@ -40,14 +40,16 @@ class Number:
     source: str  # a CSV under the output folder
     row: dict
     column: str
-    fmt: str = ".3g"  # a format spec, or "yes/no" / "met/not met" for booleans
+    fmt: str = ".3g"  # a format spec, "yes/no" / "met/not met" for booleans, or "text": the cell as written
     what: str = ""
 
     def read(self, out: Path) -> tuple[float, str]:
         """The value and its header, from the CSV; KeyError / FileNotFoundError when the run does not have it."""
-        return locate(Path(out) / self.source, self.row, self.column)
+        return locate(Path(out) / self.source, self.row, self.column, text=self.fmt == "text")
 
     def text(self, value: float) -> str:
+        if self.fmt == "text":
+            return str(value)
         if "/" in self.fmt and not self.fmt.startswith("."):
             yes, no = self.fmt.split("/")
             return yes if value else no
@@ -109,13 +111,13 @@ def column_of(df: pd.DataFrame, name: str) -> str:
     return hits[0]
 
 
-def locate(csv: Path, row: dict, column: str) -> tuple[float, str]:
-    """The value and the header(s) it was read from ("a / b" for a ratio of two columns)."""
+def locate(csv: Path, row: dict, column: str, text: bool = False) -> tuple[float | str, str]:
+    """The value and the header(s) it was read from ("a / b" for a ratio of two columns); text: the cell's text."""
     df = pd.read_csv(csv, dtype=str, keep_default_na=False)
     r = select_row(df, row)
     try:
         c = column_of(df, column)
-        return _float(r[c]), c
+        return (_clean(r[c]) if text else _float(r[c])), c
     except KeyError:
         if " / " not in column:
             raise
@@ -167,6 +169,10 @@ def specs() -> list[Number]:
                        f"worst in-betweener / SLERP at long gaps, {p}"),
                 Number(f"inbetween_goal_{p}", goal, {"protocol": p}, "goal, gaps >= 32", ".2f", f"goal, {p}"),
                 Number(f"inbetween_met_{p}", goal, {"protocol": p}, "goal met", "met/not met", f"goal met, {p}"),
+                Number(f"inbetween_verdict_{p}", goal, {"protocol": p}, "verdict", "text",
+                       f"the goal's verdict (summaries' rules), {p}"),
+                Number(f"inbetween_never_verdict_{p}", goal, {"protocol": p}, "never worse, verdict", "text",
+                       f"never worse than SLERP: verdict, {p}"),
                 Number(f"inbetween_never_worse_{p}", goal, {"protocol": p}, "never worse than SLERP", "yes/no",
                        f"never worse than SLERP, {p}")]
         for subj in ("08", "09"):
@@ -197,7 +203,11 @@ def mix_specs() -> list[Number]:
             out += [Number(f"mixgoal{i}_{short}_worst", goal, {"goal": name, "model": model}, "worst ratio", ".3f",
                            f"{model}: worst ratio, {name}"),
                     Number(f"mixgoal{i}_{short}_met", goal, {"goal": name, "model": model}, "met", "met/not met",
-                           f"{model}: {name}")]
+                           f"{model}: {name}"),
+                    Number(f"mixgoal{i}_{short}_verdict", goal, {"goal": name, "model": model}, "verdict", "text",
+                           f"{model}: {name}: verdict (summaries' rules)"),
+                    Number(f"mixgoal{i}_{short}_hi", goal, {"goal": name, "model": model}, "hi", ".3f",
+                           f"{model}: {name}: the deciding gap's interval upper end")]
         out.append(Number(f"mixgoal{i}_limit", goal, {"goal": name, "model": "walk-mix"}, "limit", ".2f",
                           f"limit, {name}"))
     for p in PROTOCOLS:

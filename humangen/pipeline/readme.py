@@ -44,12 +44,12 @@ def table_2020(reports: Path) -> str:
 
 def table_goal(reports: Path) -> str:
     goal = pd.read_csv(reports / "tables" / "table_inbetween_goal.csv")
-    rows = ["| protocol | never worse than SLERP | worst ratio to SLERP, gaps >= 32 frames | goal | met |",
-            "|---|---|---|---|---|"]
+    rows = ["| protocol | never worse than SLERP | worst ratio to SLERP, gaps >= 32 frames (upper end) | goal | "
+            "verdict |", "|---|---|---|---|---|"]
     for _, r in goal.iterrows():
-        rows.append(f"| {r['protocol']} | {'yes' if r['never worse than SLERP'] else 'no'} | "
-                    f"{r['worst ratio, gaps >= 32']:.3f} | {r['goal, gaps >= 32']:.2f} | "
-                    f"{'yes' if r['goal met'] else 'no'} |")
+        rows.append(f"| {r['protocol']} | {r['never worse, verdict']} | "
+                    f"{r['worst ratio, gaps >= 32']:.3f} ({r['worst upper end, gaps >= 32']:.3f}) | "
+                    f"{r['goal, gaps >= 32']:.2f} | {r['verdict']} |")
     return "\n".join(rows)
 
 
@@ -60,12 +60,12 @@ def table_mix(reports: Path) -> str | None:
         return None
     goal = pd.read_csv(path)
     cmu = goal[goal.model == "CMU only"].set_index("goal")["worst ratio"]
-    rows = ["| goal (model / SLERP position error) | walk-mix model, worst | CMU-only model, worst | met (walk-mix) |",
-            "|---|---|---|---|"]
+    rows = ["| goal (model / SLERP position error) | walk-mix: deciding gap, ratio [95% interval], n | CMU-only model, "
+            "worst | verdict (walk-mix) |", "|---|---|---|---|"]
     for _, r in goal[goal.model == "walk-mix"].iterrows():
         other = f"{cmu[r['goal']]:.3f}" if r["goal"] in cmu else ""
-        rows.append(f"| {r['goal']} | {r['worst ratio']:.3f} (at {r['at gap s']:g} s) | {other} | "
-                    f"{'yes' if r['met'] else 'no, by ' + format(r['missed by'], '.3f')} |")
+        rows.append(f"| {r['goal']} | {r['at gap s']:g} s: {r['ratio']:.3f} [{r['lo']:.3f}, {r['hi']:.3f}], "
+                    f"n={int(r['n'])} in {int(r['trials'])} trials | {other} | {r['verdict']} |")
     return "\n".join(rows)
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ..evaluation import PROTOCOLS
-from ..summaries import MIX_ABLATION_FROM_S, NOT_WORSE
+from ..summaries import GOALS, MIN_PLACEMENTS, MIN_TRIALS, MIX_ABLATION_FROM_S, NOT_WORSE
 
 MODELS = ("ae_large", "ae_small", "vae")  # the report's three pose models, in the report's order
 
@@ -154,16 +154,17 @@ _add("eval_windows_baselines", "rows", EVAL, "40_evaluation", "Every gap placeme
 
 # --- 41_inbetweening -------------------------------------------------------------------------------------------
 _add("table_inbetween_goal", "table", SEQ, "41_inbetweening", "The goal: never worse than SLERP; at gaps >= 32 "
-     "frames at most 0.5x SLERP (keyframes) and 0.4x (context). Ratios are in-betweener / SLERP mean joint position "
-     f"error; gaps in frames; a mean ratio within {(NOT_WORSE - 1) * 100:g}% of 1 counts as a tie, not as worse.",
-     "Table 10")
+     f"frames at most {GOALS['keyframes']:g}x SLERP (keyframes) and {GOALS['context']:g}x (context). Ratios are "
+     "in-betweener / SLERP mean joint position error; gaps in frames. Verdicts: met only when the upper end of each "
+     f"gap's paired 95% interval meets the limit, on at least {MIN_PLACEMENTS} placements and {MIN_TRIALS} trials "
+     f"(else too few); within {(NOT_WORSE - 1) * 100:g}% of 1 counts as a tie, not as worse.", "Table 10")
 _per_protocol("inbetween_table", "table_inbetween_pos_{protocol}", "table", SEQ, "41_inbetweening", "Mean global "
               "joint position error (cm) in the gap per method (rows) and gap length in frames (columns), "
               "{protocol} protocol, every test motion of {dataset}; the lowest per gap in bold.",
               {"keyframes": "Table 11a", "context": "Table 11b"}, best="min")
 _add("table_inbetween_ratio", "table", SEQ, "41_inbetweening", "In-betweener / SLERP mean joint position error per "
      "gap length (frames, and seconds) and protocol, with a paired bootstrap 95% interval (lo, hi) over n gap "
-     "placements.", "Table 12")
+     "placements in `trials` trials.", "Table 12")
 _add("table_inbetween_subjects", "table", SEQ, "41_inbetweening", "In-betweener / SLERP position error per test "
      "subject, gap length (frames) and protocol, with a paired bootstrap 95% interval; SLERP's own error in cm.",
      "Table 13")
@@ -185,11 +186,14 @@ _add("fig20_walk_mix_bodies", "figure", MIX, "42_walk_mix", "{walks} on the shar
 _add("table_mix_ratio", "table", MIX, "42_walk_mix", "Each in-betweener / SLERP mean joint position error on "
      "walk-mix's test split at 30 fps, per protocol, test set (CMU: subjects 08 and 09; each alone; Bandai: its "
      "held-out styles) and gap (frames, and seconds), with a paired bootstrap 95% interval (lo, hi) over n gap "
-     "placements; SLERP's own error in cm.", "Table 14")
+     "placements in `trials` trials; SLERP's own error in cm.", "Table 14")
 _add("table_mix_goal", "table", MIX, "42_walk_mix", "The goals for the model trained on every walking dataset, "
-     "and the CMU-only model measured against the same: per goal, protocol and model the worst mean ratio to SLERP "
-     "over the goal's gaps (at gap s, with its interval), the limit, whether it is met, and by how much it is "
-     f"missed (<= 0: met); a mean ratio within {(NOT_WORSE - 1) * 100:g}% of 1 counts as a tie.", "Table 15")
+     "and the CMU-only model measured against the same: per goal, protocol and model the verdict (met only when "
+     "the upper end of the paired 95% interval meets the limit at every gap of the goal; a gap of fewer than "
+     f"{MIN_PLACEMENTS} placements or {MIN_TRIALS} trials decides nothing: too few), the deciding gap (at gap s) "
+     "with its mean ratio, interval, placements n and trials, the worst mean ratio over the goal's gaps, the "
+     "limit, and by how much the upper end misses it (missed by, <= 0: met); within "
+     f"{(NOT_WORSE - 1) * 100:g}% of 1 counts as a tie.", "Table 15")
 _add("fig21_mix_ratio", "figure", MIX, "42_walk_mix", "position error / SLERP's against gap length (seconds, log "
      "scale) for the in-betweener trained on CMU only (blue, dashed) and on every walking dataset (green), on "
      "{sets}; rows: protocols; paired 95% interval shaded; the goals' limits red (dotted over a range of gaps, a "

@@ -96,7 +96,7 @@ def mix_ratios(rows: pd.DataFrame, models: list[str], n_boot: int, seed: int) ->
             r["SLERP cm"] = r["gap"].map(d[d.method == "SLERP"].groupby("gap")["pos_cm"].mean())
             parts.append(r)
     out = pd.concat(parts, ignore_index=True)
-    return out[["protocol", "test set", "model", "gap", "gap_s", "SLERP cm", "ratio", "lo", "hi", "n"]]
+    return out[["protocol", "test set", "model", "gap", "gap_s", "SLERP cm", "ratio", "lo", "hi", "n", "trials"]]
 
 
 def calibration_choices(checkpoints: dict) -> pd.DataFrame:

@@ -124,6 +124,32 @@ def _colors(labels: list[str], colors) -> list:
     return out
 
 
+def unit_of(motion) -> float:
+    """Centimetres per unit of the motion: its skeleton's when it was read with a unit, else, for a file of a
+    dataset the project ships (read with read_bvh's default), that dataset's (CMU's BVH are not in cm), else 1."""
+    unit = float(motion.skeleton.unit_cm)
+    path = (getattr(motion, "source", None) or {}).get("path")
+    if unit != 1.0 or not path:
+        return unit
+    from pathlib import Path
+
+    from ..datasets import DatasetError, get_spec
+
+    try:
+        where = Path(path).resolve()
+    except OSError:
+        return unit
+    for name in ("cmu-walk", "walk-mix"):  # every shipped BVH: CMU's walks and Bandai Namco's
+        try:
+            spec = get_spec(name)
+        except (DatasetError, OSError):
+            continue
+        for t in spec.trials:
+            if Path(t.path).resolve() == where:
+                return float(spec.unit_cm if t.unit_cm is None else t.unit_cm)
+    return unit
+
+
 def _up(motion) -> str:
     axis = getattr(motion, "up_axis", 1)
     if axis not in (1, 2):
@@ -218,7 +244,7 @@ def show(motions, frames=None, *, fps: float = 30.0, step: int | None = None, co
     cols = _colors(labels, colors)
     layers = [poses.Layer(m.positions(), m.skeleton.bones(), c, label) for (label, m), c in zip(mots.items(), cols)]
     up = _up(first)
-    unit_cm = first.skeleton.unit_cm
+    unit_cm = unit_of(first)
     view = dict(azimuth=azimuth, elevation=elevation, heading=heading)
     if kind == "static":
         return _static(layers, shown, panels, up, unit_cm, renderer, size, title, frame_offset, view)
@@ -297,10 +323,30 @@ def _html(layers, shown, fps, up, unit_cm, renderer, size, title, frame_offset, 
     if m:
         digest = hashlib.blake2b(body.replace(m.group(1), "").encode(), digest_size=16).hexdigest()
         body = body.replace(m.group(1), digest)
+    body = offline(body)
     caption = _caption(layers, shown, frame_offset, title)
     html = (f'<div class="humangen-player" data-frames="{len(images)}" data-first="{shown[0] + frame_offset}" '
             f'data-last="{shown[-1] + frame_offset}">{body}<p style="font-size:90%">{_escape(caption)}</p></div>')
     return HTML(html)
+
+
+# matplotlib's animation controls draw Font Awesome icons from a stylesheet on a CDN: offline (the book opened from
+# the disk, a notebook without network) the buttons would be blank. Each icon becomes a Unicode symbol instead.
+_ICONS = {"fa fa-minus": "\u2212", "fa fa-fast-backward": "\u23ee", "fa fa-step-backward": "\u23f4\u23f4",
+          "fa fa-play fa-flip-horizontal": "\u25c0", "fa fa-pause": "\u23f8", "fa fa-play": "\u25b6",
+          "fa fa-step-forward": "\u23f5\u23f5", "fa fa-fast-forward": "\u23ed", "fa fa-plus": "+"}
+
+
+def offline(page: str) -> str:
+    """matplotlib's to_jshtml page with nothing loaded from the network: the stylesheet link dropped, every icon a
+    character (ValueError if one is left, so a new matplotlib cannot bring the blank buttons back unnoticed)."""
+    page = re.sub(r"<link[^>]*font-awesome[^>]*>", "", page)
+    page = re.sub(r'<i class="([^"]+)"></i>', lambda m: f'<span aria-hidden="true">{_ICONS.get(m.group(1), m.group(0))}'
+                  "</span>", page)
+    left = re.findall(r'<i class="fa[^"]*"|https?://[^"\s\']+\.(?:css|js|woff2?|ttf)', page)
+    if left:
+        raise ValueError(f"show: the html player would still load or need {left[:3]} from the network")
+    return page
 
 
 def _escape(text: str) -> str:
@@ -367,18 +413,74 @@ class TramePlayer:
         play = widgets.Play(min=0, max=len(self.shown) - 1, step=1, interval=max(10, round(1000 / fps)),
                             description="play")
 
-        def on_play(change):
-            slider.value = self.shown[int(change["new"])]
-
-        def on_slide(change):
-            self.set_frame(change["new"])
+        def draw(t):
+            self.set_frame(t)
             self.plotter.render()
             if viewer is not None:
                 viewer.update()
 
+        handoff = MainThreadDraw(draw)
+
+        def on_play(change):
+            slider.value = self.shown[int(change["new"])]
+
+        def on_slide(change):
+            handoff.request(change["new"])
+
         play.observe(on_play, names="value")
         slider.observe(on_slide, names="value")
         return widgets.VBox([view, widgets.HBox([play, slider])])
+
+
+class MainThreadDraw:
+    """Runs draw(frame) on the thread that built the player, whatever thread asks.
+
+    JupyterLab 4 delivers widget messages on a kernel subshell thread by default (commsOverSubshells), so a slider
+    callback runs off the thread that owns VTK's OpenGL context: rendering there fails ("Frame buffer object was
+    not initialized correctly") and VTK's error output, written into the kernel's stdout, blocked the kernel.
+    A request from another thread is handed to the owning thread's asyncio loop (ipykernel runs one there);
+    requests that arrive while one waits replace its frame, so Play never queues more draws than the loop can
+    run. VTK's messages go to a log file, never to a cell's output."""
+
+    def __init__(self, draw, loop=None):
+        import asyncio
+        import threading
+
+        self.draw, self.owner = draw, threading.get_ident()
+        if loop is None:
+            try:
+                loop = asyncio.get_running_loop()
+            except RuntimeError:
+                loop = None
+        self.loop, self.pending, self._lock = loop, None, threading.Lock()
+        _vtk_output_to_file()
+
+    def request(self, frame) -> None:
+        import threading
+
+        if threading.get_ident() == self.owner or self.loop is None:
+            self.draw(frame)
+            return
+        with self._lock:
+            queued, self.pending = self.pending is not None, frame
+        if not queued:
+            self.loop.call_soon_threadsafe(self._run)
+
+    def _run(self) -> None:
+        with self._lock:
+            frame, self.pending = self.pending, None
+        if frame is not None:
+            self.draw(frame)
+
+
+def _vtk_output_to_file() -> None:
+    """VTK's warnings and errors into a file in the temp folder (pyvista.set_error_output_file), not stdout."""
+    import tempfile
+    from pathlib import Path
+
+    import pyvista
+
+    pyvista.set_error_output_file(str(Path(tempfile.gettempdir()) / "humangen-vtk-errors.log"))
 
 
 def _trame(layers, shown, fps, up, unit_cm, size, title, frame_offset, view):
