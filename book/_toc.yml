@@ -4,6 +4,7 @@ root: index
 chapters:
   - file: data
   - file: models
+  - file: metrics
   - file: protocol2020
   - file: evaluation
   - file: inbetweener

@@ -262,3 +262,16 @@ def test_replace_dir_swaps_whole_folders(tmp_path):
     book.replace_dir(new, dest)
     assert sorted(p.name for p in dest.iterdir()) == ["index.html"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["book"]  # nothing left beside it
+
+
+def test_every_metric_and_method_is_defined_in_the_book():
+    """The Metrics and methods chapter defines every metric the evaluation computes (by its label) and every
+    method the tables name."""
+    from humangen.evaluation import METRICS
+
+    text = (paths.ROOT / "book" / "metrics.md").read_text().lower()
+    missing = [key for key in METRICS if key.lower() not in text]  # each by its column name (`pos_cm`, `l2q`, ...)
+    assert not missing, f"metrics.md does not define {missing}"
+    for method in ("**hold**", "**lerp**", "**slerp**", "**latent**", "**in-betweener**", "**calibration",
+                   "**gate**", "**placements.**", "**gap.**"):
+        assert method in text, method

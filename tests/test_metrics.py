@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from humangen import evaluation as E
 from humangen import summaries as S
 from humangen import metrics as M
 from humangen.motion import Motion

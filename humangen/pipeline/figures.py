@@ -95,10 +95,16 @@ def loss_figure(out: Outputs, model: str, history):
     return out.save_figure(fig, "loss", model=model, what=what, epochs=len(history))
 
 
+# One axis scale per metric in every figure: log for the errors (they span decades over the gap lengths), linear
+# for the velocity jump, which is a difference from the reference's and may be negative.
+LINEAR_METRICS = ("pop",)
+
+
 def eval_figures(out: Outputs, role: str, results: dict, n_boot: int, seed: int, fps: float, dataset: str,
                  methods: list[str] | None = None, what: str = "Every metric against gap length") -> list:
     """One small-multiples figure per protocol (results: protocol -> per-window rows): a panel per metric the rows
     have values for, every method with its bootstrap interval, gap length in seconds (frames on top)."""
+    from .. import evaluation as E
     from .. import summaries as S
     from ..viz import plots
 
@@ -109,7 +115,7 @@ def eval_figures(out: Outputs, role: str, results: dict, n_boot: int, seed: int,
             if metric not in df or not df[metric].notna().any():
                 continue  # foot skating needs feet the dataset names
             s = S.summarize(df, metric, n_boot=n_boot, seed=seed)
-            panels.append({"summary": s, "label": label, "unit": unit, "log_y": bool((s["lo"] > 0).all()),
+            panels.append({"summary": s, "label": label, "unit": unit, "log_y": metric not in LINEAR_METRICS,
                            "metric": metric})
         number = out.artifact(role, protocol=p).number
         fig = plots.metric_panels(panels, f"{number}: {what}, {p} protocol ({dataset})", fps, methods=methods)
