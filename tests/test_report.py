@@ -89,3 +89,24 @@ def test_committed_reports_hold_every_artefact_of_the_paper_profile():
     """What `make report` checks after a run, on the committed reports/: every registered file (tables with their
     .md), no empty one, and the book."""
     assert runner.check(paths.REPORTS, profiles.resolve("paper")) == []
+
+
+def test_executed_copies_keep_their_figures():
+    nb = nbformat.v4.new_notebook()
+    c = nbformat.v4.new_code_cell("display(Image(png))")
+    c.outputs = [nbformat.v4.new_output("display_data", data={"image/png": "AAAA",
+                                                              "text/plain": "<IPython.core.display.Image object>"})]
+    nb.cells = [c]
+    clean(nb, keep_images=True)
+    assert nb.cells[0].outputs[0].data == {"image/png": "AAAA", "text/plain": "<IPython.core.display.Image object>"}
+
+
+def test_the_committed_executed_notebooks_show_their_figures():
+    """reports/notebooks/ opens in JupyterLab with every figure: each notebook that displays an image file has the
+    image in its outputs."""
+    for f in sorted((paths.REPORTS / "notebooks").glob("*.ipynb")):
+        nb = nbformat.read(f, as_version=4)
+        shows = [c for c in nb.cells if c.cell_type == "code" and "Image(" in c.source]
+        images = sum("image/png" in o.get("data", {}) or "image/gif" in o.get("data", {})
+                     for c in shows for o in c.get("outputs", []))
+        assert not shows or images >= len(shows), f"{f.name}: {len(shows)} cells show a figure, {images} images kept"

@@ -38,10 +38,10 @@ def notebook(spec: dict) -> None:
         pm.execute_notebook(str(src), str(dst), parameters=params, cwd=str(paths.NOTEBOOKS), progress_bar=False,
                             kernel_name=spec.get("kernel"), request_save_on_cell_execute=False)
     except pm.PapermillExecutionError as e:
-        store_clean(dst)
+        store_clean(dst, keep_images=True)
         raise SystemExit(f"notebook {spec['target']} failed in cell {e.exec_count}: {e.ename}: {e.evalue}\n"
                          f"  the executed notebook with the traceback: {relative(dst)}") from None
-    store_clean(dst)
+    store_clean(dst, keep_images=True)
 
 
 def main(argv=None) -> int:

@@ -5,10 +5,12 @@ smoke run (for nbval and for readers on the web).
     python -m humangen.pipeline.store --clean reports/notebooks/*.ipynb   # clean executed copies again
 
 Clean means: no execution timings or papermill metadata, no stderr (warnings name machine paths), no progress bars
-or widgets, no embedded images (the figures are files under the output folder; the notebook shows them when run;
-the one exception is notebook 00's HTML5 player, whose frames live inside its HTML and whose ids are digests, so it
-too is byte-equal from run to run), and paths inside the project written relative to it, so the committed notebooks stay small and only change when a
-result does.
+or widgets, and paths inside the project written relative to it, so the committed notebooks only change when a
+result does. The source notebooks keep no embedded images (the figures are files under the output folder; a
+notebook shows them when run; the one exception is notebook 00's HTML5 player, whose frames live inside its HTML
+and whose ids are digests, so it too is byte-equal from run to run); the executed copies of a run keep their
+figures (PNG and GIF, written without timestamps), so reports/notebooks/ opens in JupyterLab, and the book's
+notebook pages show every figure.
 """
 from __future__ import annotations
 
@@ -24,6 +26,7 @@ from .. import paths
 from ..atomic import atomic_path
 
 KEEP_MIME = ("text/plain", "text/html", "text/markdown")
+IMAGES = ("image/png", "image/gif", "image/jpeg")
 # an object's default repr, e.g. a pandas Styler's beside its HTML: its memory address changes every run
 _ADDRESS_REPR = re.compile(r"<[\w.]+ (object )?at 0x[0-9a-f]+>")
 
@@ -35,14 +38,15 @@ def _relative(text):
     return text.replace(root, "")
 
 
-def _clean_output(out):
+def _clean_output(out, keep_images: bool = False):
     """The output as it is stored, or None to drop it."""
     if out.output_type == "stream":
         if out.name == "stderr":
             return None
         out.text = _relative(out.text)
     elif out.output_type in ("display_data", "execute_result"):
-        data = {k: _relative(v) for k, v in out.data.items() if k in KEEP_MIME}
+        keep = KEEP_MIME + (IMAGES if keep_images else ())
+        data = {k: (v if k in IMAGES else _relative(v)) for k, v in out.data.items() if k in keep}
         if not data or set(data) == {"text/plain"} and "<IPython.core.display" in str(data["text/plain"]):
             return None
         plain = "".join(data.get("text/plain", ""))
@@ -53,7 +57,7 @@ def _clean_output(out):
     return out
 
 
-def clean(nb) -> None:
+def clean(nb, keep_images: bool = False) -> None:
     nb.metadata.pop("papermill", None)
     nb.metadata.pop("widgets", None)
     for cell in nb.cells:
@@ -63,12 +67,12 @@ def clean(nb) -> None:
         if "injected-parameters" in cell.metadata.get("tags", []):
             cell.id = "injected-parameters"  # papermill gives it a random id every run
         if cell.cell_type == "code":
-            cell.outputs = [o for o in (_clean_output(o) for o in cell.get("outputs", [])) if o is not None]
+            cell.outputs = [o for o in (_clean_output(o, keep_images) for o in cell.get("outputs", [])) if o is not None]
 
 
-def store_clean(path: Path) -> None:
+def store_clean(path: Path, keep_images: bool = False) -> None:
     nb = nbformat.read(path, as_version=4)
-    clean(nb)
+    clean(nb, keep_images)
     with atomic_path(path) as tmp:
         nbformat.write(nb, tmp)
 
@@ -96,7 +100,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.clean:
         for f in args.clean:
-            store_clean(Path(f))
+            store_clean(Path(f), keep_images=True)
     else:
         store(args.names)
     return 0
