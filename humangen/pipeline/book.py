@@ -294,6 +294,18 @@ def claims_block(out: Path) -> str:
     return "\n".join(parts)
 
 
+def claims_count(out: Path) -> str:
+    """One sentence: how many of the 2020 report's claims get each verdict in this run (the claims table's)."""
+    df = _frame("claims_table", out)
+    if isinstance(df, str) or "verdict" not in df:
+        return "The claims of the 2020 report are not judged in this run."
+    counts = _compare2020().verdict_counts(df)
+    parts = [f"{int(counts.get(v, 0))} {v}" for v in ("reproduces", "partly", "does not reproduce")]
+    tested = int(counts.get(_compare2020().NOT_TESTED, 0))
+    return (f"Of the 2020 report's {len(df)} claims, {parts[0]}, {parts[1]} and {parts[2]}; {tested} "
+            f"{'is' if tested == 1 else 'are'} not tested here ({{doc}}`reproduces`).")
+
+
 def numbers_block(numbers: dict) -> str:
     def where(v):
         row = ", ".join(f"{c or 'first column'} = {x}" if c != "#" else f"row {x}" for c, x in v["row"].items())
@@ -335,8 +347,10 @@ def models_block(out: Path) -> str:
     rec = json.loads(f.read_text())
     rows = []
     for m in rec["models"]:
-        p = m.get("provenance") or {}
-        rows.append({"model": m["target"], "this run": m["this_run"], "file": m.get("file") or "–",
+        p, r = m.get("provenance") or {}, m.get("recipe") or {}
+        length = f"{r['epochs']} epochs" if "epochs" in r else f"{r['steps']} steps" if "steps" in r else "–"
+        rows.append({"model": m["target"], "this run": m["this_run"], "training": length,
+                     "batch": r.get("batch_size"), "lr": r.get("lr"), "parameters": m.get("parameters"),
                      "MB": (m.get("bytes") or 0) / 1e6, "trained": (p.get("date") or "–")[:10],
                      "commit": p.get("commit", "–"), "wall s": p.get("wall_s"),
                      "steps/s": p.get("steps_per_s"), "threads": p.get("threads"),
@@ -344,8 +358,10 @@ def models_block(out: Path) -> str:
     text = [f"Every model comes from the model store `{rec['store']}` (`humangen/pipeline/modelstore.py`): this run "
             "loaded the ones marked loaded, verified by their SHA-256, and trained and stored the others. Which run "
             "trained each, as its store record says:", "",
-            table_block(pd.DataFrame(rows), "table_model_store", "The models of this run and the run that trained "
-                        "each (the store's records).", literal=("commit", "trained", "machine", "torch", "file"))]
+            table_block(pd.DataFrame(rows), "table_model_store", "The models of this run: each one's training "
+                        "settings (AdamW for the in-betweeners, Adam for the pose models), size, and the run that "
+                        "trained it (the store's records).",
+                        literal=("commit", "trained", "machine", "torch", "training", "lr"))]
     rep = Path(out) / "reproduction.md"
     text += ["", "### The last reproduction", "",
              rep.read_text() if rep.exists() else "No `make reproduce` record is in this run's folder yet.", ""]
@@ -398,7 +414,7 @@ def prepare(out: Path, src: Path, rel_out: str) -> dict:
                 _copy_notebook(f, src / "notebooks" / f.name)
     write_text(src / "_toc.yml", yaml.safe_dump(toc, sort_keys=False))
     cfg = yaml.safe_load((src / "_config.yml").read_text())
-    subs = {**numbers_mod.substitutions(nums), **references(manifest)}
+    subs = {**numbers_mod.substitutions(nums), **references(manifest), "claims_count": claims_count(out)}
     cfg.setdefault("parse", {})["myst_substitutions"] = subs
     write_text(src / "_config.yml", yaml.safe_dump(cfg, sort_keys=False))
     blocks = {

@@ -203,13 +203,23 @@ def write_models(out: Path, prof: dict, status: list[dict]) -> Path:
     provenance (which run trained it), as the store holds it after the run."""
     from .models import store_status
 
-    after = {s["target"]: s for s in store_status(prof)}
+    from .. import checkpoints
+    from .modelstore import Store
+
+    after, st = {s["target"]: s for s in store_status(prof)}, Store(prof["store"])
     rows = []
     for s in status:
         rec = after[s["target"]]["stored"] or {}
+        mat = rec.get("material", {})
+        params = None
+        if rec.get("file"):
+            ck = checkpoints.load(st.dir / rec["file"], rec["kind"])
+            params = sum(int(v.numel()) for k, v in ck["model"].items() if not k.startswith(("feat_", "scale_",
+                         "rho_", "shrink")))  # the in-betweener's buffers are statistics, not parameters
         rows.append({"target": s["target"], "digest": s["digest"], "this_run": "loaded" if s["action"] == "load"
                      else "trained", "file": rec.get("file"), "bytes": rec.get("bytes"),
-                     "provenance": rec.get("provenance")})
+                     "recipe": {k: mat[k] for k in ("epochs", "steps", "batch_size", "lr", "seed") if k in mat},
+                     "parameters": params, "provenance": rec.get("provenance")})
     path = out / "models.json"
     write_text(path, json.dumps({"store": prof["store"], "models": rows}, indent=1) + "\n")
     return path
