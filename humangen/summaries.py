@@ -160,7 +160,9 @@ def span_verdict(cells) -> tuple[str, object]:
 
 def shown(verdict: str, row) -> str:
     """The verdict as a table shows it: "too few" with its n and trials."""
-    return f"{TOO_FEW} (n={int(row['n'])}, {int(row.get('trials', 0))} trials)" if verdict == TOO_FEW else verdict
+    trials = int(row.get("trials", 0))
+    return f"{TOO_FEW} (n={int(row['n'])}, {trials} trial{'' if trials == 1 else 's'})" if verdict == TOO_FEW \
+        else verdict
 
 
 def goal_table(ratios, protocol_col: str = "protocol"):

@@ -27,9 +27,9 @@ mix:
   gaps_s: [0.1, 0.25, 0.5, 1.0, 2.0, 4.0]
   inbetween: {steps: 6000, batch_size: 32, lr: 1.0e-3, max_gap: 120, context: 10, threads: 1,
               val_subjects: ["06", "bandai-happy"]}
-  # ablations (Table 16): each this recipe with the entries given replaced, trained and scored the same way.
-  # cmu: walk-mix's CMU trials alone, on the same body at the same rate (validation: CMU's 06)
-  # small: a smaller network than ARCH (humangen.training.inbetween; notebook 42 lists both parameter counts)
-  ablations:
-    cmu: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}
-    small: {arch: {d_model: 64, n_layers: 2, d_ff: 128}}
+  # ablations (Table 16): each this recipe with the entries given replaced, trained and scored the same way, e.g.
+  #   cmu: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}   (walk-mix's CMU trials alone)
+  #   small: {arch: {d_model: 64, n_layers: 2, d_ff: 128}}             (a smaller network)
+  # None this round: on this machine each costs about an hour of one core, and the session that filled the model
+  # store could not afford them beside the headline models; they return trained into the store with the seeds.
+  ablations: {}
