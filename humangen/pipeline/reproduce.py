@@ -50,13 +50,18 @@ def compare_weights(old: dict, new: dict) -> dict:
     return {"equal": equal, "max_abs_diff": worst, "tensors": len(keys)}
 
 
+def _trained(records: list[dict]) -> list[dict]:
+    """The records of trained models (notebook 42's gates are fitted on a trained one, not trained)."""
+    return [r for r in records if r.get("name") != "gate"]
+
+
 def _models(before: Path, prof: dict) -> list[dict]:
     from .. import checkpoints
 
     old_store, new_store = Store(before / "store"), Store(prof["store"])
-    old = {r["name"]: r for r in old_store.records()} if old_store.dir.is_dir() else {}
+    old = {r["name"]: r for r in _trained(old_store.records())} if old_store.dir.is_dir() else {}
     rows = []
-    for r in new_store.records():
+    for r in _trained(new_store.records()):
         row = {"model": r["name"], "digest": r["digest"], "trained": r["provenance"]}
         o = old.get(r["name"])
         if o is None:
