@@ -228,3 +228,21 @@ def test_the_paper_store_holds_every_model_of_the_current_code_and_data():
     assert not missing, "the model store is not current:\n  " + "\n  ".join(missing)
     total = sum(s["stored"]["bytes"] for s in status)
     assert total < 40e6, f"the paper models take {total / 1e6:.1f} MB"
+
+
+def test_the_reproduction_record_compares_models_and_tables(stored, tmp_path, monkeypatch):
+    monkeypatch.setattr(paths, "BUILD", tmp_path / "build")  # the snapshot goes under build/
+    dst, rec = _copy_store(stored, tmp_path)
+    out = tmp_path / "out"
+    (out / "tables").mkdir(parents=True)
+    pd.DataFrame({"gap": [1], "ratio": [0.5]}).to_csv(out / "tables" / "t.csv", index=False)
+    prof = {"name": "test", "store": str(dst)}
+    before = reproduce.snapshot(prof, out)
+    pd.DataFrame({"gap": [1], "ratio": [0.6]}).to_csv(out / "tables" / "t.csv", index=False)  # the run moved it
+    path = reproduce.compare(before, prof, out, wall_s=12.0)
+    record = json.loads(path.read_text())
+    (m,) = record["models"]
+    assert m["model"] == "ae_large" and m["equal"] and m["compared"] == "same inputs"
+    assert record["tables"]["cells_moved"] == 1 and record["wall_s"] == 12.0
+    md = path.with_suffix(".md").read_text()
+    assert "| ae_large | same inputs | bit-equal |" in md and "| t.csv | 0 | ratio | 0.5 | 0.6 |" in md
