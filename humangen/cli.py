@@ -74,6 +74,22 @@ def _output_path(args) -> Path:
     return out
 
 
+def _source(skeleton):
+    """The joint map of the skeleton; an unknown one is a one-line error naming the supported maps."""
+    import re
+
+    from .retarget import RetargetError, source_of, supported_sources
+
+    try:
+        return source_of(skeleton)
+    except RetargetError:
+        names = ", ".join(re.findall(r"^\s*- (\w+):", supported_sources(), flags=re.M))
+        shown = ", ".join(skeleton.names[:6]) + (", ..." if skeleton.n_joints > 6 else "")
+        raise ValueError(f"no joint map fits this skeleton ({skeleton.n_joints} joints: {shown}); the default model "
+                         f"takes {names} skeletons; for another, train on it (dataset bvh-folder) or map it with "
+                         "humangen.retarget.register_source (README: Filling gaps in your own motions)") from None
+
+
 def _trained(ckpt: Path) -> dict:
     """The checkpoint at ckpt; one of no optimiser step is an untrained network: refused, never used as a model."""
     from . import checkpoints
@@ -98,7 +114,7 @@ def cmd_inpaint(args) -> int:
     from .device import resolve as resolve_device
     from .fills import InbetweenFill, RetargetedFill, fill_slerp
     from .io.bvh import read_bvh, write_bvh
-    from .retarget import shared_body, source_of
+    from .retarget import shared_body
 
     out_path = _output_path(args)
     resolve_device(args.device)  # a bad --device fails before any work, whatever the method
@@ -126,7 +142,7 @@ def cmd_inpaint(args) -> int:
         on_shared = fill.config["skeleton"] == body.signature()
         try:
             if on_shared and motion.skeleton.signature() != body.signature():
-                source = source_of(motion.skeleton)  # an unknown skeleton fails here, listing the supported ones
+                source = _source(motion.skeleton)
                 motion = replace(motion, up_axis=up_axis(args.up_axis, source))
                 out = RetargetedFill(fill, body)(motion, gaps, root="lerp")
                 via = f", retargeted {source.name} -> shared body -> {source.name}"

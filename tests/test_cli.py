@@ -280,3 +280,17 @@ def test_a_gap_longer_than_the_training_warns(capsys):
     assert "100:700 are longer than the 4 s" in capsys.readouterr().err
     cli._warn_long_gaps([(99, 500)], 120.0, {"max_gap": 120, "fps": 30.0})
     assert capsys.readouterr().err == ""
+
+
+def test_an_unknown_skeleton_is_one_line(tmp_path, capsys):
+    if not cli.DEFAULT_MODEL.exists():
+        pytest.skip(f"{cli.DEFAULT_MODEL} is written by the paper profile's notebook 42")
+    lines = ["HIERARCHY", "ROOT Foo", "{", " OFFSET 0 0 0", " CHANNELS 6 Xposition Yposition Zposition Zrotation "
+             "Xrotation Yrotation", " JOINT Bar", " {", "  OFFSET 0 10 0", "  CHANNELS 3 Zrotation Xrotation Yrotation",
+             "  End Site", "  {", "   OFFSET 0 5 0", "  }", " }", "}", "MOTION", "Frames: 20", "Frame Time: 0.0333333"]
+    lines += [f"0 0 {i} 0 0 0 0 0 0" for i in range(20)]
+    f = tmp_path / "unknown.bvh"
+    f.write_text("\n".join(lines) + "\n")
+    assert cli.main(["inpaint", str(f), "--frames", "5:10", "-o", str(tmp_path / "o.bvh")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no joint map fits" in err and "cmu, bandai, smpl" in err
