@@ -42,6 +42,8 @@ CHAPTER_OF_NOTEBOOK = {"00_data": "data", "10_train": "models", "20_autoencoding
                        "30_inpainting": "protocol2020", "40_evaluation": "evaluation",
                        "41_inbetweening": "inbetweener", "42_walk_mix": "walkmix"}
 OTHER_CHAPTER = "evaluation"  # where an artefact of a notebook not listed above goes
+# a training's loss history is read from its figure; the table shows where it starts and ends
+HISTORY_ROWS = 6
 MAX_ROWS = 40  # longer tables (per-epoch histories) show their first and last rows
 ANIMATION = (".gif",)
 
@@ -184,11 +186,11 @@ def artefact_block(a: registry.Artifact, e: dict, out: Path, src: Path, rel_out:
         return "\n".join(parts)
     if a.kind == "table" and (out / e["file"]).exists():
         df = pd.read_csv(out / e["file"], dtype=str, keep_default_na=False)
-        note = ""
-        if len(df) > MAX_ROWS:
-            note = (f"The first and last {MAX_ROWS // 2} of {len(df):,d} rows; all of them in "
+        note, limit = "", HISTORY_ROWS if a.role == "history" else MAX_ROWS
+        if len(df) > limit:
+            note = (f"The first and last {limit // 2} of {len(df):,d} rows; all of them in "
                     f"{_link(rel_out + '/' + e['file'], Path(e['file']).name)}.\n\n")
-            df = pd.concat([df.head(MAX_ROWS // 2), df.tail(MAX_ROWS // 2)])
+            df = pd.concat([df.head(limit // 2), df.tail(limit // 2)])
         return (table_block(df, a.key, _escape(caption), getattr(a, "best", "") or "") + "\n" + note
                 + f"{made_by} CSV: {_link(rel_out + '/' + e['file'], Path(e['file']).name)}\n")
     return (f"({a.key})=\n{_escape(caption)} {made_by} File: "
