@@ -187,3 +187,13 @@ def test_on_smoke_build():
     d = c.published_vs_ours(out)
     assert d[d["source"] == "Table 1a"]["ours"].notna().all()
     assert not any(re.search(r"\bnan\b", s) for s in t["ours"])
+
+
+def test_the_2020_ratio_is_a_range_of_its_printed_digits():
+    """A published value printed to one significant digit is an interval: 0.000004 / 0.000002 is anything from
+    3.5e-6 / 2.5e-6 to 4.5e-6 / 1.5e-6, not exactly 2."""
+    lo, hi = c._printed_ratio_range("0.000004", "0.000002")
+    assert lo == pytest.approx(3.5 / 2.5) and hi == pytest.approx(4.5 / 1.5)
+    lo, hi = c._printed_ratio_range("0.000004", "0.000000")  # the report printed a zero: no upper bound
+    assert hi == float("inf") and lo == pytest.approx(3.5e-6 / 5e-7)
+    assert all(x != x for x in c._printed_ratio_range(None, "0.1"))

@@ -252,10 +252,37 @@ def inpaint_side_by_side(out: Path) -> pd.DataFrame:
     for who in ("2020", "ours"):
         res[f"latent / linear, {who}"] = [_ratio(a, b) for a, b in
                                           zip(res[f"latent loss, {who}"], res[f"linear loss, {who}"])]
+    # the report printed six decimals: a value v stands for [v - h, v + h], so its ratio is a range
+    text = long.pivot_table(index=["model", "step"], columns="quantity", values="published_text",
+                            aggfunc="first", dropna=False)
+    lows, highs = [], []
+    for idx in res.index:
+        lo, hi = _printed_ratio_range(text.loc[idx].get("latent loss"), text.loc[idx].get("linear loss"))
+        lows.append(lo)
+        highs.append(hi)
+    res["latent / linear, 2020 low"], res["latent / linear, 2020 high"] = lows, highs
     order = {m: i for i, m in enumerate(MODELS)}
     res = res.reset_index()
     res = res.sort_values(["model", "step"], key=lambda s: s.map(order) if s.name == "model" else s)
     return res.reset_index(drop=True)
+
+
+def _half_unit(printed) -> float:
+    """Half the last printed digit of a published value ("0.000004" -> 5e-7): how far the true value may lie."""
+    digits = str(printed).strip().split(".")[1] if "." in str(printed) else ""
+    return 0.5 * 10.0 ** -len(digits)
+
+
+def _printed_ratio_range(latent, linear) -> tuple[float, float]:
+    """The range of latent / linear that the report's printed (rounded) values allow; NaN where not printed."""
+    try:
+        a, b = float(latent), float(linear)
+    except (TypeError, ValueError):
+        return float("nan"), float("nan")
+    ha, hb = _half_unit(latent), _half_unit(linear)
+    if b - hb <= 0:
+        return (max(a - ha, 0.0) / (b + hb), float("inf")) if b + hb > 0 else (float("nan"), float("nan"))
+    return max(a - ha, 0.0) / (b + hb), (a + ha) / (b - hb)
 
 
 # --- claims ----------------------------------------------------------------------------------------------------------
