@@ -302,7 +302,8 @@ def claims_count(out: Path) -> str:
     if isinstance(df, str) or "verdict" not in df:
         return "The claims of the 2020 report are not judged in this run."
     counts = _compare2020().verdict_counts(df)
-    parts = [f"{int(counts.get(v, 0))} {v}" for v in ("reproduces", "partly", "does not reproduce")]
+    said = {"reproduces": "reproduce", "partly": "reproduce partly", "does not reproduce": "do not reproduce"}
+    parts = [f"{int(counts.get(v, 0))} {said[v]}" for v in ("reproduces", "partly", "does not reproduce")]
     tested = int(counts.get(_compare2020().NOT_TESTED, 0))
     return (f"Of the 2020 report's {len(df)} claims, {parts[0]}, {parts[1]} and {parts[2]}; {tested} "
             f"{'is' if tested == 1 else 'are'} not tested here ({{doc}}`reproduces`).")

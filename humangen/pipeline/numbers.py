@@ -255,7 +255,7 @@ def compute(out: Path, problems: list | None = None) -> dict:
             if problems is not None:
                 problems.append(f"{n.name}: {n.source} row {n.row} column {n.column!r}: {e}")
             continue
-        if not math.isfinite(value):
+        if not isinstance(value, str) and not math.isfinite(value):  # a verdict is text
             continue
         numbers[n.name] = {"value": value, "text": n.text(value), "source": n.source, "row": n.row,
                            "column": column, "what": n.what}
