@@ -160,7 +160,7 @@ def provenance(*, commit: str, profile: str, seed: int, wall_s: float, steps: in
     import torch
 
     return {"commit": commit, "profile": profile, "seed": int(seed),
-            "date": datetime.datetime.now().isoformat(timespec="seconds"), "wall_s": round(float(wall_s), 1),
+            "date": datetime.datetime.now().isoformat(timespec="seconds"), "wall_s": round(float(wall_s), 3),
             "optimizer_steps": int(steps), "steps_per_s": round(steps / wall_s, 2) if wall_s > 0 else None,
             "machine": machine(), "torch": str(torch.__version__), "python": platform.python_version(),
             "threads": int(threads), "resumed": bool(resumed)}

@@ -65,7 +65,8 @@ def table_mix(reports: Path) -> str | None:
     for _, r in goal[goal.model == "walk-mix"].iterrows():
         other = f"{cmu[r['goal']]:.3f}" if r["goal"] in cmu else ""
         rows.append(f"| {r['goal']} | {r['at gap s']:g} s: {r['ratio']:.3f} [{r['lo']:.3f}, {r['hi']:.3f}], "
-                    f"n={int(r['n'])} in {int(r['trials'])} trials | {other} | {r['verdict']} |")
+                    f"n={int(r['n'])} in {int(r['trials'])} trial{'' if int(r['trials']) == 1 else 's'} | {other} | "
+                    f"{r['verdict']} |")
     return "\n".join(rows)
 
 
