@@ -237,18 +237,13 @@ def gated_checkpoint(ck: dict, ds: Dataset, store: str | Path | None = None, pro
     cfg["calibration"] = calibrate(model, ds, cfg["val_ids"], cfg, grid=GATE_GRID)
     gated = {**ck, "model": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}, "config": cfg}
     if st is not None:
+        import torch
+
         prov = modelstore.provenance(commit=modelstore.git_commit(), profile=profile or str(store),
-                                     seed=int(cfg["seed"]),
-                                     wall_s=time.perf_counter() - t, steps=0, threads=torch_threads(),
-                                     resumed=False)
+                                     seed=int(cfg["seed"]), wall_s=time.perf_counter() - t, steps=0,
+                                     threads=torch.get_num_threads(), resumed=False)
         st.put("gate", material, {"config": cfg, "model": {"shrink": gated["model"]["shrink"]}}, "inbetween", prov)
     return gated
-
-
-def torch_threads() -> int:
-    import torch
-
-    return int(torch.get_num_threads())
 
 
 def inbetween_fills(ck: dict) -> dict:
@@ -309,8 +304,8 @@ def train_target(prof: dict, target: str, retrain: bool = False, progress: bool 
 
 
 def store_status(prof: dict) -> list[dict]:
-    """Per training target of the profile: {target, digest, stored (a verified record or None), why (when not
-    stored)}; a stored file that does not verify raises modelstore.StoreError."""
+    """Per training target of the profile: {target, material, digest, stored (a verified record or None), why
+    (when not stored)}; a stored file that does not verify raises modelstore.StoreError."""
     if not prof.get("store"):
         raise ValueError(f"profile {prof['name']} has no store")
     st, load, out = modelstore.Store(prof["store"]), _loader(), []
@@ -319,16 +314,22 @@ def store_status(prof: dict) -> list[dict]:
         material = inbetween_material(ds, hp, int(prof["seed"])) if kind == "inbetween" else \
             pose_material(ds, t, hp, int(prof["seed"]))
         rec = st.record(t, material)
-        out.append({"target": t, "digest": modelstore.digest(material), "stored": rec,
+        out.append({"target": t, "material": material, "digest": modelstore.digest(material), "stored": rec,
                     "why": None if rec else st.why_missing(t, material)})
     return out
 
 
-def prune_store(prof: dict) -> list[str]:
-    """After a complete run: remove the store's stale entries (a training target's other digests, gates of models
-    no longer stored); returns the files removed."""
+def stored_now(prof: dict, status: list[dict]) -> list[dict]:
+    """store_status' entries with their records read again (after a run stored what it trained), the datasets
+    not loaded again."""
+    st = modelstore.Store(prof["store"])
+    return [{**s, "stored": st.record(s["target"], s["material"])} for s in status]
+
+
+def prune_store(prof: dict, status: list[dict]) -> list[str]:
+    """After a complete run (status: stored_now's): remove the store's stale entries (a training target's other
+    digests, gates of models no longer stored); returns the files removed."""
     st, gone = modelstore.Store(prof["store"]), []
-    status = store_status(prof)
     current = set()
     for s in status:
         if s["stored"] is not None:

@@ -200,16 +200,13 @@ def store_plan(prof: dict, retrain: frozenset) -> list[dict]:
 
 def write_models(out: Path, prof: dict, status: list[dict]) -> Path:
     """<out>/models.json: per training of the run, whether this run trained or loaded it and its store record's
-    provenance (which run trained it), as the store holds it after the run."""
-    from .models import store_status
-
+    provenance (which run trained it), as the store holds it after the run (status: models.stored_now's)."""
     from .. import checkpoints
     from .modelstore import Store
 
-    after, st = {s["target"]: s for s in store_status(prof)}, Store(prof["store"])
-    rows = []
+    st, rows = Store(prof["store"]), []
     for s in status:
-        rec = after[s["target"]]["stored"] or {}
+        rec = s["stored"] or {}
         mat = rec.get("material", {})
         params = None
         if rec.get("file"):
@@ -257,10 +254,11 @@ def run(profile: str, out: str | None = None, only: list[str] | None = None, cor
         total_s = time.perf_counter() - t0
         write_timings(out_path, prof, times, total_s, cores, only, complete=len(times) == len(steps))
     if status is not None and not only:
-        write_models(out_path, prof, status)
-        from .models import prune_store
+        from .models import prune_store, stored_now
 
-        for f in prune_store(prof):
+        status = stored_now(prof, status)
+        write_models(out_path, prof, status)
+        for f in prune_store(prof, status):
             print(f"removed {prof['store']}/{f}: stale (no model of this run)", flush=True)
     if before is not None and not only:
         from .reproduce import compare
