@@ -2,6 +2,7 @@
 is the model its training made."""
 from __future__ import annotations
 
+import copy
 import json
 import shutil
 import textwrap
@@ -64,25 +65,41 @@ def test_the_fingerprint_follows_imports_and_only_them(tmp_path):
         "humangen/unrelated.py": "z = 0\n",
     })
     fp = fingerprint_of(["humangen.training.run"], tmp_path)
-    assert set(fp) == {"humangen/__init__.py", "humangen/training/run.py", "humangen/maths.py",
-                       "humangen/io/reader.py"}  # viz is drawing, never what a training computes
+    # viz is drawing, never what a training computes; io reads files, hashed by the data it returns (data_hash)
+    assert set(fp) == {"humangen/__init__.py", "humangen/training/run.py", "humangen/maths.py"}
     (tmp_path / "humangen/unrelated.py").write_text("z = 1\n")
     (tmp_path / "humangen/viz/draw.py").write_text("def show():\n    return 1\n")
+    (tmp_path / "humangen/io/reader.py").write_text("def read():\n    return 1\n")
     (tmp_path / "humangen/maths.py").write_text("# a comment\nk = 1\n")
     assert fingerprint_of(["humangen.training.run"], tmp_path) == fp
-    (tmp_path / "humangen/io/reader.py").write_text("def read():\n    return 1\n")
+    (tmp_path / "humangen/maths.py").write_text("k = 2\n")
     changed = fingerprint_of(["humangen.training.run"], tmp_path)
-    assert [m for m in fp if fp[m] != changed[m]] == ["humangen/io/reader.py"]
+    assert [m for m in fp if fp[m] != changed[m]] == ["humangen/maths.py"]
 
 
 def test_the_real_trainings_fingerprint_their_code():
     pose, inb = modelstore.fingerprint("pose"), modelstore.fingerprint("inbetween")
-    assert {"humangen/training/pose.py", "humangen/models/pose_ae.py", "humangen/datasets.py",
-            "humangen/io/bvh.py"} <= set(pose)
+    assert {"humangen/training/pose.py", "humangen/models/pose_ae.py", "humangen/datasets.py"} <= set(pose)
+    assert not any(m.startswith(("humangen/io/", "humangen/retarget")) for m in {*pose, *inb})  # in `data`
     assert {"humangen/training/inbetween.py", "humangen/windows.py", "humangen/evaluation.py"} <= set(inb)
     assert "humangen/training/inbetween.py" not in pose  # a change to the in-betweener keeps the pose models
     assert "humangen/summaries.py" not in inb  # the report side of the evaluation: never what a training computes
     assert not any(m.startswith(("humangen/viz/", "humangen/pipeline/")) for m in {*pose, *inb})
+
+
+def test_the_data_hash_covers_what_a_training_reads_and_not_where_it_lies():
+    ds = load_dataset("cmu-walk")
+    h = modelstore.data_hash(ds)
+    assert h == modelstore.data_hash(load_dataset("cmu-walk", cache=False, progress=False))  # cache or files
+    m = copy.deepcopy(ds)
+    m._data_hash = None
+    first = next(iter(m.motions.values()))
+    first.source["path"] = "/elsewhere/" + str(first.source.get("path"))
+    assert modelstore.data_hash(m) == h
+    first.lrot[3, 2] = first.lrot[3, 2] @ first.lrot[3, 2]  # one rotation of one frame
+    m._data_hash = None
+    assert modelstore.data_hash(m) != h
+    assert models.pose_material(ds, "vae", {"epochs": 1, "batch_size": 8, "lr": 1e-5}, 0)["data"] == h
 
 
 def test_differences_name_what_changed():

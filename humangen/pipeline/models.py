@@ -30,7 +30,7 @@ from ..atomic import write_text
 from ..datasets import Dataset
 from ..fills import InbetweenFill, LatentFill
 from . import modelstore
-from .profiles import mix_ablation_of, mix_recipe, relative
+from .profiles import mix_ablation_of, mix_recipe, relative, seed_of, seed_targets
 
 CHECKPOINT = "checkpoint.pt"
 RECORD = "run.json"
@@ -59,7 +59,7 @@ def model_dir(models_dir: str | Path, name: str, material: dict) -> Path:
 def _dataset_fields(ds: Dataset) -> dict:
     if not ds.key:
         raise ValueError(f"dataset {ds.name} has no content key (load it with humangen.datasets.load_dataset)")
-    return {"dataset": ds.name, "dataset_key": ds.key}
+    return {"dataset": ds.name, "dataset_key": ds.key, "data": modelstore.data_hash(ds)}
 
 
 def pose_material(ds: Dataset, name: str, hparams: dict, seed: int) -> dict:
@@ -259,15 +259,18 @@ def inbetween_fills(ck: dict) -> dict:
 
 def targets(prof: dict) -> list[str]:
     """Every training a run of the profile makes: its pose models, `inbetween`, and `inbetween_mix` with one
-    `inbetween_mix_<ablation>` per walk-mix ablation."""
+    `inbetween_mix_<ablation>` per walk-mix ablation, and the headline in-betweeners again per extra seed
+    (`<target>_seed<k>`, profiles.seed_targets)."""
     from .profiles import mix_ablations, mix_target
 
     mixes = [mix_target(a) for a in [None, *mix_ablations(prof)]] if "mix" in prof else []
-    return [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes]
+    return [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes, *seed_targets(prof)]
 
 
 def _target_recipe(prof: dict, target: str, load) -> tuple[str, Dataset, dict]:
-    """(kind, dataset, hyperparameters) of a training target; load(name, args) gives the dataset."""
+    """(kind, dataset, hyperparameters) of a training target; load(name, args) gives the dataset. A seed target
+    (<target>_seed<k>) has its target's."""
+    target = seed_of(target)[0]
     if target.startswith("inbetween_mix"):  # inbetween_mix, or inbetween_mix_<ablation>
         name, args, hp = mix_recipe(prof, mix_ablation_of(target))
         return "inbetween", load(name, args), hp
@@ -296,11 +299,17 @@ def _loader():
 def train_target(prof: dict, target: str, retrain: bool = False, progress: bool | None = None) -> dict:
     """Train (or load) one of the profile's trainings by its target name."""
     kind, ds, hp = _target_recipe(prof, target, _loader())
-    where = dict(models_dir=prof["models_dir"], seed=int(prof["seed"]), progress=progress, store=prof.get("store"),
+    where = dict(models_dir=prof["models_dir"], seed=target_seed(prof, target), progress=progress, store=prof.get("store"),
                  retrain=retrain, profile=prof["name"])
     if kind == "inbetween":
         return inbetween_checkpoint(ds, hp, name=target, **where)
     return pose_checkpoint(ds, target, hp, **where)
+
+
+def target_seed(prof: dict, target: str) -> int:
+    """The seed a training target trains with: its own (<target>_seed<k>) or the profile's."""
+    k = seed_of(target)[1]
+    return int(prof["seed"]) if k is None else k
 
 
 def store_status(prof: dict) -> list[dict]:
@@ -311,8 +320,8 @@ def store_status(prof: dict) -> list[dict]:
     st, load, out = modelstore.Store(prof["store"]), _loader(), []
     for t in targets(prof):
         kind, ds, hp = _target_recipe(prof, t, load)
-        material = inbetween_material(ds, hp, int(prof["seed"])) if kind == "inbetween" else \
-            pose_material(ds, t, hp, int(prof["seed"]))
+        material = inbetween_material(ds, hp, target_seed(prof, t)) if kind == "inbetween" else \
+            pose_material(ds, t, hp, target_seed(prof, t))
         rec = st.record(t, material)
         out.append({"target": t, "material": material, "digest": modelstore.digest(material), "stored": rec,
                     "why": None if rec else st.why_missing(t, material)})

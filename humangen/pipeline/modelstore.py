@@ -34,7 +34,8 @@ from .profiles import relative
 
 ROOTS = {"pose": ("humangen.training.pose", "humangen.datasets"),
          "inbetween": ("humangen.training.inbetween", "humangen.datasets")}
-NOT_TRAINING = ("humangen.viz",)  # drawing: imported by a preview helper, never by what a training computes
+# drawing: imported by a preview helper, never by what a training computes; readers: hashed by what they return
+NOT_TRAINING = ("humangen.viz", "humangen.io", "humangen.retarget")
 DROPPED = ("optimizer", "rng")  # what resuming needs and a finished model does not
 
 
@@ -119,6 +120,44 @@ def _fingerprint(kind: str) -> tuple:
 def fingerprint(kind: str) -> dict[str, str]:
     """The code fingerprint of a training of this kind ("pose" or "inbetween") as the project's files are now."""
     return dict(_fingerprint(kind))
+
+
+def data_hash(ds) -> str:
+    """A hash of everything a training reads from a loaded dataset (humangen.datasets.Dataset): per trial in order
+    its id, subject and split, its motion's arrays (rotations, root path, joint translations), rate, up axis and
+    skeleton; the joint set, feet, axes, representation and normaliser. Not the files' paths (a clone elsewhere
+    trains the same model), nor how the readers got there (that is the point: they are not fingerprinted)."""
+    import numpy as np
+
+    from ..datasets import _skeleton_meta
+
+    cached = getattr(ds, "_data_hash", None)
+    if cached:
+        return cached
+    h = hashlib.blake2b(digest_size=12)
+    spec = ds.spec
+    head = {"joints": spec.joints, "feet": spec.feet, "axes": [spec.up_axis, spec.forward_axis], "rep": ds.rep,
+            "trials": [(t.id, t.subject, t.split) for t in spec.trials], "norm": {
+                k: (np.asarray(v).tolist() if not isinstance(v, str) else v)
+                for k, v in sorted(ds.normalizer.to_dict().items())}}
+    h.update(json.dumps(head, sort_keys=True).encode())
+    for t in spec.trials:
+        m = ds.motions[t.id]
+        h.update(json.dumps({"fps": float(m.fps), "up": int(m.up_axis), "skeleton": _skeleton_meta(m.skeleton)},
+                            sort_keys=True).encode())
+        for a in (m.lrot, m.root_pos, m.joint_trans):
+            if a is None:
+                h.update(b"none")
+            else:
+                a = np.ascontiguousarray(a)
+                h.update(f"{a.dtype.str}{a.shape}".encode())
+                h.update(a.tobytes())
+    out = h.hexdigest()
+    try:
+        ds._data_hash = out  # a loaded dataset is not changed in place by the pipeline
+    except AttributeError:
+        pass
+    return out
 
 
 def differences(old: dict, new: dict, prefix: str = "") -> list[str]:

@@ -70,6 +70,11 @@ def check_numbers(prof: dict, where) -> None:
         for k in ("epochs", "batch_size"):
             _positive(f"{where}: models.{name}.{k}", hp.get(k))
         _positive(f"{where}: models.{name}.lr", hp.get("lr"), float)
+    seeds = prof.get("seeds") or []
+    if not isinstance(seeds, list) or any(isinstance(k, bool) or not isinstance(k, int) or k < 0 for k in seeds) \
+            or len(set(seeds)) != len(seeds) or prof.get("seed") in seeds:
+        raise ProfileError(f"{where}: seeds must be a list of distinct non-negative integers other than seed "
+                           f"{prof.get('seed')!r}, got {seeds!r}")
     sections = [("inbetween", prof.get("inbetween"))] + [("mix.inbetween", (prof.get("mix") or {}).get("inbetween"))]
     for name, hp in sections:
         if hp is None:
@@ -148,6 +153,30 @@ def mix_ablation_of(target: str) -> str | None:
 def mix_ablations(prof: dict) -> list[str]:
     """The names of the profile's walk-mix ablations (each one more training for notebook 42)."""
     return list((prof.get("mix") or {}).get("ablations") or {})
+
+
+# the two headline in-betweeners: the ones trained again under the profile's `seeds` (training randomness)
+HEADLINE = ("inbetween", "inbetween_mix")
+
+
+def seed_targets(prof: dict) -> list[str]:
+    """The extra-seed trainings of the headline in-betweeners: <target>_seed<k> for each of the profile's `seeds`
+    (the profile's own `seed` is the target itself, the shipped model)."""
+    present = [t for t in HEADLINE if (t == "inbetween" and "inbetween" in prof) or (t == "inbetween_mix" and "mix" in prof)]
+    return [f"{t}_seed{k}" for t in present for k in (prof.get("seeds") or [])]
+
+
+def seed_of(target: str) -> tuple[str, int | None]:
+    """(the target a seed training repeats, its seed), or (target, None) for a target of the profile's seed."""
+    base, sep, k = target.rpartition("_seed")
+    if sep and base in HEADLINE and k.isdigit():
+        return base, int(k)
+    return target, None
+
+
+def seeds_of(prof: dict) -> list[int]:
+    """Every seed a headline in-betweener is trained with, the profile's own first."""
+    return [int(prof["seed"]), *(int(k) for k in prof.get("seeds") or [])]
 
 
 def relative(path: str | Path) -> str:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .profiles import mix_ablation_of, mix_ablations, mix_recipe, mix_target
+from .profiles import mix_ablation_of, mix_ablations, mix_recipe, mix_target, seed_of, seed_targets
 
 # Seconds per training sample (optimiser steps x batch size), two trainings at a time on this project's 2-core
 # machine, from the paper profile's runs recorded in reports/timings.txt (2026-12-15): one `make report` (vae and
@@ -54,14 +54,14 @@ class Step:
 
 
 def _mix_hp(prof: dict, target: str) -> dict:
-    """The in-betweener recipe of training target inbetween_mix or inbetween_mix_<ablation>."""
-    return mix_recipe(prof, mix_ablation_of(target))[2]
+    """The in-betweener recipe of training target inbetween_mix or inbetween_mix_<ablation> (or of a seed of one)."""
+    return mix_recipe(prof, mix_ablation_of(seed_of(target)[0]))[2]
 
 
 def training_samples(prof: dict, model: str, n_train: int) -> int:
     """Optimiser steps x batch size of one training."""
     if model.startswith("inbetween"):
-        hp = prof["inbetween"] if model == "inbetween" else _mix_hp(prof, model)
+        hp = prof["inbetween"] if seed_of(model)[0] == "inbetween" else _mix_hp(prof, model)
         return int(hp["steps"]) * int(hp["batch_size"])
     hp = prof["models"][model]
     return int(hp["epochs"]) * math.ceil(n_train / int(hp["batch_size"])) * int(hp["batch_size"])
@@ -70,12 +70,14 @@ def training_samples(prof: dict, model: str, n_train: int) -> int:
 def plan(prof: dict, n_train: int) -> list[Step]:
     """Every step of a run of the profile; n_train: the dataset's training poses (sets the pose models' steps)."""
     mixes = [mix_target(a) for a in [None, *mix_ablations(prof)]] if "mix" in prof else []
-    trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes]
+    seeds = seed_targets(prof)
+    trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes, *seeds]
     steps = []
     for m in trainings:
-        hp = prof["inbetween"] if m == "inbetween" else _mix_hp(prof, m) if m in mixes else None
+        base = seed_of(m)[0]
+        hp = prof["inbetween"] if base == "inbetween" else _mix_hp(prof, m) if base in mixes else None
         cores = int(hp.get("threads", 1)) if hp else 1
-        rate = SECONDS_PER_SAMPLE.get(m, SECONDS_PER_SAMPLE["inbetween_mix" if m in mixes else "vae"])
+        rate = SECONDS_PER_SAMPLE.get(base, SECONDS_PER_SAMPLE["inbetween_mix" if base in mixes else "vae"])
         cost = PROCESS_S + training_samples(prof, m, n_train) * rate
         steps.append(Step(f"train {m}", "train", m, cores, cost))
     pose = tuple(f"train {m}" for m in prof["models"])
@@ -87,10 +89,11 @@ def plan(prof: dict, n_train: int) -> list[Step]:
     steps.append(Step("40_evaluation", "notebook", "40_evaluation", 0, NOTEBOOK_S["40_evaluation"], pose))
     if "inbetween" in prof:  # 41 reuses 40's baseline rows
         steps.append(Step("41_inbetweening", "notebook", "41_inbetweening", 0, NOTEBOOK_S["41_inbetweening"],
-                          ("train inbetween", "40_evaluation")))
+                          ("train inbetween", "40_evaluation",
+                           *(f"train {m}" for m in seeds if seed_of(m)[0] == "inbetween"))))
     if "mix" in prof and "inbetween" in prof:  # 42 compares the mixed model with the CMU-only one
         steps.append(Step("42_walk_mix", "notebook", "42_walk_mix", 0, NOTEBOOK_S["42_walk_mix"],
-                          ("train inbetween", *(f"train {m}" for m in mixes))))
+                          ("train inbetween", *(f"train {m}" for m in mixes), *(f"train {m}" for m in seeds))))
     return steps
 
 

@@ -5,6 +5,9 @@ name: paper
 dataset: cmu-walk
 dataset_args: {}
 seed: 0
+# the two headline in-betweeners (inbetween, inbetween_mix) trained again with these seeds: the report gives each
+# headline ratio as the seed mean with the seeds' range (seed 0 above stays the shipped model)
+seeds: [1, 2]
 models:
   ae_large: {epochs: 400, batch_size: 128, lr: 1.0e-5}
   ae_small: {epochs: 400, batch_size: 8, lr: 1.0e-5}
