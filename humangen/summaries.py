@@ -249,3 +249,60 @@ def mix_goal_table(ratios, goals=MIX_GOALS):
                          "hi": float(w["hi"]), "n": int(w["n"]), "trials": int(w["trials"]), "limit": float(limit),
                          "met": verdict == MET, "missed by": float(w["hi"] - limit)})
     return pd.DataFrame(rows)
+
+
+# --- training randomness: the headline models trained with several seeds --------------------------------------
+# A verdict over seeds is met only when every seed's is (the rules above, per seed); one seed that fails decides
+# "not met". Values are shown as the shipped seed's with the seeds' mean, lowest and highest beside.
+
+
+def over_seeds(per_seed: dict, keys, verdicts, values, flags=()):
+    """One table from the same table computed per seed (per_seed: seed -> DataFrame, the shipped seed first):
+    the shipped seed's rows, with each verdict column decided over every seed, each flag column (a bool "met")
+    true only when it is for every seed, and beside each value column its seed mean, min and max; `seeds` counts
+    them and `seed verdicts` lists the first verdict column's per seed."""
+    import pandas as pd
+
+    seeds = list(per_seed)
+    first = per_seed[seeds[0]].reset_index(drop=True)
+    idx = {k: t.set_index(list(keys)) for k, t in per_seed.items()}
+    rows = []
+    for _, r in first.iterrows():
+        key = tuple(r[k] for k in keys) if len(keys) > 1 else r[keys[0]]
+        per = [idx[k].loc[key] for k in seeds]
+        row = r.to_dict()
+        for col in verdicts:
+            vs = [str(p[col]) for p in per]
+            row[col] = next((v for v in vs if v.startswith(NOT_MET)), None) or \
+                next((v for v in vs if v.startswith(TOO_FEW)), None) or MET
+        for col in flags:
+            row[col] = all(bool(p[col]) for p in per)
+        for col in values:
+            xs = [float(p[col]) for p in per]
+            row[f"{col}, seed mean"] = sum(xs) / len(xs)
+            row[f"{col}, seed min"], row[f"{col}, seed max"] = min(xs), max(xs)
+        row["seeds"] = len(seeds)
+        row["seed verdicts"] = " / ".join(str(p[verdicts[0]]) for p in per) if verdicts else ""
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def seed_spread(per_seed: dict, keys, value: str = "ratio"):
+    """Per key (e.g. protocol, test set, model, gap): `value` for each seed (columns `seed <k>`), their mean and
+    range (max - min), with the shipped seed's interval and n beside: the evidence behind over_seeds."""
+    import pandas as pd
+
+    seeds = list(per_seed)
+    first = per_seed[seeds[0]]
+    out = first[list(keys)].copy().reset_index(drop=True)
+    for k in seeds:
+        v = per_seed[k].set_index(list(keys))[value]
+        out[f"seed {k}"] = [float(v.loc[tuple(r) if len(keys) > 1 else r[0]])
+                            for r in out[list(keys)].itertuples(index=False)]
+    cols = [f"seed {k}" for k in seeds]
+    out["seed mean"] = out[cols].mean(axis=1)
+    out["seed range"] = out[cols].max(axis=1) - out[cols].min(axis=1)
+    for c in ("lo", "hi", "n", "trials"):
+        if c in first:
+            out[f"seed {seeds[0]} {c}" if c in ("lo", "hi") else c] = first[c].to_numpy()
+    return out

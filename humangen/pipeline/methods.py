@@ -75,3 +75,53 @@ def mix_methods(models: dict) -> dict:
                 fill.shared = shared
                 out[p][name + suffix] = RetargetedFill(fill, body)
     return out
+
+
+def seed_methods(models: dict) -> dict:
+    """protocol -> {method name: fill}: SLERP and each model as trained (its per-gap calibration), through
+    RetargetedFill like mix_methods; models: name -> (checkpoint, its body's Skeleton). For the seeds of a headline
+    model, scored on the placements mix_methods' are."""
+    out = {}
+    for p, c in E.PROTOCOLS.items():
+        out[p] = {"SLERP": fill_slerp}
+        for name, (ck, body) in models.items():
+            out[p][name] = RetargetedFill(InbetweenFill.from_checkpoint(ck, context=c), body)
+    return out
+
+
+def inbetween_seed_ratios(ds: Dataset, checkpoints: dict, base: pd.DataFrame, shipped: pd.DataFrame, gaps,
+                          stride_scale: float, n_boot: int, seed: int) -> dict:
+    """{training seed: notebook 41's in-betweener / SLERP ratios (tables.inbetween_ratios)} for each checkpoint of
+    the recipe (checkpoints: seed -> checkpoint, the shipped seed first, whose ratios are `shipped`), every seed
+    scored on the placements of `base` (notebook 40's baseline rows, SLERP among them)."""
+    from .models import inbetween_fills
+    from .tables import inbetween_ratios
+
+    out = {}
+    for k, ck in checkpoints.items():
+        if not out:
+            out[k] = shipped
+            continue
+        fills = inbetween_fills(ck)
+        results = {p: pd.concat([base[base.protocol == p], E.evaluate(ds, {"in-betweener": fills[p]}, gaps, protocol=p,
+                                                                       stride_scale=stride_scale)], ignore_index=True)
+                   for p in E.PROTOCOLS}
+        out[k] = inbetween_ratios(results, n_boot, seed)
+    return out
+
+
+def mix_seed_ratios(ds: Dataset, checkpoints: dict, bodies: dict, shipped: pd.DataFrame, gaps, stride_scale: float,
+                    n_boot: int, seed: int) -> dict:
+    """{training seed: notebook 42's ratios (tables.mix_ratios) of the headline models as trained} for every seed;
+    checkpoints: model name -> {seed: checkpoint}, the shipped seed first, whose ratios are `shipped`; bodies:
+    model name -> the body it was trained on. Every seed is scored on the same placements of ds's test split."""
+    from .tables import mix_ratios
+
+    seeds = list(next(iter(checkpoints.values())))
+    out = {seeds[0]: shipped}
+    for k in seeds[1:]:
+        fills = seed_methods({name: (cks[k], bodies[name]) for name, cks in checkpoints.items()})
+        rows = pd.concat([E.evaluate(ds, fills[p], gaps, protocol=p, stride_scale=stride_scale) for p in E.PROTOCOLS],
+                         ignore_index=True)
+        out[k] = mix_ratios(rows, list(checkpoints), n_boot, seed)
+    return out

@@ -143,11 +143,12 @@ def _train_or_load(folder: Path, name: str, material: dict, kind: str, finished,
 
 def pose_checkpoint(ds: Dataset, name: str, hparams: dict, models_dir: str | Path, seed: int = 0,
                     progress: bool | None = None, store: str | Path | None = None, retrain: bool = False,
-                    profile: str | None = None) -> dict:
+                    profile: str | None = None, as_name: str | None = None) -> dict:
     """The finished checkpoint of pose model `name` trained on ds with these hyperparameters (epochs, batch_size,
     lr) and seed: loaded from the store or models_dir when it was trained, else trained (resuming an interrupted
-    run) on one thread and stored."""
+    run) on one thread and stored; as_name: its name in the store when not `name` (a claims sweep setting)."""
     material = pose_material(ds, name, hparams, seed)
+    where_name = as_name or name
 
     def train(folder, resume):
         train_pose, _ = _trainers()
@@ -157,7 +158,7 @@ def pose_checkpoint(ds: Dataset, name: str, hparams: dict, models_dir: str | Pat
                    config={**_dataset_fields(ds), "joints": list(ds.joints), "rep": ds.rep})
 
     per_epoch = math.ceil(len(ds.split_features("train")) / material["batch_size"])
-    return _train_or_load(model_dir(models_dir, name, material), name, material, "pose",
+    return _train_or_load(model_dir(models_dir, where_name, material), where_name, material, "pose",
                           lambda ck: int(ck["epoch"]) >= material["epochs"], train, store, retrain,
                           lambda ck: int(ck["epoch"]) * per_epoch, profile)
 
@@ -264,12 +265,20 @@ def targets(prof: dict) -> list[str]:
     from .profiles import mix_ablations, mix_target
 
     mixes = [mix_target(a) for a in [None, *mix_ablations(prof)]] if "mix" in prof else []
-    return [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes, *seed_targets(prof)]
+    from .claims import sweep_specs
+
+    return [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes, *seed_targets(prof),
+            *sweep_specs(prof)]
 
 
 def _target_recipe(prof: dict, target: str, load) -> tuple[str, Dataset, dict]:
     """(kind, dataset, hyperparameters) of a training target; load(name, args) gives the dataset. A seed target
-    (<target>_seed<k>) has its target's."""
+    (<target>_seed<k>) has its target's; a claims sweep setting (claims_*) its own (claims.sweep_specs)."""
+    if target.startswith("claims_"):
+        from .claims import claim_dataset, sweep_specs
+
+        spec = sweep_specs(prof)[target]
+        return "pose", claim_dataset(spec, load), spec["hp"]
     target = seed_of(target)[0]
     if target.startswith("inbetween_mix"):  # inbetween_mix, or inbetween_mix_<ablation>
         name, args, hp = mix_recipe(prof, mix_ablation_of(target))
@@ -303,7 +312,16 @@ def train_target(prof: dict, target: str, retrain: bool = False, progress: bool 
                  retrain=retrain, profile=prof["name"])
     if kind == "inbetween":
         return inbetween_checkpoint(ds, hp, name=target, **where)
-    return pose_checkpoint(ds, target, hp, **where)
+    return pose_checkpoint(ds, pose_model(prof, target), hp, as_name=target, **where)
+
+
+def pose_model(prof: dict, target: str) -> str:
+    """The network a pose training target trains: its own name, or a claims setting's model."""
+    if target.startswith("claims_"):
+        from .claims import sweep_specs
+
+        return sweep_specs(prof)[target]["model"]
+    return target
 
 
 def target_seed(prof: dict, target: str) -> int:
@@ -321,7 +339,7 @@ def store_status(prof: dict) -> list[dict]:
     for t in targets(prof):
         kind, ds, hp = _target_recipe(prof, t, load)
         material = inbetween_material(ds, hp, target_seed(prof, t)) if kind == "inbetween" else \
-            pose_material(ds, t, hp, target_seed(prof, t))
+            pose_material(ds, pose_model(prof, t), hp, target_seed(prof, t))
         rec = st.record(t, material)
         out.append({"target": t, "material": material, "digest": modelstore.digest(material), "stored": rec,
                     "why": None if rec else st.why_missing(t, material)})

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from ..datasets import Dataset, load_dataset
 from . import figures, models
 from .artifacts import Outputs
-from .profiles import mix_ablations, mix_recipe, mix_target, resolve
+from .profiles import mix_ablations, mix_recipe, mix_target, resolve, seeds_of
 
 
 @dataclass
@@ -76,6 +76,21 @@ class Run:
         return models.inbetween_checkpoint(ds or self.mix_dataset(ablation), hp, self.prof["models_dir"], self.seed,
                                            store=self.store, name=mix_target(ablation),
                                            profile=self.prof["name"])
+
+    def seed_checkpoints(self, which: str, ds: Dataset | None = None) -> dict:
+        """{seed: checkpoint} of a headline in-betweener ("inbetween": notebook 41's; "inbetween_mix": the walk-mix
+        model, trained on ds or the profile's mix dataset) for every seed of the profile, the shipped one first
+        (profiles.seeds_of); each trained once into the store as <which>_seed<k>."""
+        if which == "inbetween":
+            data, hp = ds or self.ds, self.prof["inbetween"]
+        elif which == "inbetween_mix":
+            data, hp = ds or self.mix_dataset(), mix_recipe(self.prof)[2]
+        else:
+            raise ValueError(f"no seeds of {which!r}: the headline models are inbetween and inbetween_mix")
+        return {k: models.inbetween_checkpoint(data, hp, self.prof["models_dir"], k, store=self.store,
+                                               name=which if k == self.seed else f"{which}_seed{k}",
+                                               profile=self.prof["name"])
+                for k in seeds_of(self.prof)}
 
     def gated_checkpoint(self, ck: dict, ds: Dataset) -> dict:
         """ck with its on/off gate fitted on its validation trials of ds (models.gated_checkpoint), kept in the

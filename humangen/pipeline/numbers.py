@@ -174,7 +174,14 @@ def specs() -> list[Number]:
                 Number(f"inbetween_never_verdict_{p}", goal, {"protocol": p}, "never worse, verdict", "text",
                        f"never worse than SLERP: verdict, {p}"),
                 Number(f"inbetween_never_worse_{p}", goal, {"protocol": p}, "never worse than SLERP", "yes/no",
-                       f"never worse than SLERP, {p}")]
+                       f"never worse than SLERP, {p}"),
+                Number(f"inbetween_seeds_{p}", goal, {"protocol": p}, "seeds", "d", f"training seeds, {p}"),
+                Number(f"inbetween_seed_verdicts_{p}", goal, {"protocol": p}, "seed verdicts", "text",
+                       f"each seed's verdict at long gaps, {p}"),
+                Number(f"inbetween_worst_seedmin_{p}", goal, {"protocol": p}, "worst ratio, gaps >= 32, seed min",
+                       ".3f", f"lowest seed's worst ratio at long gaps, {p}"),
+                Number(f"inbetween_worst_seedmax_{p}", goal, {"protocol": p}, "worst ratio, gaps >= 32, seed max",
+                       ".3f", f"highest seed's worst ratio at long gaps, {p}")]
         for subj in ("08", "09"):
             out.append(Number(f"subject{subj}_ratio_{p}_gap128", subjects, {"protocol": p, "subject": subj,
                                                                             "gap": 128}, "ratio", ".3f",
@@ -207,7 +214,15 @@ def mix_specs() -> list[Number]:
                     Number(f"mixgoal{i}_{short}_verdict", goal, {"goal": name, "model": model}, "verdict", "text",
                            f"{model}: {name}: verdict (summaries' rules)"),
                     Number(f"mixgoal{i}_{short}_hi", goal, {"goal": name, "model": model}, "hi", ".3f",
-                           f"{model}: {name}: the deciding gap's interval upper end")]
+                           f"{model}: {name}: the deciding gap's interval upper end"),
+                    Number(f"mixgoal{i}_{short}_seed_verdicts", goal, {"goal": name, "model": model},
+                           "seed verdicts", "text", f"{model}: {name}: each seed's verdict"),
+                    Number(f"mixgoal{i}_{short}_seedmin", goal, {"goal": name, "model": model}, "ratio, seed min",
+                           ".3f", f"{model}: {name}: the deciding gap's lowest ratio over seeds"),
+                    Number(f"mixgoal{i}_{short}_seedmax", goal, {"goal": name, "model": model}, "ratio, seed max",
+                           ".3f", f"{model}: {name}: the deciding gap's highest ratio over seeds")]
+        out.append(Number(f"mixgoal{i}_seeds", goal, {"goal": name, "model": "walk-mix"}, "seeds", "d",
+                          f"training seeds, {name}"))
         out.append(Number(f"mixgoal{i}_limit", goal, {"goal": name, "model": "walk-mix"}, "limit", ".2f",
                           f"limit, {name}"))
     for p in PROTOCOLS:

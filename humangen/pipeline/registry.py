@@ -157,7 +157,9 @@ _add("table_inbetween_goal", "table", SEQ, "41_inbetweening", "The goal: never w
      f"frames at most {GOALS['keyframes']:g}x SLERP (keyframes) and {GOALS['context']:g}x (context). Ratios are "
      "in-betweener / SLERP mean joint position error; gaps in frames. Verdicts: met only when the upper end of each "
      f"gap's paired 95% interval meets the limit, on at least {MIN_PLACEMENTS} placements and {MIN_TRIALS} trials "
-     f"(else too few); within {(NOT_WORSE - 1) * 100:g}% of 1 counts as a tie, not as worse.", "Table 10")
+     f"(else too few); within {(NOT_WORSE - 1) * 100:g}% of 1 counts as a tie, not as worse. The recipe is trained "
+     "with every seed of the profile: a verdict is met only when every seed's is (seed verdicts, in seed order); "
+     "the ratios are the shipped seed's, with the seeds' mean, lowest and highest beside.", "Table 10")
 _per_protocol("inbetween_table", "table_inbetween_pos_{protocol}", "table", SEQ, "41_inbetweening", "Mean global "
               "joint position error (cm) in the gap per method (rows) and gap length in frames (columns), "
               "{protocol} protocol, every test motion of {dataset}; the lowest per gap in bold.",
@@ -165,6 +167,11 @@ _per_protocol("inbetween_table", "table_inbetween_pos_{protocol}", "table", SEQ,
 _add("table_inbetween_ratio", "table", SEQ, "41_inbetweening", "In-betweener / SLERP mean joint position error per "
      "gap length (frames, and seconds) and protocol, with a paired bootstrap 95% interval (lo, hi) over n gap "
      "placements in `trials` trials.", "Table 12")
+_add("table_inbetween_seeds", "table", SEQ, "41_inbetweening", "Training randomness: in-betweener / SLERP mean "
+     "joint position error per protocol and gap (frames) for the recipe trained with each seed of the profile "
+     "(columns seed <k>; the first is the shipped model), their mean and range (highest - lowest), and the shipped "
+     "seed's paired 95% interval over n placements in `trials` trials. A difference smaller than the seed range "
+     "is not an effect of what differs.", "Table 18")
 _add("table_inbetween_subjects", "table", SEQ, "41_inbetweening", "In-betweener / SLERP position error per test "
      "subject, gap length (frames) and protocol, with a paired bootstrap 95% interval; SLERP's own error in cm.",
      "Table 13")
@@ -193,7 +200,14 @@ _add("table_mix_goal", "table", MIX, "42_walk_mix", "The goals for the model tra
      f"{MIN_PLACEMENTS} placements or {MIN_TRIALS} trials decides nothing: too few), the deciding gap (at gap s) "
      "with its mean ratio, interval, placements n and trials, the worst mean ratio over the goal's gaps, the "
      "limit, and by how much the upper end misses it (missed by, <= 0: met); within "
-     f"{(NOT_WORSE - 1) * 100:g}% of 1 counts as a tie.", "Table 15")
+     f"{(NOT_WORSE - 1) * 100:g}% of 1 counts as a tie. Both models are trained with every seed of the profile: "
+     "a goal is met only when every seed meets it (seed verdicts, in seed order); the deciding cell is the shipped "
+     "seed's, with the seeds' mean, lowest and highest of each value beside.", "Table 15")
+_add("table_mix_seeds", "table", MIX, "42_walk_mix", "Training randomness: each headline model / SLERP mean joint "
+     "position error per protocol, test set and gap (frames at 30 fps) for every seed of the profile (columns seed "
+     "<k>; the first is the shipped model), their mean and range (highest - lowest), and the shipped seed's paired "
+     "95% interval over n placements in `trials` trials. Table 16's differences are effects only where they exceed "
+     "this range.", "Table 19")
 _add("fig21_mix_ratio", "figure", MIX, "42_walk_mix", "position error / SLERP's against gap length (seconds, log "
      "scale) for the in-betweener trained on CMU only (blue, dashed) and on every walking dataset (green), on "
      "{sets}; rows: protocols; paired 95% interval shaded; the goals' limits red (dotted over a range of gaps, a "

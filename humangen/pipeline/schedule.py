@@ -34,7 +34,8 @@ PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
 # the same runs (00_data and 10_train beside the trainings; 10_train: loading a trained model, drawing its figures;
 # 42_walk_mix: run alone after its ablations grew)
 NOTEBOOK_S = {"00_data": 60, "10_train": 15, "20_autoencoding": 34, "30_inpainting": 77, "40_evaluation": 192,
-              "41_inbetweening": 114, "42_walk_mix": 684}
+              "41_inbetweening": 114, "42_walk_mix": 684,
+              "43_claims": 240}  # 43: an estimate until a run measures it
 BESIDE_TRAINING = ("00_data", "10_train")  # one thread each; the other notebooks run alone
 
 
@@ -63,21 +64,29 @@ def training_samples(prof: dict, model: str, n_train: int) -> int:
     if model.startswith("inbetween"):
         hp = prof["inbetween"] if seed_of(model)[0] == "inbetween" else _mix_hp(prof, model)
         return int(hp["steps"]) * int(hp["batch_size"])
-    hp = prof["models"][model]
+    if model.startswith("claims_"):  # a claims sweep setting (its dataset's size taken as the profile's)
+        from .claims import sweep_specs
+
+        hp = sweep_specs(prof)[model]["hp"]
+    else:
+        hp = prof["models"][model]
     return int(hp["epochs"]) * math.ceil(n_train / int(hp["batch_size"])) * int(hp["batch_size"])
 
 
 def plan(prof: dict, n_train: int) -> list[Step]:
     """Every step of a run of the profile; n_train: the dataset's training poses (sets the pose models' steps)."""
     mixes = [mix_target(a) for a in [None, *mix_ablations(prof)]] if "mix" in prof else []
-    seeds = seed_targets(prof)
-    trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes, *seeds]
+    from .claims import sweep_specs
+
+    seeds, sweeps = seed_targets(prof), sweep_specs(prof)
+    trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes, *seeds, *sweeps]
     steps = []
     for m in trainings:
         base = seed_of(m)[0]
         hp = prof["inbetween"] if base == "inbetween" else _mix_hp(prof, m) if base in mixes else None
         cores = int(hp.get("threads", 1)) if hp else 1
-        rate = SECONDS_PER_SAMPLE.get(base, SECONDS_PER_SAMPLE["inbetween_mix" if base in mixes else "vae"])
+        arch = sweeps[m]["model"] if m in sweeps else base
+        rate = SECONDS_PER_SAMPLE.get(arch, SECONDS_PER_SAMPLE["inbetween_mix" if base in mixes else "vae"])
         cost = PROCESS_S + training_samples(prof, m, n_train) * rate
         steps.append(Step(f"train {m}", "train", m, cores, cost))
     pose = tuple(f"train {m}" for m in prof["models"])
@@ -91,6 +100,9 @@ def plan(prof: dict, n_train: int) -> list[Step]:
         steps.append(Step("41_inbetweening", "notebook", "41_inbetweening", 0, NOTEBOOK_S["41_inbetweening"],
                           ("train inbetween", "40_evaluation",
                            *(f"train {m}" for m in seeds if seed_of(m)[0] == "inbetween"))))
+    if sweeps:  # 43 scores the claims' sweeps beside the paper's pose models
+        steps.append(Step("43_claims", "notebook", "43_claims", 0, NOTEBOOK_S["43_claims"],
+                          (*pose, *(f"train {m}" for m in sweeps))))
     if "mix" in prof and "inbetween" in prof:  # 42 compares the mixed model with the CMU-only one
         steps.append(Step("42_walk_mix", "notebook", "42_walk_mix", 0, NOTEBOOK_S["42_walk_mix"],
                           ("train inbetween", *(f"train {m}" for m in mixes), *(f"train {m}" for m in seeds))))

@@ -34,7 +34,7 @@ def inbetween_ratios(results: dict, n_boot: int, seed: int) -> pd.DataFrame:
     table = S.ratio_table(results, "in-betweener", n_boot=n_boot, seed=seed)
     seconds = pd.concat(results.values()).groupby("gap")["gap_s"].first()  # the data's frame rate, not a constant
     table["gap_s"] = table["gap"].map(seconds)
-    return table[["protocol", "gap", "gap_s", "ratio", "lo", "hi", "n"]]
+    return table[["protocol", "gap", "gap_s", "ratio", "lo", "hi", "n", "trials"]]
 
 
 def per_subject_ratios(results: dict, n_boot: int, seed: int) -> pd.DataFrame:

@@ -36,3 +36,23 @@ mix:
   # None this round: on this machine each costs about an hour of one core, and the session that filled the model
   # store could not afford them beside the headline models; they return trained into the store with the seeds.
   ablations: {}
+# claims (notebook 43): the 2020 report's claims that its tables cannot decide, each with an experiment. Sweeps of the
+# VAE's training: the base recipe (a tenth of the paper VAE's optimiser steps, at a 10x learning rate) with one entry
+# replaced per setting; every setting trained once into the store (about 40 minutes of one core in all here).
+# data: walk-mix's pose data (CMU + Bandai on the shared body at 30 fps) against its CMU trials alone, both scored
+# on the CMU test subjects; the CMU-only arm trains 115 epochs, the optimiser steps of 30 epochs of walk-mix.
+claims:
+  model: vae
+  base: {epochs: 30, batch_size: 8, lr: 1.0e-4}
+  sweeps:
+    lr: [1.0e-5, 1.0e-3]
+    batch_size: [128]
+    epochs: [10, 90]
+    norm: [all, none]
+    data: [walk-mix-cmu, walk-mix]
+  data:
+    walk-mix: {dataset: walk-mix, dataset_args: {}}
+    walk-mix-cmu: {dataset: walk-mix, dataset_args: {sources: [cmu]}, epochs: 115}
+  gaps: [8, 16, 32]
+  stride_scale: 8.0
+  regularity_gap: 16

@@ -3,6 +3,8 @@ name: smoke
 dataset: cmu-walk
 dataset_args: {}
 seed: 0
+# the headline in-betweeners trained again with these seeds (the paper profile: [1, 2])
+seeds: [1]
 models:
   ae_large: {epochs: 2, batch_size: 128, lr: 1.0e-4}
   ae_small: {epochs: 1, batch_size: 8, lr: 1.0e-4}
@@ -28,3 +30,16 @@ mix:
   # cmu: walk-mix's CMU trials alone, on the same body at the same rate (validation: CMU's 06)
   ablations:
     cmu: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}
+# claims (notebook 43): each sweep of the paper profile's, one or two settings, seconds each
+claims:
+  model: vae
+  base: {epochs: 1, batch_size: 64, lr: 1.0e-3}
+  sweeps:
+    lr: [1.0e-4]
+    norm: [all, none]
+    data: [walk-mix-cmu]
+  data:
+    walk-mix-cmu: {dataset: walk-mix, dataset_args: {sources: [cmu]}, epochs: 2}
+  gaps: [8, 16]
+  stride_scale: 32.0
+  regularity_gap: 8
