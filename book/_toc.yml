@@ -9,5 +9,6 @@ chapters:
   - file: evaluation
   - file: inbetweener
   - file: walkmix
+  - file: claims
   - file: reproduces
   - file: reproducing

@@ -40,7 +40,7 @@ SOURCE = paths.ROOT / "book"
 # the chapter (a file of book/) each notebook's artefacts and executed copies belong to
 CHAPTER_OF_NOTEBOOK = {"00_data": "data", "10_train": "models", "20_autoencoding": "models",
                        "30_inpainting": "protocol2020", "40_evaluation": "evaluation",
-                       "41_inbetweening": "inbetweener", "42_walk_mix": "walkmix"}
+                       "41_inbetweening": "inbetweener", "42_walk_mix": "walkmix", "43_claims": "claims"}
 OTHER_CHAPTER = "evaluation"  # where an artefact of a notebook not listed above goes
 # a training's loss history is read from its figure; the table shows where it starts and ends
 HISTORY_ROWS = 6
@@ -309,6 +309,27 @@ def claims_count(out: Path) -> str:
             f"{'is' if tested == 1 else 'are'} not tested here ({{doc}}`reproduces`).")
 
 
+def claim_substitutions(out: Path) -> dict:
+    """claim_<cNN>_verdict and claim_<cNN>_ours per claim of the claims table (the chapter on the report's open
+    questions quotes them), and claims_wall_s: the claims' sweeps' training time in all (Table 20)."""
+    df = _frame("claims_table", out)
+    subs = {}
+    if not isinstance(df, str) and "verdict" in df:
+        for _, r in df.iterrows():
+            short = str(r["id"]).split("_")[0]
+            subs[f"claim_{short}_verdict"] = str(r["verdict"])
+            subs[f"claim_{short}_ours"] = str(r["ours"])
+    sweep = Path(out) / "tables" / "table_claims_sweep.csv"
+    if sweep.exists():
+        import pandas as pd
+
+        t = pd.read_csv(sweep)
+        wall = float(t.loc[t["sweep"] != "paper", "wall s"].sum())
+        subs["claims_wall_s"] = f"{wall / 60:.0f} minutes ({wall:,.0f} s of one core)"
+        subs["claims_settings"] = str(int((t["sweep"] != "paper").sum()))
+    return subs
+
+
 def numbers_block(numbers: dict) -> str:
     def where(v):
         row = ", ".join(f"{c or 'first column'} = {x}" if c != "#" else f"row {x}" for c, x in v["row"].items())
@@ -417,7 +438,8 @@ def prepare(out: Path, src: Path, rel_out: str) -> dict:
                 _copy_notebook(f, src / "notebooks" / f.name)
     write_text(src / "_toc.yml", yaml.safe_dump(toc, sort_keys=False))
     cfg = yaml.safe_load((src / "_config.yml").read_text())
-    subs = {**numbers_mod.substitutions(nums), **references(manifest), "claims_count": claims_count(out)}
+    subs = {**numbers_mod.substitutions(nums), **references(manifest), "claims_count": claims_count(out),
+            **claim_substitutions(out)}
     cfg.setdefault("parse", {})["myst_substitutions"] = subs
     write_text(src / "_config.yml", yaml.safe_dump(cfg, sort_keys=False))
     blocks = {

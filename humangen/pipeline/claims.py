@@ -132,8 +132,9 @@ def autoencode_cm(fill: LatentFill, ds: Dataset, ids) -> float:
 
 
 def test_view(ds: Dataset, subjects=None) -> Dataset:
-    """ds with only the test trials of `subjects` (None: every test trial) as its test split."""
-    keep = [t for t in ds.spec.trials if t.split == "test" and (subjects is None or t.subject in subjects)]
+    """ds with only the test trials of `subjects` (None: every test trial) as its test split; its training split
+    stays (the evaluation normalises positions by the training motions' statistics)."""
+    keep = [t for t in ds.spec.trials if t.split != "test" or subjects is None or t.subject in subjects]
     spec = dataclasses.replace(ds.spec, trials=keep)
     return dataclasses.replace(ds, spec=spec, motions={t.id: ds.motions[t.id] for t in keep}, _split={})
 
@@ -271,10 +272,10 @@ def joint_group_table(ds: Dataset, fills: dict, gaps, stride: int | None = None)
             for a in range(0, ref.n_frames - gap - 1, stride or gap + 1):
                 window = [(a, a + gap + 1)]
                 seen = E.visible(ref, E.Window(t, a, a + gap + 1, 1))
-                ps = fill_slerp(seen, window, root="true").positions()[a + 1:a + gap + 1]
+                ps = fill_slerp(seen, window, root="lerp").positions()[a + 1:a + gap + 1]
                 pr = pref[a:a + gap + 2]
                 for name, f in {"SLERP": None, **fills}.items():
-                    pf = ps if f is None else f(seen, window, root="true").positions()[a + 1:a + gap + 1]
+                    pf = ps if f is None else f(seen, window, root="lerp").positions()[a + 1:a + gap + 1]
                     full = np.concatenate([pr[:1], pf, pr[-1:]])
                     for g, idx in groups.items():
                         if not idx:

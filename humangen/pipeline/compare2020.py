@@ -38,6 +38,9 @@ NEAR_PERFECT = 0.05  # c08: linear loss at steps <= 4 under this fraction of its
 SIMILAR = 2.0  # c18: "similar" values are within this factor of each other
 LARGE_GAP = 2.0  # c13: a "large" train/test gap: final test MSE at least this many times the train MSE
 MOST = 0.75  # c27: "partly" when the table motion's conclusion holds in at least this share of the cells
+IRREGULAR = 1.5  # c01/c02: a path code that moves this many times as far as a real one under re-encoding
+EFFECT = 0.05  # the claims' sweeps (one training run per setting): a smaller relative difference is no effect
+TREND = 0.5  # c23: a Spearman correlation at least this counts as "more accurate, better"
 
 # The jumpiness table's per-frame change column, by the names it has had.
 CHANGE = ("mean abs change per frame", "mean |change| per frame")
@@ -321,10 +324,14 @@ class _Run:
         jpe = t.col("jumps per error").astype(float).to_numpy() if t.has("jumps per error") else chg / err
         return pd.DataFrame({"error": err, "change": chg, "jumps per error": jpe}, index=names.to_numpy())
 
-    def regularity(self) -> pd.Series:
-        t = self.t("table_eval_latent_regularity")
-        return pd.Series(t.col("mean deviation / spread").astype(float).to_numpy(),
-                         index=t.col("model").map(header_key).to_numpy())
+    def regularity_test(self) -> pd.DataFrame:
+        """table_claims_regularity by model (index)."""
+        t = self.t("table_claims_regularity").df
+        return t.assign(model=t["model"].map(header_key)).set_index("model")
+
+    def sweep(self) -> pd.DataFrame:
+        """table_claims_sweep by target (index: claims_base, claims_lr_0.001, ..., paper)."""
+        return self.t("table_claims_sweep").df.set_index("target")
 
     def method_by_gap(self, name: str) -> pd.DataFrame:
         """A method x gap table (rows: methods by `header_key`; columns: gap lengths as ints)."""
@@ -377,41 +384,181 @@ def rule(cid: str, text: str):
 
 # Claims that need an experiment this project does not run: the reason.
 NOT_RUN = {
-    "c04_normalisation_small_trainset": "no normalisation ablation (training-set vs all-data statistics) and no "
-                                        "nearest-training-pose distances are computed",
-    "c05_ae_like_pca": "no PCA baseline of the same latent sizes is fitted",
-    "c06_lower_lr_better": "no learning-rate sweep is run (every model trains at the report's 1e-5)",
-    "c07_smaller_batch_better": "no batch-size sweep is run (every model trains at the report's batch size)",
-    "c14_more_data_helps": "no training on more walking trials or more data sets is run",
-    "c17_ae_small_inpaint_diverges": "no table gives the per-frame distance of the ae_small fill to the reference "
-                                     "and to the SLERP fill (Figure 9 only shows it)",
-    "c20_vae_legs_closer_to_real": "no per-joint-group (legs) error of the fills is tabulated",
-    "c21_vae_arm_artefacts": "no per-joint-group (arms) error or arm motion of the fills is tabulated",
-    "c23_better_vae_would_work": "no higher-accuracy VAE (bigger, longer, more data) is trained",
-    "c24_vqvae_less_overfitting": "no VQ-VAE is trained",
+    "c24_vqvae_less_overfitting": "no VQ-VAE is trained: its training path (a codebook, the straight-through "
+                                  "estimator, the commitment loss) is not built yet",
 }
 
 
-@rule("c01_ae_latent_not_regular", "table_eval_latent_regularity, 'mean deviation / spread': reproduces if ae_small's "
-      "real latent paths deviate more from the straight path between their end codes than the vae's, else does "
-      "not reproduce")
+@rule("c01_ae_latent_not_regular", f"table_claims_regularity 're-encoding, path / real' (a code on the straight "
+      f"path between two real codes, decoded and encoded again, moves this many times as far as a real pose's "
+      f"code): two checks, ae_small's above {IRREGULAR:g} (its path codes are not codes the encoder makes) and "
+      f"above the vae's; reproduces if both, partly if one, else does not reproduce")
 def _c01(r: _Run):
-    reg = r.regularity()
-    a, v = reg["ae_small"], reg["vae"]
-    ours = (f"Real test-motion latent paths deviate from the straight interpolation by {_g(a)} (ae_small) and "
-            f"{_g(v)} (vae) of the training codes' spread.")
-    return ours, "reproduces" if a > v else "does not reproduce"
+    reg = r.regularity_test()
+    a, v = reg.loc["ae_small", "re-encoding, path / real"], reg.loc["vae", "re-encoding, path / real"]
+    ours = (f"Re-encoding moves a code on a straight latent path {_g(a)}x as far as a real pose's code for "
+            f"ae_small, {_g(v)}x for the vae; decoded path poses lie {_g(reg.loc['ae_small', 'nearest pose, path / real'])}x "
+            f"(ae_small) and {_g(reg.loc['vae', 'nearest pose, path / real'])}x (vae) as far from the nearest "
+            f"training pose as decoded real codes.")
+    return ours, _grade(int(a > IRREGULAR) + int(a > v), 2)
 
 
-@rule("c02_vae_latent_regular", "table_eval_latent_regularity, 'mean deviation / spread': partly if the vae's latent "
-      "paths deviate less than ae_small's (random-sample plausibility is not measured, so never more than "
-      "partly), else does not reproduce")
+@rule("c02_vae_latent_regular", f"table_claims_regularity, vae: two checks, 're-encoding, path / real' and "
+      f"'nearest pose, path / real' each at most {IRREGULAR:g} (interpolated codes decode to poses the encoder "
+      f"maps back near the same code, and that lie as near the training poses as decoded real codes); reproduces "
+      f"if both, partly if one, else does not reproduce (poses decoded from random N(0, I) samples are not scored)")
 def _c02(r: _Run):
-    reg = r.regularity()
-    a, v = reg["ae_small"], reg["vae"]
-    ours = (f"The vae's real latent paths deviate by {_g(v)} of the codes' spread against ae_small's {_g(a)}; "
-            f"poses decoded from random N(0, I) samples are not scored.")
-    return ours, "partly" if v < a else "does not reproduce"
+    reg = r.regularity_test()
+    re_, near = reg.loc["vae", "re-encoding, path / real"], reg.loc["vae", "nearest pose, path / real"]
+    ours = (f"For the vae, re-encoding moves a path code {_g(re_)}x as far as a real code, and decoded path poses "
+            f"lie {_g(near)}x as far from the nearest training pose as decoded real codes.")
+    return ours, _grade(int(re_ <= IRREGULAR) + int(near <= IRREGULAR), 2)
+
+
+# --- the claims' own experiments (notebook 43) ---
+
+
+@rule("c04_normalisation_small_trainset", f"table_claims_sweep 'test cm' (autoencoding error on the test motions, "
+      f"comparable across normalisations), rows norm: the base (training-set statistics) against 'all' (train + "
+      f"test statistics, the leak, an ablation only): reproduces if the base is worse by more than {EFFECT:.0%}, "
+      f"else does not reproduce (one training run each: smaller differences are not called effects)")
+def _c04(r: _Run):
+    t = r.sweep()
+    base, leak = t.loc["claims_base", "test cm"], t.loc["claims_norm_all", "test cm"]
+    none = t.loc["claims_norm_none", "test cm"] if "claims_norm_none" in t.index else float("nan")
+    ours = (f"Test autoencoding error: {_g(base)} cm with training-set statistics, {_g(leak)} cm with train + test "
+            f"statistics, {_g(none)} cm without normalisation ({_pct(base / leak - 1)} from the leak).")
+    return ours, "reproduces" if base > leak * (1 + EFFECT) else "does not reproduce"
+
+
+@rule("c05_ae_like_pca", f"table_claims_pca 'test mse' of each trained model against the PCA of its latent size: "
+      f"'similar' when within a factor {SIMILAR:g}; reproduces if for every model, partly if for some, else does "
+      f"not reproduce")
+def _c05(r: _Run):
+    t = r.t("table_claims_pca").df
+    trained = t[t["kind"] == "trained"]
+    pca = t[t["kind"] == "PCA"].set_index("latent")
+    parts, ok = [], 0
+    for _, m in trained.iterrows():
+        q = float(m["test mse"]) / float(pca.loc[int(m["latent"]), "test mse"])
+        ok += int(1 / SIMILAR <= q <= SIMILAR)
+        parts.append(f"{m['method']} {_g(float(m['test mse']))} vs PCA {int(m['latent'])} "
+                     f"{_g(float(pca.loc[int(m['latent']), 'test mse']))} ({_g(q)}x)")
+    ours = "Test reconstruction MSE: " + "; ".join(parts) + "."
+    return ours, _grade(ok, len(trained))
+
+
+@rule("c06_lower_lr_better", "table_claims_sweep 'test mse' and 'wall s', the base and its lr rows (same epochs, "
+      "batch and normalisation): reproduces if the final test MSE falls as the learning rate falls, does not "
+      "reproduce if the lowest learning rate ends worst, partly otherwise (at a fixed number of epochs a slower "
+      "training shows as a higher final loss)")
+def _c06(r: _Run):
+    t = r.sweep()
+    d = t[t["sweep"].isin(["base", "lr"])].sort_values("lr")
+    mse = d["test mse"].astype(float).to_numpy()
+    falls = bool(np.all(np.diff(mse) > 0))
+    worst_low = bool(mse[0] == mse.max())
+    ours = ("Final test MSE after the same epochs: " + ", ".join(
+        f"lr {_g(float(x.lr))} {_g(float(x['test mse']))} ({_g(float(x['wall s']))} s)" for _, x in d.iterrows()) + ".")
+    return ours, "reproduces" if falls else "does not reproduce" if worst_low else "partly"
+
+
+@rule("c07_smaller_batch_better", "table_claims_sweep, the base (batch 8) and its batch_size rows at the same "
+      "epochs: two checks, the smallest batch ends with the lowest test MSE, and its training takes the longest "
+      "wall time; reproduces if both, partly if one, else does not reproduce")
+def _c07(r: _Run):
+    t = r.sweep()
+    d = t[t["sweep"].isin(["base", "batch_size"])].sort_values("batch_size")
+    small = d.iloc[0]
+    ok = int(float(small["test mse"]) == d["test mse"].astype(float).min()) + \
+        int(float(small["wall s"]) == d["wall s"].astype(float).max())
+    ours = ("After the same epochs: " + ", ".join(
+        f"batch {int(x.batch_size)} test MSE {_g(float(x['test mse']))} in {_g(float(x['wall s']))} s"
+        for _, x in d.iterrows()) + ".")
+    return ours, _grade(ok, 2)
+
+
+@rule("c14_more_data_helps", f"table_claims_sweep data rows, both scored on walk-mix's CMU test subjects after the "
+      f"same optimiser steps: two checks, more data (walk-mix: CMU + Bandai) lowers the test autoencoding error "
+      f"('test cm') and the train/test gap ('test cm' / 'train cm') each by more than {EFFECT:.0%} against CMU "
+      f"alone; reproduces if both, partly if one, else does not reproduce")
+def _c14(r: _Run):
+    t = r.sweep()
+    more, less = t.loc["claims_data_walk-mix"], t.loc["claims_data_walk-mix-cmu"]
+    g_more, g_less = float(more["test cm"]) / float(more["train cm"]), float(less["test cm"]) / float(less["train cm"])
+    ok = int(float(more["test cm"]) < float(less["test cm"]) * (1 - EFFECT)) + int(g_more < g_less * (1 - EFFECT))
+    ours = (f"On CMU's test subjects: test error {_g(float(more['test cm']))} cm with every walking dataset against "
+            f"{_g(float(less['test cm']))} cm with CMU alone; test / train error {_g(g_more)} against {_g(g_less)}.")
+    return ours, _grade(ok, 2)
+
+
+def _group(r: _Run, method: str, group: str) -> pd.Series:
+    t = r.t("table_claims_joint_groups").df
+    d = t[(t["method"] == method) & (t["group"] == group)]
+    if d.empty:
+        raise Missing(f"table table_claims_joint_groups has no rows for {method} {group}")
+    return d.loc[d["gap"].astype(int).idxmax()]
+
+
+@rule("c17_ae_small_inpaint_diverges", f"table_claims_joint_groups, all joints, the longest gap: two checks, "
+      f"ae_small's error against the reference above SLERP's by more than {EFFECT:.0%}, and its distance from the "
+      f"SLERP fill above SLERP's own error (farther from both than they are from each other); reproduces if both, "
+      f"partly if one, else does not reproduce")
+def _c17(r: _Run):
+    a = _group(r, "ae_small", "all")
+    ok = int(float(a["to reference cm"]) > float(a["SLERP to reference cm"]) * (1 + EFFECT)) + \
+        int(float(a["to SLERP cm"]) > float(a["SLERP to reference cm"]))
+    ours = (f"At gap {int(a['gap'])}: ae_small's fill is {_g(float(a['to reference cm']))} cm from the reference "
+            f"and {_g(float(a['to SLERP cm']))} cm from the SLERP fill; SLERP is {_g(float(a['SLERP to reference cm']))} "
+            f"cm from the reference ({int(a['placements'])} placements).")
+    return ours, _grade(ok, 2)
+
+
+@rule("c20_vae_legs_closer_to_real", "table_claims_joint_groups, legs, the longest gap: two checks, the vae's "
+      "legs nearer the reference than the SLERP fill ('to reference cm' < 'to SLERP cm', the claim's words), and "
+      "nearer the reference than SLERP's legs are (learned something of walking); reproduces if both, partly if "
+      "one, else does not reproduce")
+def _c20(r: _Run):
+    v = _group(r, "vae", "legs")
+    ok = int(float(v["to reference cm"]) < float(v["to SLERP cm"])) + \
+        int(float(v["to reference cm"]) < float(v["SLERP to reference cm"]))
+    ours = (f"At gap {int(v['gap'])}, legs: the vae's fill is {_g(float(v['to reference cm']))} cm from the "
+            f"reference and {_g(float(v['to SLERP cm']))} cm from the SLERP fill; SLERP's legs are "
+            f"{_g(float(v['SLERP to reference cm']))} cm from the reference.")
+    return ours, _grade(ok, 2)
+
+
+@rule("c21_vae_arm_artefacts", f"table_claims_joint_groups, arms, the longest gap: two checks, the vae's arms "
+      f"move faster in the gap than the reference's by more than {EFFECT:.0%} (spurious movement), and their error "
+      f"is above SLERP's arms'; reproduces if both, partly if one, else does not reproduce")
+def _c21(r: _Run):
+    v = _group(r, "vae", "arms")
+    ok = int(float(v["speed cm/frame"]) > float(v["reference speed cm/frame"]) * (1 + EFFECT)) + \
+        int(float(v["to reference cm"]) > float(v["SLERP to reference cm"]))
+    ours = (f"At gap {int(v['gap'])}, arms: the vae's move {_g(float(v['speed cm/frame']))} cm per frame against "
+            f"the reference's {_g(float(v['reference speed cm/frame']))}; error {_g(float(v['to reference cm']))} cm "
+            f"against SLERP's {_g(float(v['SLERP to reference cm']))} cm.")
+    return ours, _grade(ok, 2)
+
+
+@rule("c23_better_vae_would_work", f"table_claims_sweep, every VAE (the sweeps and the paper's), latent "
+      f"in-painting / SLERP at every gap of the table (>= 8 frames): reproduces if some VAE's interval upper end is "
+      f"below 1 at every gap; else partly if the ratio at the longest gap falls with the autoencoding error "
+      f"(Spearman correlation of 'test cm' and the ratio at least {TREND:g}: more accurate, better, though never "
+      f"below SLERP); else does not reproduce")
+def _c23(r: _Run):
+    t = r.sweep()
+    gaps = sorted(int(c.split()[-1]) for c in t.columns if c.startswith("ratio gap "))
+    if not gaps:
+        raise Missing("table table_claims_sweep has no 'ratio gap N' columns")
+    below = t[np.all([t[f"hi gap {g}"].astype(float) < 1 for g in gaps], axis=0)]
+    rho = float(t["test cm"].astype(float).rank().corr(t[f"ratio gap {gaps[-1]}"].astype(float).rank()))
+    best = t.loc[t[f"ratio gap {gaps[-1]}"].astype(float).idxmin()]
+    ours = (f"Over {len(t)} VAEs (test autoencoding error {_g(t['test cm'].min())} to {_g(t['test cm'].max())} cm), "
+            f"{len(below)} beat SLERP at every gap {gaps[0]}-{gaps[-1]} with the interval's upper end; the lowest "
+            f"ratio at gap {gaps[-1]} is {_g(float(best[f'ratio gap {gaps[-1]}']))} ({best.name}); Spearman "
+            f"correlation of error and ratio {_g(rho)}.")
+    return ours, "reproduces" if len(below) else "partly" if rho >= TREND else "does not reproduce"
 
 
 @rule("c03_no_temporal_long_gaps", "Tables 1a/1b/2 'latent loss' at steps 32, 64, 128, and table_inbetween_pos_"
@@ -470,14 +617,15 @@ def _c09(r: _Run):
     return ours, _grade(ok, 2)
 
 
-@rule("c10_ae_large_smooth", "table_autoencode_jumpiness, 'mean error' and 'mean abs change per frame': reproduces if "
+@rule("c10_ae_large_smooth", "table_autoencode_jumpiness, 'mean error' and the jitter family's one metric, "
+      "'jumps per error' (mean change of the error per frame / mean error: a jump, not an offset): reproduces if "
       "ae_large has the lowest of both among the three models, partly if one, else does not reproduce")
 def _c10(r: _Run):
     j = r.jumpiness()
-    ok = int(j["error"].idxmin() == "ae_large") + int(j["change"].idxmin() == "ae_large")
-    ours = (f"Autoencoding the test motion, ae_large's mean error is {_g(j.loc['ae_large', 'error'])} and its mean "
-            f"change per frame {_g(j.loc['ae_large', 'change'])} (lowest error: {j['error'].idxmin()}; lowest "
-            f"change per frame: {j['change'].idxmin()}).")
+    ok = int(j["error"].idxmin() == "ae_large") + int(j["jumps per error"].idxmin() == "ae_large")
+    ours = (f"Autoencoding the test motion, ae_large's mean error is {_g(j.loc['ae_large', 'error'])} and its jumps "
+            f"per error {_g(j.loc['ae_large', 'jumps per error'])} (lowest error: {j['error'].idxmin()}; lowest "
+            f"jumps per error: {j['jumps per error'].idxmin()}).")
     return ours, _grade(ok, 2)
 
 
@@ -543,13 +691,14 @@ def _c15(r: _Run):
     return ours, _grade(ok, 2)
 
 
-@rule("c16_ae_small_jittery", "table_autoencode_jumpiness 'mean abs change per frame': reproduces if ae_small's is "
-      "the highest of the three models, partly if above ae_large's only, else does not reproduce")
+@rule("c16_ae_small_jittery", "table_autoencode_jumpiness, the jitter family's one metric 'jumps per error' "
+      "(mean change of the error per frame / mean error): reproduces if ae_small's is the highest of the three "
+      "models, partly if above the vae's only, else does not reproduce")
 def _c16(r: _Run):
-    j = r.jumpiness()["change"]
+    j = r.jumpiness()["jumps per error"]
     verdict = ("reproduces" if j.idxmax() == "ae_small" else
-               "partly" if j["ae_small"] > j["ae_large"] else "does not reproduce")
-    ours = (f"Mean change of the autoencoding error per frame: ae_small {_g(j['ae_small'])}, ae_large "
+               "partly" if j["ae_small"] > j["vae"] else "does not reproduce")
+    ours = (f"Jumps per error of the autoencoded test motion: ae_small {_g(j['ae_small'])}, ae_large "
             f"{_g(j['ae_large'])}, vae {_g(j['vae'])}.")
     return ours, verdict
 
@@ -571,17 +720,16 @@ def _c18(r: _Run):
     return ours, _grade(ok, 3)
 
 
-@rule("c19_vae_blends_without_jitter", "table_autoencode_jumpiness 'mean abs change per frame' / 'mean error' (its "
-      "'jumps per error' column where present): reproduces if the vae's ratio is below ae_small's and its mean "
-      "change per frame too, partly if one, else does not reproduce")
+@rule("c19_vae_blends_without_jitter", "table_autoencode_jumpiness, the jitter family's one metric 'jumps per "
+      "error' (mean change of the error per frame / mean error): reproduces if the vae's is the lowest of the "
+      "three models, partly if below ae_small's only, else does not reproduce")
 def _c19(r: _Run):
-    j = r.jumpiness()
-    ok = int(j.loc["vae", "jumps per error"] < j.loc["ae_small", "jumps per error"]) + \
-        int(j.loc["vae", "change"] < j.loc["ae_small", "change"])
-    ours = (f"Mean change per frame over mean error: vae {_g(j.loc['vae', 'jumps per error'])}, ae_small "
-            f"{_g(j.loc['ae_small', 'jumps per error'])}; mean change per frame {_g(j.loc['vae', 'change'])} vs "
-            f"{_g(j.loc['ae_small', 'change'])}.")
-    return ours, _grade(ok, 2)
+    j = r.jumpiness()["jumps per error"]
+    verdict = ("reproduces" if j.idxmin() == "vae" else
+               "partly" if j["vae"] < j["ae_small"] else "does not reproduce")
+    ours = (f"Jumps per error of the autoencoded test motion: vae {_g(j['vae'])}, ae_small {_g(j['ae_small'])}, "
+            f"ae_large {_g(j['ae_large'])}.")
+    return ours, verdict
 
 
 @rule("c22_vae_not_better_than_linear", "Table 2 'difference' (linear - latent) at every step >= 2 (step 1 has no "
@@ -599,16 +747,16 @@ def _c22(r: _Run):
     return ours, verdict
 
 
-@rule("c25_vae_combats_ae_problems", "three checks, vae against ae_small: table_eval_latent_regularity 'mean "
-      "deviation / spread' lower; table_autoencode_jumpiness jumps per error ('mean abs change per frame' / 'mean "
-      "error') lower; Table 2 'difference' positive (vae beats SLERP) at some step (joint groups are not "
-      "tabulated); reproduces if all three, partly if one or two, else does not reproduce")
+@rule("c25_vae_combats_ae_problems", "three checks, vae against ae_small, each on its family's one metric: "
+      "latent regularity, table_claims_regularity 're-encoding, path / real' lower; jitter, "
+      "table_autoencode_jumpiness 'jumps per error' lower; Table 2 'difference' positive (vae beats SLERP) at some "
+      "step; reproduces if all three, partly if one or two, else does not reproduce")
 def _c25(r: _Run):
-    reg, j, t = r.regularity(), r.jumpiness(), r.inpaint("vae")
-    checks = [reg["vae"] < reg["ae_small"],
-              j.loc["vae", "jumps per error"] < j.loc["ae_small", "jumps per error"],
+    reg, j, t = r.regularity_test(), r.jumpiness(), r.inpaint("vae")
+    rv, ra = reg.loc["vae", "re-encoding, path / real"], reg.loc["ae_small", "re-encoding, path / real"]
+    checks = [rv < ra, j.loc["vae", "jumps per error"] < j.loc["ae_small", "jumps per error"],
               bool((t.loc[[s for s in t.index if s >= 2], "difference"] > 0).any())]
-    ours = (f"vae vs ae_small: latent path deviation {_g(reg['vae'])} vs {_g(reg['ae_small'])}, jumps per error "
+    ours = (f"vae vs ae_small: re-encoding path / real {_g(rv)} vs {_g(ra)}, jumps per error "
             f"{_g(j.loc['vae', 'jumps per error'])} vs {_g(j.loc['ae_small', 'jumps per error'])}; the vae beats "
             f"SLERP at {_n(int((t['difference'] > 0).sum()), 'step')} of Table 2.")
     return ours, _grade(sum(map(bool, checks)), 3)

@@ -202,3 +202,30 @@ def mix_bodies_figure(out: Outputs, role: str, motions: dict, seconds: float = 1
 
     png = figure_side_by_side(motions, out.path(role), seconds=seconds)
     return out.record_figure(png, role, walks=", ".join(motions), seconds=seconds)
+
+
+def claims_vae_figure(out: Outputs, role: str, sweep, gaps, model: str = "vae"):
+    """c23: each VAE's latent in-painting / SLERP against its autoencoding error on the test motions, one panel per
+    gap, the interval's upper end as a bar; sweep: claims.sweep_table's rows."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(gaps), figsize=(4.4 * len(gaps), 3.8), sharey=True, squeeze=False)
+    marks = {"base": "o", "paper": "*", "lr": "v", "batch_size": "^", "epochs": "s", "norm": "D", "data": "P"}
+    for ax, g in zip(axes[0], gaps):
+        for sweep_name, d in sweep.groupby("sweep", sort=False):
+            x, y, hi = d["test cm"], d[f"ratio gap {g}"], d[f"hi gap {g}"]
+            ax.errorbar(x, y, yerr=[0 * y, hi - y], fmt=marks.get(sweep_name, "o"), ms=8 if sweep_name == "paper"
+                        else 6, capsize=2, label=sweep_name)
+            for xi, yi, s in zip(x, y, d["setting"]):
+                if s not in ("base", "paper"):
+                    ax.annotate(str(s), (xi, yi), xytext=(4, 3), textcoords="offset points", fontsize=7)
+        ax.axhline(1.0, color="r", lw=1)
+        ax.set_title(f"gap {g} frames")
+        ax.set_xlabel(f"{model} autoencoding error, test (cm)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("latent in-painting / SLERP")
+    axes[0, 0].set_ylim(bottom=0)
+    axes[0, -1].legend(fontsize=8, loc="lower right")
+    fig.suptitle(f"{out.artifact(role).number}: does a more accurate {model} in-paint? (below 1: better than SLERP)")
+    fig.tight_layout()
+    return out.save_figure(fig, role, model=model)

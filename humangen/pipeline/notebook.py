@@ -92,6 +92,18 @@ class Run:
                                                profile=self.prof["name"])
                 for k in seeds_of(self.prof)}
 
+    def claim_models(self) -> dict:
+        """target -> (setting, checkpoint, the dataset it trained on) for every setting of the profile's `claims`
+        section (pipeline.claims.sweep_specs), each trained once into the store."""
+        from .claims import claim_dataset, sweep_specs
+
+        load, out = models._loader(), {}
+        for t, spec in sweep_specs(self.prof).items():
+            ds = claim_dataset(spec, load)
+            out[t] = (spec, models.pose_checkpoint(ds, spec["model"], spec["hp"], self.prof["models_dir"], self.seed,
+                                                   store=self.store, profile=self.prof["name"], as_name=t), ds)
+        return out
+
     def gated_checkpoint(self, ck: dict, ds: Dataset) -> dict:
         """ck with its on/off gate fitted on its validation trials of ds (models.gated_checkpoint), kept in the
         profile's store."""

@@ -17,7 +17,8 @@ from ..summaries import GOALS, MIN_PLACEMENTS, MIN_TRIALS, MIX_ABLATION_FROM_S, 
 MODELS = ("ae_large", "ae_small", "vae")  # the report's three pose models, in the report's order
 
 SECTIONS = ["Data", "Models and training", "Autoencoding", "In-painting (the report's protocol)",
-            "Evaluation on the whole test split", "Sequence in-betweening", "Every walking dataset"]
+            "Evaluation on the whole test split", "Sequence in-betweening", "Every walking dataset",
+            "The report's open questions"]
 
 _KINDS = {"figure": "figures/{key}.png", "table": "tables/{key}.csv", "rows": "tables/{key}.csv.gz",
           "model": "models/{key}.pt"}
@@ -85,7 +86,7 @@ _METRICS_CAPTION = ("{what}, {protocol} protocol, every test motion of {dataset}
                     "in seconds at the data's {fps:g} fps, in frames on the top axis.")
 
 
-DATA, TRAIN, AUTO, INPAINT, EVAL, SEQ, MIX = SECTIONS
+DATA, TRAIN, AUTO, INPAINT, EVAL, SEQ, MIX, CLAIMS = SECTIONS
 
 # --- 00_data ---------------------------------------------------------------------------------------------------
 _add("table_data_split", "table", DATA, "00_data", "Trials, frames and seconds per split; subjects in each.",
@@ -229,6 +230,36 @@ _add("inbetween_mix", "model", MIX, "42_walk_mix", "The in-betweener trained on 
      "`humangen inpaint`'s default model (weights and config, no optimiser state).", role="mix_model")
 
 
+# --- 43_claims --------------------------------------------------------------------------------------------------
+_add("table_claims_sweep", "table", CLAIMS, "43_claims", "The claims' sweeps of the {model}'s training (the "
+     "profile's `claims` section; each setting the base recipe with one entry replaced, trained once into the "
+     "store; the paper profile's own {model} in the row `paper`): epochs, batch size, learning rate, wall seconds "
+     "of its training, final train and test MSE of normalised poses (comparable within one normalisation only), "
+     "test / train MSE, autoencoding error in cm on training and test motions (comparable across normalisations "
+     "and data), and latent in-painting / SLERP mean joint position error per gap (missing frames, keyframes "
+     "protocol) with the paired 95% interval's upper end (hi) over n placements. The data settings are scored on "
+     "walk-mix's CMU test subjects, the others on {dataset}'s test split.", "Table 20")
+_add("fig22_claims_vae_accuracy", "figure", CLAIMS, "43_claims", "c23, a more accurate VAE: latent in-painting / "
+     "SLERP (mean joint position error, keyframes protocol; bars: paired 95% interval) against the VAE's "
+     "autoencoding error on the test motions (cm), one point per VAE of Table 20, one panel per gap; below the "
+     "red line latent in-painting would beat SLERP.", "Figure 22")
+_add("table_claims_pca", "table", CLAIMS, "43_claims", "c05, an autoencoder like PCA: the paper's pose models "
+     "beside a PCA of each one's latent size fitted on the same normalised training poses: reconstruction MSE on "
+     "train and test (the models' training unit), autoencoding error on the test motions (cm), and latent "
+     "in-painting / SLERP per gap with the interval's upper end (a PCA's latent interpolation is the projection "
+     "of the poses' own linear interpolation).", "Table 21")
+_add("table_claims_regularity", "table", CLAIMS, "43_claims", "c01 and c02, latent regularity tested by "
+     "re-encoding: codes on straight latent paths between test keyframes {gap} frames apart (7 inner points of "
+     "{pairs} pairs) and the codes of real test poses, each decoded and encoded again. Re-encoding: the code's "
+     "mean distance from its re-encoding over the training codes' spread; nearest pose: the decoded pose's mean "
+     "distance (normalised features) from its nearest training pose; path / real: the path's value over the real "
+     "poses' (about 1: interpolated codes decode to poses like real ones).", "Table 22")
+_add("table_claims_joint_groups", "table", CLAIMS, "43_claims", "c17, c20 and c21, the fills per joint group: "
+     "mean joint position error (cm) of each fill in the gap against the reference (to reference) and against the "
+     "SLERP fill (to SLERP), SLERP's own error beside, and the group's mean speed in the gap (cm per frame) "
+     "against the reference's; every test motion of {dataset}, gaps placed end to end, keyframes protocol.",
+     "Table 23")
+
 BY_KEY = {a.key: a for a in ARTIFACTS}
 
 
@@ -263,5 +294,6 @@ def expected(prof: dict) -> list[Artifact]:
     """Every artefact a run of the profile writes: its models' and, with an `inbetween` section, notebook 41's, and
     with a `mix` section too, notebook 42's."""
     return [a for a in ARTIFACTS if a.fields.get("model", MODELS[0]) in prof["models"]
+            and (a.notebook != "43_claims" or bool(prof.get("claims")))
             and (a.notebook != "41_inbetweening" or "inbetween" in prof)
             and (a.notebook != "42_walk_mix" or ("inbetween" in prof and "mix" in prof))]

@@ -27,3 +27,18 @@ mix:
   ablations:
     cmu: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}
     small: {arch: {d_model: 64, n_layers: 2, d_ff: 128}}
+# claims (notebook 43): the paper profile's sweeps, shortened
+claims:
+  model: vae
+  base: {epochs: 3, batch_size: 8, lr: 1.0e-4}
+  sweeps:
+    lr: [1.0e-3]
+    batch_size: [128]
+    norm: [all, none]
+    data: [walk-mix-cmu, walk-mix]
+  data:
+    walk-mix: {dataset: walk-mix, dataset_args: {}}
+    walk-mix-cmu: {dataset: walk-mix, dataset_args: {sources: [cmu]}, epochs: 12}
+  gaps: [8, 16, 32]
+  stride_scale: 8.0
+  regularity_gap: 16
