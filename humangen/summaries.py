@@ -269,7 +269,8 @@ def over_seeds(per_seed: dict, keys, verdicts, values, flags=()):
     rows = []
     for _, r in first.iterrows():
         key = tuple(r[k] for k in keys) if len(keys) > 1 else r[keys[0]]
-        per = [idx[k].loc[key] for k in seeds]
+        have = [k for k in seeds if key in idx[k].index]  # a model may be trained with fewer seeds
+        per = [idx[k].loc[key] for k in have]
         row = r.to_dict()
         for col in verdicts:
             vs = [str(p[col]) for p in per]
@@ -281,7 +282,7 @@ def over_seeds(per_seed: dict, keys, verdicts, values, flags=()):
             xs = [float(p[col]) for p in per]
             row[f"{col}, seed mean"] = sum(xs) / len(xs)
             row[f"{col}, seed min"], row[f"{col}, seed max"] = min(xs), max(xs)
-        row["seeds"] = len(seeds)
+        row["seeds"] = len(have)
         row["seed verdicts"] = " / ".join(str(p[verdicts[0]]) for p in per) if verdicts else ""
         rows.append(row)
     return pd.DataFrame(rows)
@@ -295,11 +296,13 @@ def seed_spread(per_seed: dict, keys, value: str = "ratio"):
     seeds = list(per_seed)
     first = per_seed[seeds[0]]
     out = first[list(keys)].copy().reset_index(drop=True)
-    for k in seeds:
+    for k in seeds:  # NaN where a model was not trained with seed k
         v = per_seed[k].set_index(list(keys))[value]
-        out[f"seed {k}"] = [float(v.loc[tuple(r) if len(keys) > 1 else r[0]])
-                            for r in out[list(keys)].itertuples(index=False)]
+        out[f"seed {k}"] = [float(v.loc[key]) if key in v.index else float("nan")
+                            for key in (tuple(r) if len(keys) > 1 else r[0]
+                                        for r in out[list(keys)].itertuples(index=False))]
     cols = [f"seed {k}" for k in seeds]
+    out["seeds"] = out[cols].notna().sum(axis=1)
     out["seed mean"] = out[cols].mean(axis=1)
     out["seed range"] = out[cols].max(axis=1) - out[cols].min(axis=1)
     for c in ("lo", "hi", "n", "trials"):

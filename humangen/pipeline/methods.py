@@ -117,11 +117,11 @@ def mix_seed_ratios(ds: Dataset, checkpoints: dict, bodies: dict, shipped: pd.Da
     model name -> the body it was trained on. Every seed is scored on the same placements of ds's test split."""
     from .tables import mix_ratios
 
-    seeds = list(next(iter(checkpoints.values())))
+    seeds = list(dict.fromkeys(k for cks in checkpoints.values() for k in cks))
     out = {seeds[0]: shipped}
-    for k in seeds[1:]:
-        fills = seed_methods({name: (cks[k], bodies[name]) for name, cks in checkpoints.items()})
-        rows = pd.concat([E.evaluate(ds, fills[p], gaps, protocol=p, stride_scale=stride_scale) for p in E.PROTOCOLS],
-                         ignore_index=True)
-        out[k] = mix_ratios(rows, list(checkpoints), n_boot, seed)
+    for k in seeds[1:]:  # a model trained with fewer seeds is left out of the seeds it lacks
+        have = {name: (cks[k], bodies[name]) for name, cks in checkpoints.items() if k in cks}
+        rows = pd.concat([E.evaluate(ds, seed_methods(have)[p], gaps, protocol=p, stride_scale=stride_scale)
+                          for p in E.PROTOCOLS], ignore_index=True)
+        out[k] = mix_ratios(rows, list(have), n_boot, seed)
     return out

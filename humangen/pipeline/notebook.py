@@ -90,7 +90,7 @@ class Run:
         return {k: models.inbetween_checkpoint(data, hp, self.prof["models_dir"], k, store=self.store,
                                                name=which if k == self.seed else f"{which}_seed{k}",
                                                profile=self.prof["name"])
-                for k in seeds_of(self.prof)}
+                for k in seeds_of(self.prof, which)}
 
     def claim_models(self) -> dict:
         """target -> (setting, checkpoint, the dataset it trained on) for every setting of the profile's `claims`

@@ -215,14 +215,14 @@ def mix_specs() -> list[Number]:
                            f"{model}: {name}: verdict (summaries' rules)"),
                     Number(f"mixgoal{i}_{short}_hi", goal, {"goal": name, "model": model}, "hi", ".3f",
                            f"{model}: {name}: the deciding gap's interval upper end"),
+                    Number(f"mixgoal{i}_{short}_seeds", goal, {"goal": name, "model": model}, "seeds", "d",
+                           f"{model}: training seeds"),
                     Number(f"mixgoal{i}_{short}_seed_verdicts", goal, {"goal": name, "model": model},
                            "seed verdicts", "text", f"{model}: {name}: each seed's verdict"),
                     Number(f"mixgoal{i}_{short}_seedmin", goal, {"goal": name, "model": model}, "ratio, seed min",
                            ".3f", f"{model}: {name}: the deciding gap's lowest ratio over seeds"),
                     Number(f"mixgoal{i}_{short}_seedmax", goal, {"goal": name, "model": model}, "ratio, seed max",
                            ".3f", f"{model}: {name}: the deciding gap's highest ratio over seeds")]
-        out.append(Number(f"mixgoal{i}_seeds", goal, {"goal": name, "model": "walk-mix"}, "seeds", "d",
-                          f"training seeds, {name}"))
         out.append(Number(f"mixgoal{i}_limit", goal, {"goal": name, "model": "walk-mix"}, "limit", ".2f",
                           f"limit, {name}"))
     for p in PROTOCOLS:

@@ -71,10 +71,14 @@ def check_numbers(prof: dict, where) -> None:
             _positive(f"{where}: models.{name}.{k}", hp.get(k))
         _positive(f"{where}: models.{name}.lr", hp.get("lr"), float)
     seeds = prof.get("seeds") or []
-    if not isinstance(seeds, list) or any(isinstance(k, bool) or not isinstance(k, int) or k < 0 for k in seeds) \
-            or len(set(seeds)) != len(seeds) or prof.get("seed") in seeds:
-        raise ProfileError(f"{where}: seeds must be a list of distinct non-negative integers other than seed "
-                           f"{prof.get('seed')!r}, got {seeds!r}")
+    if isinstance(seeds, dict) and set(seeds) - set(HEADLINE):
+        raise ProfileError(f"{where}: seeds names {sorted(set(seeds) - set(HEADLINE))}; the headline models are "
+                           f"{list(HEADLINE)}")
+    for lst in (seeds.values() if isinstance(seeds, dict) else [seeds]):
+        if not isinstance(lst, list) or any(isinstance(k, bool) or not isinstance(k, int) or k < 0 for k in lst) \
+                or len(set(lst)) != len(lst) or prof.get("seed") in lst:
+            raise ProfileError(f"{where}: seeds must be a list (or per headline model a list) of distinct "
+                               f"non-negative integers other than seed {prof.get('seed')!r}, got {seeds!r}")
     sections = [("inbetween", prof.get("inbetween"))] + [("mix.inbetween", (prof.get("mix") or {}).get("inbetween"))]
     for name, hp in sections:
         if hp is None:
@@ -159,11 +163,17 @@ def mix_ablations(prof: dict) -> list[str]:
 HEADLINE = ("inbetween", "inbetween_mix")
 
 
+def _extra_seeds(prof: dict, target: str) -> list[int]:
+    """The profile's `seeds` for one headline target: a list (both models) or a mapping target -> list."""
+    seeds = prof.get("seeds") or []
+    return list(seeds.get(target) or []) if isinstance(seeds, dict) else list(seeds)
+
+
 def seed_targets(prof: dict) -> list[str]:
     """The extra-seed trainings of the headline in-betweeners: <target>_seed<k> for each of the profile's `seeds`
     (the profile's own `seed` is the target itself, the shipped model)."""
     present = [t for t in HEADLINE if (t == "inbetween" and "inbetween" in prof) or (t == "inbetween_mix" and "mix" in prof)]
-    return [f"{t}_seed{k}" for t in present for k in (prof.get("seeds") or [])]
+    return [f"{t}_seed{k}" for t in present for k in _extra_seeds(prof, t)]
 
 
 def seed_of(target: str) -> tuple[str, int | None]:
@@ -174,9 +184,9 @@ def seed_of(target: str) -> tuple[str, int | None]:
     return target, None
 
 
-def seeds_of(prof: dict) -> list[int]:
+def seeds_of(prof: dict, target: str) -> list[int]:
     """Every seed a headline in-betweener is trained with, the profile's own first."""
-    return [int(prof["seed"]), *(int(k) for k in prof.get("seeds") or [])]
+    return [int(prof["seed"]), *(int(k) for k in _extra_seeds(prof, target))]
 
 
 def relative(path: str | Path) -> str:
