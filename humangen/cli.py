@@ -75,13 +75,16 @@ def _output_path(args) -> Path:
 
 
 def _source(skeleton):
-    """The joint map of the skeleton; an unknown one is a one-line error naming the supported maps."""
+    """The joint map of the skeleton; an unknown one is a one-line error naming the supported maps, one whose names
+    fit a map but whose hierarchy does not says which joint hangs where."""
     import re
 
-    from .retarget import RetargetError, source_of, supported_sources
+    from .retarget import HierarchyMismatch, RetargetError, source_of, supported_sources
 
     try:
         return source_of(skeleton)
+    except HierarchyMismatch:
+        raise
     except RetargetError:
         names = ", ".join(re.findall(r"^\s*- (\w+):", supported_sources(), flags=re.M))
         shown = ", ".join(skeleton.names[:6]) + (", ..." if skeleton.n_joints > 6 else "")
@@ -110,10 +113,67 @@ def _warn_long_gaps(gaps, fps: float, cfg: dict) -> None:
               "--method slerp)", file=sys.stderr)
 
 
+_MAX_RATE_RATIO = 1000.0  # real files are 24-480 fps against a 30 or 120 fps model: 16x at most
+
+
+def _at_edge(motion, gaps, rate: float):
+    """The motion, extended past its last frame where the model's rate needs it: resampled to `rate`, a gap that
+    ends near the last frame has its keyframe at the first model frame at or after STOP, which can lie after the
+    file's last frame (3:341 of 344 frames at 120 fps: model frame 86 is input frame 344). The added frames carry on
+    at the last two frames' velocity (held, when the one before the last is inside a gap); the caller crops the
+    result back. A rate that far from the model's is refused here, before resampling allocates for it."""
+    import numpy as np
+
+    ratio = motion.fps / rate  # input frames per model frame
+    if not 1.0 / _MAX_RATE_RATIO <= ratio <= _MAX_RATE_RATIO:
+        raise ValueError(f"{motion.source.get('path', 'the motion')}: its {motion.fps:g} fps is over "
+                         f"{_MAX_RATE_RATIO:g} times {'above' if ratio > 1 else 'below'} the model's {rate:g} fps; "
+                         "check its Frame Time (or fill with --method slerp)")
+    if abs(ratio - 1.0) < 1e-9:
+        return motion
+    t = motion.n_frames
+    hb = int(np.ceil(max(b for _, b in gaps) * (rate / motion.fps) - 1e-9))  # STOP as the fill maps it
+    k = max(0, int(np.ceil(hb * ratio - (t - 1) - 1e-6)))
+    while len(np.arange(0.0, t + k - 1 + 1e-9, ratio)) - 1 < hb:  # the resampled length, as resample computes it
+        k += 1
+    if k == 0:
+        return motion
+    in_gap = any(a < t - 2 < b for a, b in gaps)
+    step = np.eye(3) if in_gap else np.swapaxes(motion.lrot[t - 2], -1, -2) @ motion.lrot[t - 1]  # (J, 3, 3)
+    lrot, root = [motion.lrot[t - 1]], [motion.root_pos[t - 1]]
+    v = 0.0 if in_gap else motion.root_pos[t - 1] - motion.root_pos[t - 2]
+    for _ in range(k):
+        lrot.append(lrot[-1] @ step)
+        root.append(root[-1] + v)
+    jt = None
+    if motion.joint_trans is not None:
+        w = 0.0 if in_gap else motion.joint_trans[t - 1] - motion.joint_trans[t - 2]
+        jt = np.concatenate([motion.joint_trans, motion.joint_trans[t - 1] + w * np.arange(1, k + 1)[:, None, None]])
+    return replace(motion, lrot=np.concatenate([motion.lrot, np.stack(lrot[1:])]),
+                   root_pos=np.concatenate([motion.root_pos, np.stack(root[1:])]), joint_trans=jt)
+
+
+def _about(path, e: Exception) -> str:
+    """An error's message about the file at `path`, naming it once."""
+    msg = str(e)
+    return msg if msg.startswith(str(path)) else f"{path}: {msg}"
+
+
+def _write(text: str, out_path: Path) -> None:
+    """Write the output atomically; a failure names -o, not the hidden temporary file beside it."""
+    from .atomic import atomic_path
+
+    try:
+        with atomic_path(out_path) as tmp:
+            tmp.write_text(text, encoding="utf-8", newline="")
+    except OSError as e:
+        raise OSError(f"-o {out_path}: cannot write it: {e.strerror or e}") from None
+
+
 def cmd_inpaint(args) -> int:
     from .device import resolve as resolve_device
     from .fills import InbetweenFill, RetargetedFill, fill_slerp
-    from .io.bvh import read_bvh, write_bvh
+    from .io.bvh import filled_text, read_bvh
     from .retarget import shared_body
 
     out_path = _output_path(args)
@@ -141,19 +201,24 @@ def cmd_inpaint(args) -> int:
         body = shared_body()
         on_shared = fill.config["skeleton"] == body.signature()
         try:
+            extended = _at_edge(motion, gaps, rate)
             if on_shared and motion.skeleton.signature() != body.signature():
                 source = _source(motion.skeleton)
                 motion = replace(motion, up_axis=up_axis(args.up_axis, source))
-                out = RetargetedFill(fill, body)(motion, gaps, root="lerp")
+                extended = replace(extended, up_axis=motion.up_axis)
+                out = RetargetedFill(fill, body)(extended, gaps, root="lerp")
                 via = f", retargeted {source.name} -> shared body -> {source.name}"
             else:
-                out = fill(motion, gaps, root="lerp")
+                out = fill(extended, gaps, root="lerp")
                 via = ""
+            out = out[:motion.n_frames]
         except ValueError as e:  # the fill's own message, with the file it is about
-            raise ValueError(f"{args.input}: {e}") from None
+            raise ValueError(_about(args.input, e)) from None
         used = f"model {ckpt}" + (f" (resampled {motion.fps:g} -> {rate:g} -> {motion.fps:g} fps{via})"
                                   if abs(rate - motion.fps) > 1e-6 else f" ({via[2:]})" if via else "")
-    write_bvh(out, out_path)
+    # the input's own lines for every frame outside the gaps: its values, Euler branches and line ends as written
+    text = filled_text(out, args.input, [f for a, b in gaps for f in range(a + 1, b)])
+    _write(text, out_path)
     n = sum(b - a - 1 for a, b in gaps)
     print(f"filled {n} frames in {len(gaps)} gap(s) of {args.input} with {used}; wrote {out_path}")
     return 0

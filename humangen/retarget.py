@@ -218,6 +218,10 @@ class RetargetError(ValueError):
     pass
 
 
+class HierarchyMismatch(RetargetError):
+    """The joint names fit a map but the skeleton is not built as the map expects (the message says where)."""
+
+
 def register_source(name: str, joints: dict, up_axis: int = 1, description: str = "", seed: dict | None = None,
                     template: dict | None = None, template_unit_cm: float = 1.0, keep_pitch=()) -> SourceMap:
     """Add a joint map for your own skeleton: `joints` maps your joint names onto SHARED_JOINTS (one joint must
@@ -240,10 +244,79 @@ def supported_sources() -> str:
     return "\n".join(f"  - {m.name}: {m.description}" for m in _SOURCES.values())
 
 
+def _hierarchy_problem(sk: Skeleton, smap: SourceMap) -> str | None:
+    """Why the skeleton is not the one smap's names promise, or None. Names alone would take CMU's names on another
+    tree (every joint a child of Hips, one leg's labels swapped) as CMU and retarget nonsense, so each mapped
+    joint's nearest mapped ancestor must be the joint mapped onto its shared joint's nearest mapped ancestor
+    (joints a map drops, like CMU's LHipJoint or Bandai's clavicles, may sit between); and the rest pose must not be
+    the mirror image of the body (every left and right label swapped: same tree, other handedness)."""
+    mapped = {s: t for s, t in smap.joints.items() if s in sk.names}
+    src_of = {t: s for s, t in mapped.items()}
+    wrong = []
+    for s, t in mapped.items():
+        a = _SHARED_PARENT.get(t)
+        while a is not None and a not in src_of:
+            a = _SHARED_PARENT.get(a)
+        want = src_of.get(a)
+        p = int(sk.parents[sk.names.index(s)])
+        while p >= 0 and sk.names[p] not in mapped:
+            p = int(sk.parents[p])
+        got = sk.names[p] if p >= 0 else None
+        if got != want:
+            wrong.append(f"joint '{s}' hangs under {repr(got) if got else 'no mapped joint'}, where the {smap.name} "
+                         f"map has it under {repr(want) if want else 'no mapped joint (it is the top)'}")
+    if wrong:
+        more = f" (and {len(wrong) - 1} more)" if len(wrong) > 1 else ""
+        return f"{wrong[0]}{more}"
+    if _handedness(sk, smap) < -0.3:
+        return ("its rest pose is the mirror image of the body the names describe (left and right labels "
+                "swapped?): in it the left hip, the head and the toes make a left-handed frame")
+    return None
+
+
+def _handedness(sk: Skeleton, smap: SourceMap) -> float:
+    """cos of the angle between (left hip - right hip) x (head - hips) and the toes' direction in the seed pose:
+    near +1 for a body (0.95 on CMU, 0.56 on Bandai, 0.9 on the SMPL template), negative for its mirror image;
+    0 where the joints are not all mapped or the pose is degenerate (zero offsets), so nothing is refused then."""
+    need = ["Hips", "Head", "LeftUpLeg", "RightUpLeg", "LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase"]
+    src_of = {t: s for s, t in smap.joints.items() if s in sk.names}
+    if smap is _SHARED_MAP or not set(need) <= set(src_of) or (not sk.offsets_known and smap.template is None):
+        return 0.0
+    seed = np.broadcast_to(np.eye(3), (sk.n_joints, 3, 3)).copy()
+    for n, q in (smap.seed or {}).items():
+        if n in sk.names:
+            seed[sk.names.index(n)] = rot.quat_to_matrix(np.asarray(q, dtype=np.float64))
+    g = np.empty_like(seed)  # the seed pose as _rest_alignment starts from it
+    for i, p in enumerate(sk.parents):
+        g[i] = seed[i] if p < 0 else g[p] @ seed[p].T @ seed[i]
+    pos = _positions(sk, _offsets(sk, smap), g)
+    at = {n: pos[sk.names.index(src_of[n])] for n in need}
+    c = np.cross(at["LeftUpLeg"] - at["RightUpLeg"], at["Head"] - at["Hips"])
+    f = at["LeftToeBase"] - at["LeftFoot"] + at["RightToeBase"] - at["RightFoot"]
+    n = np.linalg.norm(c) * np.linalg.norm(f)
+    return float(c @ f / n) if n > 1e-12 else 0.0
+
+
+_CHECKED: dict = {}
+
+
+def _checked(sk: Skeleton, smap: SourceMap) -> str | None:
+    """_hierarchy_problem, once per skeleton and map (a dataset retargets hundreds of motions of one skeleton)."""
+    key = _key(sk, smap)
+    if key not in _CHECKED:
+        _CHECKED[key] = _hierarchy_problem(sk, smap)
+    return _CHECKED[key]
+
+
 def source_of(skeleton: Skeleton) -> SourceMap:
-    """The joint map that fits a skeleton, chosen from its joint names (the shared body itself maps to itself)."""
+    """The joint map that fits a skeleton, chosen from its joint names and checked against its hierarchy (the
+    shared body itself maps to itself); a skeleton whose names fit a map but whose tree or handedness does not is
+    a HierarchyMismatch saying which joint hangs where."""
     names = list(skeleton.names)
     if names == SHARED_JOINTS:
+        problem = _checked(skeleton, _SHARED_MAP)
+        if problem:
+            raise HierarchyMismatch(f"the joint names are the shared body's, but {problem}")
         return _SHARED_MAP
     fits = [m for m in _SOURCES.values() if set(m.joints) <= set(names)]
     if not fits:
@@ -253,7 +326,14 @@ def source_of(skeleton: Skeleton) -> SourceMap:
             "To use your own data: train on its own skeleton with the 'bvh-folder' dataset (no retargeting), or map "
             "it onto the shared body with humangen.retarget.register_source(name, {your_joint: shared_joint, ...}, "
             f"up_axis=...), the shared joints being {SHARED_JOINTS}.")
-    return max(fits, key=lambda m: len(m.joints))
+    fits.sort(key=lambda m: len(m.joints), reverse=True)  # the most specific map first, as before the check
+    problems = [(m, _checked(skeleton, m)) for m in fits]
+    for m, problem in problems:
+        if problem is None:
+            return m
+    m, problem = problems[0]
+    raise HierarchyMismatch(f"the joint names fit the {m.name} map, but {problem}; a skeleton built otherwise needs "
+                            "a map of its own (humangen.retarget.register_source)")
 
 
 # --- rotations helpers --------------------------------------------------------------------------------------------
@@ -496,7 +576,11 @@ def retarget(motion: Motion, target: Skeleton | None = None, up_axis: int | None
         ps = motion.positions()[:, a_s]
     else:
         raise RetargetError("the source skeleton has no offsets and its trajectory joint is not the root")
-    ratio = leg_length(target, dmap) / leg_length(src, smap)
+    legs = leg_length(src, smap)
+    if not (np.isfinite(legs) and legs > 1e-9 * max(1.0, float(np.abs(_offsets(src, smap)).max(initial=0.0)))):
+        raise RetargetError("the skeleton's legs have no length (hip, knee and ankle joints at one point: are its "
+                            "OFFSETs all zero?), so its trajectory cannot be scaled to another body")
+    ratio = leg_length(target, dmap) / legs
     pt = (ps @ m.T) * ratio
     if a_t == 0:
         root = pt

@@ -62,6 +62,7 @@ def _err(path, msg):
 # What a corrupt zip archive or member raises, depending on where the damage is (directory, header, data).
 _ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, OSError, ValueError, struct.error,
                NotImplementedError, RuntimeError, OverflowError)
+_MAX_METRES = 1e6  # |trans| and rest joints: a million metres is no body's scale (BVH's bound, io.bvh._MAX_VALUE)
 _MAX_DEFLATE_RATIO = 1100  # deflate cannot do better than about 1032:1, so a bigger claim is a lie
 _NUMERIC, _INTEGER, _TEXT = "fiu", "iu", "US"
 _PICKLE_HINT = ("humangen never unpickles files it reads (unpickling runs code named by the file). If this is a "
@@ -208,6 +209,10 @@ def read_amass(path: str | os.PathLike, body_model: str | os.PathLike | None = N
         trans = _numeric(z, "trans", "(root translation)")
         if trans.shape != (n, 3):
             raise _err(path, f"key 'trans' has shape {trans.shape} but 'poses' has {n} frames: expected ({n}, 3)")
+        if np.abs(trans).max() > _MAX_METRES:
+            frame = int(np.argwhere(np.abs(trans) > _MAX_METRES)[0, 0])
+            raise _err(path, f"key 'trans' is {np.abs(trans[frame]).max():g} m at frame {frame}, beyond "
+                             f"{_MAX_METRES:g} m: no body's scale")
         fps = _frame_rate(z)
         betas = _numeric(z, "betas")
         gender = _gender(z)
@@ -300,6 +305,9 @@ def smpl_rest_joints(body_model: str | os.PathLike, betas: np.ndarray) -> np.nda
         joints = (j_reg @ (v_template + shapedirs[:, :, :k] @ b[:k]))[:N_BODY]  # (22, 3)
     if not np.isfinite(joints).all():
         raise _err(path, "body model and betas give non-finite rest joints (values out of float range)")
+    if np.abs(joints).max() > _MAX_METRES:
+        raise _err(path, f"body model and betas give rest joints {np.abs(joints).max():g} m from the origin, beyond "
+                         f"{_MAX_METRES:g} m: no body's scale")
     return joints
 
 

@@ -12,7 +12,6 @@ and its frames is refused with a BVHError that names the file and the line.
 from __future__ import annotations
 
 import io
-import itertools
 import math
 import os
 import re
@@ -31,6 +30,12 @@ _END = -2  # stack entry of an End Site block
 _CHUNK_VALUES = 1 << 15  # values per parsed chunk: its temporaries stay ~3 MB, and the arrays stay in cache
 _FRAMES_RE = re.compile(r"Frames:\s*([0-9]+)")
 _TIME_RE = re.compile(r"Frame\s+Time:\s*(\S+)")
+# Caps far above any real file (CMU frame lines are ~1 KB, headers ~4 KB; the largest shipped value is ~900), so
+# only what no body or exporter produces is refused: a line or header without end, offsets, positions, angles or a
+# frame time of 1e30 (a 1e30 bone would be scaled into every retargeted root position).
+_MAX_LINE = 4 << 20  # characters per line
+_MAX_HEADER = 16 << 20  # characters from the file's start to Frame Time
+_MAX_VALUE = 1e6  # |OFFSET|, |channel value| (file units or degrees), Frame Time (seconds)
 
 
 class BVHError(ValueError):
@@ -43,17 +48,33 @@ def _err(path, line, msg):
 
 
 class _Lines:
-    """A text stream's lines (newlines already translated to '\\n'), counting them and the characters read."""
+    """A text stream's lines (newlines already translated to '\\n'), counting them and the characters read.
 
-    def __init__(self, f):
-        self.f, self.n, self.chars = f, 0, 0
+    Every line is read with a length cap, so a stream without line breaks (/dev/zero, a 1.5 GB single line) is an
+    error after _MAX_LINE characters instead of a string that grows until memory runs out; `cap` bounds the
+    characters read in all while it is set (the header)."""
+
+    def __init__(self, f, path):
+        self.f, self.path, self.n, self.chars = f, path, 0, 0
+        self.cap: int | None = _MAX_HEADER
 
     def next(self) -> str | None:
-        line = self.f.readline()
+        line = self._line()
         if not line:
             return None
-        self.n += 1
         self.chars += len(line)
+        if self.cap is not None and self.chars > self.cap:
+            raise _err(self.path, self.n, f"the header (HIERARCHY to Frame Time) is over {self.cap} characters; "
+                                          "not a BVH file?")
+        return line
+
+    def _line(self) -> str:
+        line = self.f.readline(_MAX_LINE + 1)
+        if line:
+            self.n += 1
+            if len(line) > _MAX_LINE:
+                raise _err(self.path, self.n, f"line longer than {_MAX_LINE} characters (no line breaks: not a "
+                                              "BVH file?)")
         return line
 
     def next_tokens(self) -> list[str] | None:
@@ -64,15 +85,16 @@ class _Lines:
         return None
 
     def take(self, k: int) -> list[str]:
-        lines = list(itertools.islice(self.f, k))
-        self.n += len(lines)
+        lines = []
+        while len(lines) < k and (line := self._line()):
+            lines.append(line)
         return lines
 
 
 # --- HIERARCHY ---------------------------------------------------------------------------------------------------
 
 
-def _floats3(toks, path, ln) -> list[float]:
+def _floats3(toks, path, ln, what: str) -> list[float]:
     if len(toks) != 4:
         raise _err(path, ln, f"OFFSET needs exactly three values, got {len(toks) - 1}")
     try:
@@ -81,6 +103,9 @@ def _floats3(toks, path, ln) -> list[float]:
         raise _err(path, ln, f"bad OFFSET values {toks[1:]}") from None
     if not all(map(math.isfinite, off)):
         raise _err(path, ln, f"non-finite OFFSET {toks[1:]}")
+    if max(map(abs, off)) > _MAX_VALUE:
+        raise _err(path, ln, f"OFFSET {' '.join(toks[1:])} of {what} is beyond {_MAX_VALUE:g} units, far beyond "
+                             "a body's scale")
     return off
 
 
@@ -154,8 +179,11 @@ class _Hierarchy:
         if self.has_offset[-1]:
             raise _err(self.path, ln, "second OFFSET in one block")
         self.has_offset[-1] = True
-        off = _floats3(toks, self.path, ln)
-        if self.stack[-1] == _END:
+        end = self.stack[-1] == _END
+        j = self.stack[-2] if end else self.stack[-1]
+        what = f"the End Site of joint '{self.names[j]}'" if end else f"joint '{self.names[j]}'"
+        off = _floats3(toks, self.path, ln, what)
+        if end:
             self.end_sites[self.stack[-2]] = off
         else:
             self.offsets[self.stack[-1]] = off
@@ -224,6 +252,9 @@ def _parse_motion_header(src: _Lines, path) -> tuple[int, float, int]:
         fps = math.nan
     if not (math.isfinite(fps) and fps > 0):
         raise _err(path, src.n, f"expected 'Frame Time: seconds' (positive), got '{' '.join(toks or [])}'")
+    if frame_time > _MAX_VALUE:  # resampling such a motion to a model's rate would ask for ~1e300 frames
+        raise _err(path, src.n, f"Frame Time {m.group(1)} s is over {_MAX_VALUE:g} s per frame; not a motion's "
+                                "frame time")
     if abs(fps - round(fps)) < 1e-3 * fps:  # "0.0083333" means 120 fps, not 120.0005
         fps = float(round(fps))
     return n_frames, fps, frames_line
@@ -254,7 +285,9 @@ def _plan(h: dict, path) -> dict:
                 (root_pos if j == 0 else joint_pos).append((j, col + k, _POS[c]))
         col += len(cj)
     groups = [(order, _as_index(idx), np.array(cols)) for order, (idx, cols) in by_order.items()]
-    return dict(groups=groups, root_pos=root_pos, joint_pos=joint_pos, no_rot=_as_index(no_rot), n_ch=col)
+    labels = [f"joint '{h['names'][j]}' {c}" for j, cj in enumerate(h["channels"]) for c in cj]
+    return dict(groups=groups, root_pos=root_pos, joint_pos=joint_pos, no_rot=_as_index(no_rot), n_ch=col,
+                labels=labels)
 
 
 def _as_index(idx: list[int]):
@@ -269,8 +302,9 @@ def _nonblank(lines: list[str]):
     return ((k, r) for r, k in enumerate(k for k, ln in enumerate(lines) if ln.strip()))
 
 
-def _chunk_values(lines: list[str], n_ch: int, path, first_line: int, first_frame: int) -> np.ndarray:
-    """(k, n_ch) finite values of k frames; a bad row is named by its line and frame."""
+def _chunk_values(lines: list[str], plan: dict, path, first_line: int, first_frame: int) -> np.ndarray:
+    """(k, n_ch) finite values of k frames, none beyond _MAX_VALUE; a bad row is named by its line and frame."""
+    n_ch = plan["n_ch"]
     if not any(ln.strip() for ln in lines):
         return np.empty((0, n_ch))
     try:
@@ -279,11 +313,16 @@ def _chunk_values(lines: list[str], n_ch: int, path, first_line: int, first_fram
         data = None
     if data is None or data.shape[1] != n_ch:
         _locate_bad_row(lines, n_ch, path, first_line, first_frame)
-    if not np.isfinite(data).all():
-        r = int(np.argwhere(~np.isfinite(data))[0, 0])
+    with np.errstate(invalid="ignore"):
+        ok = np.abs(data) <= _MAX_VALUE  # False for nan too: one pass finds both
+    if not ok.all():
+        r, c = (int(i) for i in np.argwhere(~ok)[0])
         k = next((k for k, rr in _nonblank(lines) if rr == r), 0)
-        raise _err(path, first_line + k, f"frame {first_frame + r} has a non-finite value (nan, inf or out of "
-                                         "float range)")
+        if not np.isfinite(data[r, c]):
+            raise _err(path, first_line + k, f"frame {first_frame + r} has a non-finite value (nan, inf or out of "
+                                             "float range)")
+        raise _err(path, first_line + k, f"frame {first_frame + r}: {plan['labels'][c]} is {data[r, c]:g}, beyond "
+                                         f"{_MAX_VALUE:g} (units or degrees), far beyond a body's scale")
     return data
 
 
@@ -301,9 +340,10 @@ def _locate_bad_row(lines, n_ch, path, first_line, first_frame):
 
 
 def _read(f, path, size: int, unit_cm: float, source: dict | None) -> Motion:
-    src = _Lines(f)
+    src = _Lines(f, path)
     h = _parse_hierarchy(src, path)
     n_frames, fps, frames_line = _parse_motion_header(src, path)
+    src.cap = None  # frames are bounded by the file's size and Frames: N instead
     plan = _plan(h, path)
     n_ch = plan["n_ch"]
     if n_ch == 0:
@@ -335,7 +375,7 @@ def _read_frames(src: _Lines, path, plan: dict, n_frames: int, offsets: np.ndarr
         if not lines:
             raise _err(path, src.n, f"file ends after {done} frames but the header says Frames: {n_frames} "
                                     "(truncated file?)")
-        data = _chunk_values(lines, plan["n_ch"], path, first, done)
+        data = _chunk_values(lines, plan, path, first, done)
         k = min(data.shape[0], n_frames - done)
         if k < data.shape[0]:
             extra = next((kk for kk, r in _nonblank(lines) if r == k), 0)
@@ -390,26 +430,57 @@ _DEFAULT_ROOT = ["Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation"
 _DEFAULT_JOINT = ["Zrotation", "Yrotation", "Xrotation"]
 
 
-def motion_to_channels(motion: Motion) -> tuple[list[list[str]], np.ndarray]:
-    """The channel layout (the skeleton's own where known) and the (T, C) channel values."""
+def _layout(motion: Motion) -> list[list[str]]:
+    """The skeleton's own channels; else the default, with positions on every joint when the motion animates
+    joint translations (a rotation-only layout would drop them)."""
     sk = motion.skeleton
-    chans = sk.channels or [_DEFAULT_ROOT if i == 0 else _DEFAULT_JOINT for i in range(sk.n_joints)]
-    t = motion.n_frames
+    if sk.channels:
+        return sk.channels
+    joint = _DEFAULT_ROOT if motion.joint_trans is not None else _DEFAULT_JOINT
+    return [_DEFAULT_ROOT if i == 0 else joint for i in range(sk.n_joints)]
+
+
+def _blocks(motion: Motion, chans: list[list[str]], frames=slice(None)) -> list[np.ndarray]:
+    """Per joint, the (T, C_j) values of its channels at `frames`, in its own channel order."""
+    sk = motion.skeleton
+    lrot, root = motion.lrot[frames], motion.root_pos[frames]
     trans = motion._trans()
-    cols = []
+    trans = trans[frames] if trans is not None else None
+    t = lrot.shape[0]
+    out = []
     for j, cj in enumerate(chans):
         block = np.zeros((t, len(cj)))
         rk = [k for k, c in enumerate(cj) if c in _ROT]
         if rk:
             order = "".join(_ROT[cj[k]] for k in rk)
-            block[:, rk] = rot.matrix_to_euler(motion.lrot[:, j], order)
+            block[:, rk] = rot.matrix_to_euler(lrot[:, j], order)
         for k, c in enumerate(cj):
             if c in _POS:
-                src = motion.root_pos if j == 0 else (trans[:, j] if trans is not None else
-                                                      np.broadcast_to(sk.offsets[j], (t, 3)))
+                src = root if j == 0 else (trans[:, j] if trans is not None else np.broadcast_to(sk.offsets[j], (t, 3)))
                 block[:, k] = src[:, _POS[c]]
-        cols.append(block)
-    return chans, np.concatenate(cols, axis=1)
+        out.append(block)
+    return out
+
+
+def motion_to_channels(motion: Motion) -> tuple[list[list[str]], np.ndarray]:
+    """The channel layout (the skeleton's own where known) and the (T, C) channel values, joints in index order
+    (a written file orders them depth first: see write_bvh)."""
+    chans = _layout(motion)
+    return chans, np.concatenate(_blocks(motion, chans), axis=1)
+
+
+def _depth_first(sk: Skeleton) -> list[int]:
+    """Joint indices in the order a BVH file lists them, which is the order read_bvh numbers them in."""
+    kids: list[list[int]] = [[] for _ in sk.names]
+    for j, p in enumerate(sk.parents):
+        if p >= 0:
+            kids[p].append(j)
+    order, stack = [], [0]
+    while stack:
+        j = stack.pop()
+        order.append(j)
+        stack.extend(reversed(kids[j]))
+    return order
 
 
 def _check_writable(motion: Motion, data: np.ndarray, path) -> None:
@@ -417,6 +488,9 @@ def _check_writable(motion: Motion, data: np.ndarray, path) -> None:
     sk = motion.skeleton
     if motion.n_frames == 0:
         raise _err(path, None, "cannot write a motion with no frames")
+    if not sk.offsets_known:  # zeros would be written as if they were the bones, every joint at the root
+        raise _err(path, None, "cannot write a skeleton without joint offsets (an AMASS file read without a body "
+                               "model): pass body_model= to read_amass, or retarget it onto a skeleton first")
     seen = set()
     for name in sk.names:
         if " ".join(name.split()) != name or name in seen:
@@ -426,6 +500,24 @@ def _check_writable(motion: Motion, data: np.ndarray, path) -> None:
     ends = list(sk.end_sites.values())
     if not (np.isfinite(data).all() and np.isfinite(sk.offsets).all() and np.isfinite(ends).all()):
         raise _err(path, None, "cannot write non-finite values (nan or inf) in the motion or offsets")
+    big = max(np.abs(data).max(initial=0.0), np.abs(sk.offsets).max(initial=0.0), np.abs(ends).max(initial=0.0))
+    if big > _MAX_VALUE:
+        raise _err(path, None, f"cannot write a value of {big:g}: beyond the {_MAX_VALUE:g} read_bvh accepts for "
+                               "offsets and channel values")
+    if not 1.0 / motion.fps <= _MAX_VALUE:
+        raise _err(path, None, f"cannot write {motion.fps:g} fps: a frame time over {_MAX_VALUE:g} s")
+
+
+def _frame_time(fps: float) -> str:
+    """Eight decimals, as before, where they read back as the same rate; else the exact float (8 decimals turn a
+    frame time below 5e-9 s into 0, which no reader takes)."""
+    text = f"{1.0 / fps:.8f}"
+    if float(text) == 0.0:
+        return repr(1.0 / fps)
+    back = 1.0 / float(text)
+    if abs(back - round(back)) < 1e-3 * back:  # as _parse_motion_header rounds it
+        back = float(round(back))
+    return text if abs(back - fps) <= 1e-6 * fps else repr(1.0 / fps)
 
 
 def _hierarchy_text(sk: Skeleton, chans: list[list[str]], fmt) -> list[str]:
@@ -454,9 +546,15 @@ def _hierarchy_text(sk: Skeleton, chans: list[list[str]], fmt) -> list[str]:
 
 
 def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6) -> Path:
-    """Write a Motion as BVH (atomically: a failed write leaves any existing file untouched)."""
+    """Write a Motion as BVH (atomically: a failed write leaves any existing file untouched).
+
+    The file lists joints depth first, and its data columns follow the same order: a skeleton numbered otherwise
+    (SMPL's, from read_amass) is read back renumbered depth first, each joint with its own values."""
     path = Path(path)
-    chans, data = motion_to_channels(motion)
+    chans = _layout(motion)
+    blocks = _blocks(motion, chans)
+    order = _depth_first(motion.skeleton)
+    data = np.concatenate([blocks[j] for j in order], axis=1)
     _check_writable(motion, data, path)
 
     def fmt(v):
@@ -464,8 +562,94 @@ def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6) -> Pa
 
     out = io.StringIO()
     out.writelines(_hierarchy_text(motion.skeleton, chans, fmt))
-    out.write(f"MOTION\nFrames: {motion.n_frames}\nFrame Time: {1.0 / motion.fps:.8f}\n")
+    out.write(f"MOTION\nFrames: {motion.n_frames}\nFrame Time: {_frame_time(motion.fps)}\n")
     np.savetxt(out, data, fmt=f"%.{precision}f", delimiter=" ")
     with atomic_path(path) as tmp:
         tmp.write_text(out.getvalue())
+    return path
+
+
+# --- writing a filled copy of a file --------------------------------------------------------------------------------
+
+
+def _nearest_branch(e: np.ndarray, prev: np.ndarray) -> np.ndarray:
+    """Euler triples e (n, 3), degrees, as the equivalent angles nearest prev (n, 3): of the two Tait-Bryan
+    solutions (a, b, c) and (a + 180, 180 - b, c + 180), each angle moved by whole turns towards prev, the one
+    closer to prev. A file that runs past +-180 degrees or in the other branch then continues as it ran."""
+    best, cost = None, None
+    for cand in (e, e * [1.0, -1.0, 1.0] + [180.0, 180.0, 180.0]):
+        c = prev + (cand - prev + 180.0) % 360.0 - 180.0
+        d = np.abs(c - prev).sum(axis=1)
+        if best is None:
+            best, cost = c, d
+        else:
+            pick = d < cost - 1e-9
+            best[pick] = c[pick]
+    return best
+
+
+def _file_lines(path: Path) -> list[str]:
+    """The file's lines as written (line ends and any byte-order mark kept), split where read_bvh splits them."""
+    lines = []
+    with open(path, encoding="utf-8", newline="") as f:  # newline="": \r\n, \r and \n split, none translated
+        src = _Lines(f, path)
+        src.cap = None
+        while line := src._line():
+            lines.append(line)
+    return lines
+
+
+def filled_text(motion: Motion, original: str | os.PathLike, frames, precision: int = 6) -> str:
+    """The text of a copy of the BVH file `original` in which only the rows of `frames` hold `motion`'s values:
+    the header and every other line are the original's own text, byte for byte (its numbers, Euler branches and
+    line ends), so known frames come back exactly as they were. In a new row each joint's Euler angles take the
+    solution nearest the row before (see _nearest_branch), so no channel jumps by 360 degrees where the file did
+    not. The motion must have the original's skeleton, channels and frame count."""
+    original = Path(original)
+    try:
+        lines = _file_lines(original)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{original}: no such BVH file") from None
+    except UnicodeDecodeError as e:
+        raise _err(original, None, f"not a UTF-8 text file ({e.reason})") from None
+    src = _Lines(io.StringIO("".join(lines).removeprefix("\ufeff"), newline=None), original)
+    h = _parse_hierarchy(src, original)
+    n_frames = _parse_motion_header(src, original)[0]
+    rows = [k for k in range(src.n, len(lines)) if lines[k].strip()]  # line index of each frame
+    sk = motion.skeleton
+    if sk.names != h["names"] or (sk.channels or h["channels"]) != h["channels"] or len(rows) != n_frames \
+            or motion.n_frames != n_frames:
+        raise _err(original, None, f"the motion ({motion.n_frames} frames of {sk.n_joints} joints) is not a copy "
+                                   f"of this file ({n_frames} frames of {len(h['names'])} joints, its own channels)")
+    frames = sorted({int(f) for f in frames})
+    chans = h["channels"]
+    cols = np.cumsum([0] + [len(c) for c in chans])
+    rot_cols = np.array([[cols[j] + k for k, c in enumerate(cj) if c in _ROT] for j, cj in enumerate(chans)
+                         if any(c in _ROT for c in cj)]).reshape(-1, 3)
+    new = np.concatenate(_blocks(motion, chans, frames), axis=1) if frames else np.zeros((0, cols[-1]))
+    _check_writable(motion, new, original)
+    prev_frame, prev = None, None
+    for i, f in enumerate(frames):
+        if prev_frame is None or f != prev_frame + 1:  # a run starts: continue from the known frame before it
+            prev = np.array(lines[rows[f - 1]].split(), dtype=np.float64) if f > 0 else None
+        if prev is not None and rot_cols.size:
+            new[i, rot_cols] = _nearest_branch(new[i, rot_cols], prev[rot_cols])
+        prev, prev_frame = new[i], f
+    if rot_cols.size:  # a file at the value bound: one turn back inside it, so the copy reads back
+        r = new[:, rot_cols]
+        new[:, rot_cols] = r - 360.0 * np.sign(r) * (np.abs(r) > _MAX_VALUE)
+    for i, f in enumerate(frames):
+        line = lines[rows[f]]
+        end = line[len(line.rstrip("\r\n")):]
+        lines[rows[f]] = " ".join(f"{x:.{precision}f}" for x in new[i]) + end
+    return "".join(lines)
+
+
+def write_bvh_filled(motion: Motion, path: str | os.PathLike, original: str | os.PathLike, frames,
+                     precision: int = 6) -> Path:
+    """filled_text written to `path` atomically (the original may be the path itself)."""
+    path = Path(path)
+    text = filled_text(motion, original, frames, precision)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8", newline="")  # newline="": the original's line ends, untranslated
     return path
