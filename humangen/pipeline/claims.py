@@ -268,14 +268,14 @@ def joint_group_table(ds: Dataset, fills: dict, gaps, stride: int | None = None)
             unit = ref.skeleton.unit_cm
             groups = {g: _group_joints(ref.skeleton.names, p) for g, p in GROUPS.items()}
             groups["all"] = list(range(ref.skeleton.n_joints))
-            pref = ref.positions()
             for a in range(0, ref.n_frames - gap - 1, stride or gap + 1):
-                window = [(a, a + gap + 1)]
-                seen = E.visible(ref, E.Window(t, a, a + gap + 1, 1))
-                ps = fill_slerp(seen, window, root="lerp").positions()[a + 1:a + gap + 1]
-                pr = pref[a:a + gap + 2]
+                part = ref[a:a + gap + 2]  # the two keyframes and the gap: all the keyframes protocol may read
+                window = [(0, gap + 1)]
+                seen = E.visible(part, E.Window(t, 0, gap + 1, 1))
+                ps = fill_slerp(seen, window, root="lerp").positions()[1:gap + 1]
+                pr = part.positions()
                 for name, f in {"SLERP": None, **fills}.items():
-                    pf = ps if f is None else f(seen, window, root="lerp").positions()[a + 1:a + gap + 1]
+                    pf = ps if f is None else f(seen, window, root="lerp").positions()[1:gap + 1]
                     full = np.concatenate([pr[:1], pf, pr[-1:]])
                     for g, idx in groups.items():
                         if not idx:

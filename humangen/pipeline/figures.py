@@ -229,3 +229,33 @@ def claims_vae_figure(out: Outputs, role: str, sweep, gaps, model: str = "vae"):
     fig.suptitle(f"{out.artifact(role).number}: does a more accurate {model} in-paint? (below 1: better than SLERP)")
     fig.tight_layout()
     return out.save_figure(fig, role, model=model)
+
+
+def long_gap_figure(out: Outputs, role: str, profile, model: str):
+    """Where in a gap the error lies: mean joint position error (solid) and the root's horizontal error (dashed)
+    against the position in the gap, SLERP grey and the model green; a column per gap, a row per protocol."""
+    import matplotlib.pyplot as plt
+
+    gaps, protocols = sorted(set(profile["gap"])), list(dict.fromkeys(profile["protocol"]))
+    fig, axes = plt.subplots(len(protocols), len(gaps), figsize=(4.2 * len(gaps), 3.2 * len(protocols)),
+                             sharex=True, sharey=True, squeeze=False)
+    colours = {"SLERP": "0.45", model: "#2ca02c"}
+    for i, p in enumerate(protocols):
+        for j, g in enumerate(gaps):
+            ax = axes[i, j]
+            d = profile[(profile.protocol == p) & (profile.gap == g)]
+            for name, m in d.groupby("method", sort=False):
+                c = colours.get(name, None)
+                ax.plot(m["position"], m["joint error cm"], color=c, lw=2, label=f"{name}, joints")
+                ax.plot(m["position"], m["root error cm"], color=c, ls="--", label=f"{name}, root (horizontal)")
+            ax.set_title(f"gap {g} frames, {p}")
+            ax.grid(alpha=0.3)
+            if i == len(protocols) - 1:
+                ax.set_xlabel("position in the gap (0: first missing frame, 1: last)")
+            if j == 0:
+                ax.set_ylabel("error (cm)")
+    axes[0, 0].set_ylim(bottom=0)
+    axes[0, -1].legend(fontsize=8)
+    fig.suptitle(f"{out.artifact(role).number}: where the error of a long gap lies (validation trials only)")
+    fig.tight_layout()
+    return out.save_figure(fig, role, model=model)

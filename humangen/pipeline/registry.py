@@ -224,6 +224,15 @@ _add("table_mix_ablation", "table", MIX, "42_walk_mix", "What the data, the fram
 _add("table_mix_calibration", "table", MIX, "42_walk_mix", "What each calibration chose on its model's validation "
      "trials before the test split was scored: the factor on the correction per gap length (frames at the model's "
      "rate; 0: SLERP there), with one frame known before the gap and with more.", "Table 17")
+_add("table_mix_long_gaps", "table", MIX, "42_walk_mix", "Why long gaps fail, on the walk-mix model's validation "
+     "trials only (a CMU subject and a Bandai style of the training side; no test motion is read): per gap (frames "
+     "at 30 fps), protocol and method, the placements (end to end), the mean joint position error and the root's "
+     "horizontal error in the gap (cm), the root's share of the error, and the footfalls in the gap (contacts "
+     "begun: a foot joint below {threshold:g} cm over the reference's floor) against the reference's, their mean "
+     "absolute difference and the share of placements with the same count.", "Table 24")
+_add("fig23_mix_long_gaps", "figure", MIX, "42_walk_mix", "Where the error of a gap lies, on the {model} model's "
+     "validation trials: mean joint position error (solid) and the root's horizontal error (dashed) against the "
+     "position in the gap, SLERP grey and the model green; one column per gap, one row per protocol.", "Figure 23")
 _add("eval_windows_mix", "rows", MIX, "42_walk_mix", "Every gap placement's metrics on walk-mix's test split for "
      "SLERP and every in-betweener, each with three calibrations.", role="mix_rows")
 _add("inbetween_mix", "model", MIX, "42_walk_mix", "The in-betweener trained on every walking dataset: "
