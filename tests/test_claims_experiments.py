@@ -1,0 +1,79 @@
+"""The claims' experiments (pipeline.claims) and the long-gap diagnosis (pipeline.longgaps) on the shipped data."""
+import numpy as np
+import pytest
+import torch
+
+from humangen.datasets import load_dataset
+from humangen.features import Normalizer
+from humangen.pipeline import claims, longgaps, modelstore
+from humangen.pipeline.profiles import resolve
+
+
+@pytest.fixture(scope="module")
+def ds():
+    return load_dataset("cmu-walk")
+
+
+def test_every_sweep_setting_is_the_base_with_one_entry_replaced():
+    prof = resolve("paper")
+    specs = claims.sweep_specs(prof)
+    base = specs["claims_base"]
+    assert base["hp"] == prof["claims"]["base"] and base["norm"] == "shared" and base["dataset"] == prof["dataset"]
+    assert specs["claims_lr_1e-05"]["hp"] == {**base["hp"], "lr": 1e-5}
+    assert specs["claims_norm_none"]["norm"] == "none" and specs["claims_norm_none"]["hp"] == base["hp"]
+    cmu = specs["claims_data_walk-mix-cmu"]  # the same optimiser steps as walk-mix's 30 epochs
+    assert cmu["dataset"] == "walk-mix" and cmu["dataset_args"] == {"sources": ["cmu"]} and cmu["hp"]["epochs"] == 115
+    bad = {**prof, "claims": {**prof["claims"], "sweeps": {"width": [2]}}}
+    with pytest.raises(ValueError, match="not a sweep"):
+        claims.sweep_specs(bad)
+
+
+def test_the_leaky_normaliser_sees_the_test_poses_and_is_another_request(ds):
+    leak = claims.with_all_statistics(ds)
+    assert not np.allclose(leak.normalizer.mean, ds.normalizer.mean)
+    tr, te = (ds.split_features(s, normalized=False) for s in ("train", "test"))
+    m_te = Normalizer.fit(te, mode=ds.normalizer.mode, rep=ds.rep).mean
+    pooled = (len(tr) * ds.normalizer.mean + len(te) * m_te) / (len(tr) + len(te))  # means pool by their counts
+    assert np.allclose(leak.normalizer.mean, pooled)
+    assert modelstore.data_hash(leak) != modelstore.data_hash(ds)
+    assert np.allclose(ds.split_features("train", normalized=False), tr)  # ds itself untouched
+
+
+def test_pca_keeps_what_its_components_span(ds):
+    full = claims.pca_fill(ds, ds.split_features("train").shape[1])
+    few = claims.pca_fill(ds, 4)
+    x = ds.split_features("test")
+    assert claims.recon_mse(full, x) < 1e-8 < claims.recon_mse(few, x)
+    with torch.no_grad():  # codes of decoded codes are the codes: a PCA's latent space is perfectly regular
+        z = few.model.encode(torch.as_tensor(x[:50], dtype=torch.float32))
+        assert torch.allclose(few.model.encode(few.model.decode(z)), z, atol=1e-4)
+    m = ds.motions[ds.test_ids[0]]
+    assert claims.autoencode_cm(full, ds, [ds.test_ids[0]]) < 0.05 < claims.autoencode_cm(few, ds, [ds.test_ids[0]])
+    assert m.n_frames > 0
+
+
+def test_joint_groups_find_the_legs_and_arms(ds):
+    names = ds.motions[ds.test_ids[0]].skeleton.names
+    legs = [names[i] for i in claims._group_joints(names, claims.GROUPS["legs"])]
+    arms = [names[i] for i in claims._group_joints(names, claims.GROUPS["arms"])]
+    assert {"LeftUpLeg", "RightFoot", "LeftToeBase"} <= set(legs) and "Spine" not in legs
+    assert {"LeftArm", "RightForeArm", "LeftHand"} <= set(arms) and "LeftShoulder" not in arms
+    t = claims.joint_group_table(ds, {"PCA 4": claims.pca_fill(ds, 4)}, [8], stride=400)
+    slerp = t[t.method == "SLERP"]
+    assert (slerp["to SLERP cm"] == 0).all() and (t["placements"] > 0).all()
+    assert (t[t.method == "PCA 4"]["to reference cm"] > slerp["to reference cm"].to_numpy()).all()
+
+
+def test_the_validation_view_reads_no_test_trial():
+    mix = load_dataset("walk-mix", sources=["cmu"])
+    view = longgaps.validation_view(mix, [t.id for t in mix.spec.trials if t.subject == "06"])
+    assert set(view.test_ids) == {t.id for t in mix.spec.trials if t.subject == "06"}
+    assert not set(view.motions) & set(mix.test_ids)
+    with pytest.raises(ValueError, match="none of the validation trials"):
+        longgaps.validation_view(mix, mix.test_ids)  # a test trial is never a validation one
+
+
+def test_footfalls_count_contacts_begun():
+    h = np.array([[5.0], [1.0], [1.0], [4.0], [0.5], [6.0]])  # down at frames 1 and 4
+    assert longgaps._footfalls(h, 2.5) == 2
+    assert longgaps._footfalls(np.full((5, 2), 0.1), 2.5) == 0  # always down: no new contact
