@@ -5,9 +5,11 @@ name: paper
 dataset: cmu-walk
 dataset_args: {}
 seed: 0
-# the two headline in-betweeners (inbetween, inbetween_mix) trained again with these seeds: the report gives each
-# headline ratio as the seed mean with the seeds' range (seed 0 above stays the shipped model)
-seeds: [1, 2]
+# the two headline in-betweeners (inbetween, inbetween_mix) trained again with these seeds: each verdict needs every
+# seed, and the seeds' range stands beside each headline ratio (seed 0 above stays the shipped model). One extra
+# seed this round: the session that filled the store had the two cores for four in-betweener trainings, not six;
+# seed 2 of each returns with the next round (a list per model is allowed: {inbetween: [1, 2], inbetween_mix: [1]})
+seeds: [1]
 models:
   ae_large: {epochs: 400, batch_size: 128, lr: 1.0e-5}
   ae_small: {epochs: 400, batch_size: 8, lr: 1.0e-5}
