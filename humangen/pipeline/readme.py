@@ -44,11 +44,15 @@ def table_2020(reports: Path) -> str:
 
 def table_goal(reports: Path) -> str:
     goal = pd.read_csv(reports / "tables" / "table_inbetween_goal.csv")
-    rows = ["| protocol | never worse than SLERP | worst ratio to SLERP, gaps >= 32 frames (upper end) | goal | "
-            "verdict |", "|---|---|---|---|---|"]
+    seeds = "seeds" in goal
+    rows = ["| protocol | never worse than SLERP | worst ratio to SLERP, gaps >= 32 frames (upper end) | "
+            + ("over the seeds | " if seeds else "") + "goal | verdict |",
+            "|---|---|---|" + ("---|" if seeds else "") + "---|---|"]
     for _, r in goal.iterrows():
+        spread = (f"{r['worst ratio, gaps >= 32, seed min']:.3f} to {r['worst ratio, gaps >= 32, seed max']:.3f} "
+                  f"({int(r['seeds'])} seeds) | ") if seeds else ""
         rows.append(f"| {r['protocol']} | {r['never worse, verdict']} | "
-                    f"{r['worst ratio, gaps >= 32']:.3f} ({r['worst upper end, gaps >= 32']:.3f}) | "
+                    f"{r['worst ratio, gaps >= 32']:.3f} ({r['worst upper end, gaps >= 32']:.3f}) | {spread}"
                     f"{r['goal, gaps >= 32']:.2f} | {r['verdict']} |")
     return "\n".join(rows)
 
@@ -60,13 +64,17 @@ def table_mix(reports: Path) -> str | None:
         return None
     goal = pd.read_csv(path)
     cmu = goal[goal.model == "CMU only"].set_index("goal")["worst ratio"]
-    rows = ["| goal (model / SLERP position error) | walk-mix: deciding gap, ratio [95% interval], n | CMU-only model, "
-            "worst | verdict (walk-mix) |", "|---|---|---|---|"]
+    seeds = "seeds" in goal
+    rows = ["| goal (model / SLERP position error) | walk-mix: deciding gap, ratio [95% interval], n | "
+            + ("over the seeds | " if seeds else "") + "CMU-only model, worst | verdict (walk-mix) |",
+            "|---|---|" + ("---|" if seeds else "") + "---|---|"]
     for _, r in goal[goal.model == "walk-mix"].iterrows():
         other = f"{cmu[r['goal']]:.3f}" if r["goal"] in cmu else ""
+        spread = (f"{r['ratio, seed min']:.3f} to {r['ratio, seed max']:.3f} ({int(r['seeds'])} seeds) | "
+                  if seeds else "")
         rows.append(f"| {r['goal']} | {r['at gap s']:g} s: {r['ratio']:.3f} [{r['lo']:.3f}, {r['hi']:.3f}], "
-                    f"n={int(r['n'])} in {int(r['trials'])} trial{'' if int(r['trials']) == 1 else 's'} | {other} | "
-                    f"{r['verdict']} |")
+                    f"n={int(r['n'])} in {int(r['trials'])} trial{'' if int(r['trials']) == 1 else 's'} | {spread}"
+                    f"{other} | {r['verdict']} |")
     return "\n".join(rows)
 
 
