@@ -8,7 +8,7 @@ import pytest
 
 from humangen import checkpoints, paths
 from humangen.datasets import load_dataset
-from humangen.pipeline import models, profiles, registry, runner, schedule
+from humangen.pipeline import claims, models, profiles, registry, runner, schedule
 
 PROFILES = ("smoke", "quick", "paper")
 
@@ -133,8 +133,14 @@ def test_plan_has_every_notebook_and_trains_the_inbetweener_beside_the_pose_mode
         assert by["10_train vae"].needs == ("train vae",) and by["10_train vae"].model == "vae"
         assert all(s.cores == 1 for s in steps if s.kind == "train" and not s.target.startswith("inbetween"))
         # notebook 42 compares the walk-mix in-betweener with the CMU-only one, trained beside everything else
-        ablations = {f"train inbetween_mix_{a}" for a in profiles.mix_ablations(profiles.resolve(name))}
-        assert set(by["42_walk_mix"].needs) == {"train inbetween", "train inbetween_mix", *ablations}
+        prof = profiles.resolve(name)
+        ablations = {f"train inbetween_mix_{a}" for a in profiles.mix_ablations(prof)}
+        seeds = {f"train {t}" for t in profiles.seed_targets(prof)}  # every seed of both headline models
+        assert set(by["42_walk_mix"].needs) == {"train inbetween", "train inbetween_mix", *ablations, *seeds}
+        assert {f"train {t}" for t in profiles.seed_targets(prof) if t.startswith("inbetween_seed")} <= \
+            set(by["41_inbetweening"].needs)
+        sweeps = {f"train {t}" for t in claims.sweep_specs(prof)}  # notebook 43: the claims' sweeps
+        assert sweeps and sweeps <= set(by["43_claims"].needs) and all(by[t].cores == 1 for t in sweeps)
         assert by["train inbetween_mix"].needs == ()
 
 
@@ -165,8 +171,11 @@ def test_steps_that_hold_every_core_run_alone():
 
 def test_select_keeps_named_steps_and_drops_needs_on_the_rest():
     steps = schedule.select(schedule.plan(profiles.resolve("smoke"), 16184), ["30_inpainting", "train"])
+    prof = profiles.resolve("smoke")
     assert {s.name for s in steps} == {"30_inpainting", "train vae", "train ae_small", "train ae_large",
-                                       "train inbetween", "train inbetween_mix", "train inbetween_mix_cmu"}
+                                       "train inbetween", "train inbetween_mix", "train inbetween_mix_cmu",
+                                       *(f"train {t}" for t in profiles.seed_targets(prof)),
+                                       *(f"train {t}" for t in claims.sweep_specs(prof))}
     assert set(next(s for s in steps if s.name == "30_inpainting").needs) <= {s.name for s in steps}
 
 

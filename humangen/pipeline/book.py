@@ -313,7 +313,9 @@ def claim_substitutions(out: Path) -> dict:
     """claim_<cNN>_verdict and claim_<cNN>_ours per claim of the claims table (the chapter on the report's open
     questions quotes them), and claims_wall_s: the claims' sweeps' training time in all (Table 20)."""
     df = _frame("claims_table", out)
-    subs = {}
+    ids = pd.read_csv(paths.DATA / "report2020" / "claims.csv")["id"]
+    subs = {f"claim_{str(c).split('_')[0]}_{k}": numbers_mod.MISSING for c in ids for k in ("verdict", "ours")}
+    subs.update(claims_wall_s=numbers_mod.MISSING, claims_settings=numbers_mod.MISSING)
     if not isinstance(df, str) and "verdict" in df:
         for _, r in df.iterrows():
             short = str(r["id"]).split("_")[0]
@@ -321,8 +323,6 @@ def claim_substitutions(out: Path) -> dict:
             subs[f"claim_{short}_ours"] = str(r["ours"])
     sweep = Path(out) / "tables" / "table_claims_sweep.csv"
     if sweep.exists():
-        import pandas as pd
-
         t = pd.read_csv(sweep)
         wall = float(t.loc[t["sweep"] != "paper", "wall s"].sum())
         subs["claims_wall_s"] = f"{wall / 60:.0f} minutes ({wall:,.0f} s of one core)"

@@ -3,6 +3,8 @@ name: quick
 dataset: cmu-walk
 dataset_args: {}
 seed: 0
+# the headline in-betweeners trained again with these seeds (the paper profile says why it has one)
+seeds: [1]
 models:
   ae_large: {epochs: 40, batch_size: 128, lr: 1.0e-4}
   ae_small: {epochs: 8, batch_size: 8, lr: 1.0e-4}
