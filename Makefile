@@ -51,6 +51,16 @@ book: $(STAMP)
 unit: $(STAMP)
 	$(BIN)/python -m pytest -q tests
 
+# the trame player (viz.show) in a real JupyterLab with its default settings, played from headless Chromium (about
+# 2 minutes): installs the player extra and playwright into the venv, not a browser (apt-get install chromium, or
+# HUMANGEN_CHROMIUM=path); fails where a tool is missing, where `make test` skips it. Screenshots: PLAYER_SHOTS=dir
+PLAYER_SHOTS ?=
+.PHONY: test-player
+test-player: $(STAMP)
+	$(BIN)/python -m pip install -q "trame-pyvista[jupyter]>=0.3.6" playwright
+	HUMANGEN_PLAYER_E2E=require $(if $(PLAYER_SHOTS),HUMANGEN_PLAYER_SHOTS=$(PLAYER_SHOTS)) \
+	  $(BIN)/python -m pytest -q -s -rs tests/test_player_jupyterlab.py
+
 # the readers' fuzz tests with a long budget (the unit tests run the same tests with 2,000 examples)
 fuzz: $(STAMP)
 	HUMANGEN_FUZZ_EXAMPLES=50000 $(BIN)/python -m pytest -q tests/test_fuzz.py

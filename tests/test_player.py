@@ -209,8 +209,57 @@ def test_a_draw_asked_for_from_another_thread_runs_on_the_owners_loop():
         for _ in range(10):
             await asyncio.sleep(0.01)
         handoff.request(99)  # from the owner's own thread: drawn at once
-        return threading.get_ident()
+        return threading.get_ident(), handoff
 
-    owner = asyncio.run(main())
+    owner, handoff = asyncio.run(main())
     assert drawn and all(tid == owner for _, tid in drawn)
+    assert handoff.handed_off == 5  # what the JupyterLab test reads to know the subshell path was taken
     assert drawn[-1][0] == 99 and len(drawn) <= 3  # the burst coalesced: no backlog of draws
+
+
+@pytest.mark.parametrize("src, want", [
+    ("http://localhost:41887/index.html?ui=P_1&reconnect=auto",
+     "http://localhost:41887/index.html?ui=P_1&reconnect=auto&sessionURL=ws%3A%2F%2Flocalhost%3A41887%2Fws"),
+    ("https://hub.example/user/a/proxy/9000/index.html?ui=P",
+     "https://hub.example/user/a/proxy/9000/index.html?ui=P&sessionURL=wss%3A%2F%2Fhub.example%2Fuser%2Fa%2Fproxy"
+     "%2F9000%2Fws"),
+    ("proxy/9000/index.html?ui=P", "proxy/9000/index.html?ui=P"),  # relative: the client finds its socket itself
+])
+def test_the_trame_view_names_its_websocket(src, want):
+    """Without sessionURL trame's client first POSTs to a launcher at .../paraview/ (the console's 405)."""
+    assert player.session_url(src) == want
+
+
+@pytest.mark.skipif(poses.render_backend() == "matplotlib", reason="no off-screen OpenGL here")
+def test_the_trame_legend_is_below_the_menu_bar():
+    m = motion(24)
+    lays = [poses.Layer(m.positions(), m.skeleton.bones(), "reference", "reference"),
+            poses.Layer(motion(24, shift=4.0).positions(), m.skeleton.bones(), "slerp", "SLERP")]
+    p = player.TramePlayer(lays, list(range(0, 24, 2)), "y", 1.0, (360, 400), None, 0, {})
+    try:
+        for i in range(2):
+            x, y, _ = p.plotter.actors[f"legend{i}"].GetPositionCoordinate().GetValue()
+            top_px = (1 - y) * 400 - player._LEGEND_LINE_PX  # the line's top, in pixels from the view's top
+            assert top_px >= player._MENU_BOTTOM_PX, f"legend line {i} is under trame-pyvista's menu bar"
+    finally:
+        p.plotter.close()
+
+
+def test_show_draws_a_cmu_bvh_at_real_size(monkeypatch):
+    """No unit argument: show() takes CMU's 5.644 cm a unit from the shipped dataset, so the joints, bones and the
+    50 cm floor grid are drawn to the body's scale (and _Scene's out-of-scale warning stays silent)."""
+    import warnings
+
+    seen = []
+    scene = poses._Scene
+
+    def spy(layers, up, unit_cm, *a, **k):
+        seen.append(unit_cm)
+        return scene(layers, up, unit_cm, *a, **k)
+
+    monkeypatch.setattr(poses, "_Scene", spy)
+    m = read_bvh(shipped("data/cmu-walk/08/08_01.bvh"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        show(m, frames=range(0, 2), backend="html", renderer="matplotlib", size=(120, 140))
+    assert seen == [pytest.approx(5.644)]

@@ -18,8 +18,10 @@ palette of `viz.poses`, so the player looks like the report's figures.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
+import io
 import math
 import os
 import re
@@ -355,6 +357,10 @@ def _escape(text: str) -> str:
     return html.escape(text, quote=True)
 
 
+# trame-pyvista's menu bar: 36 px high, 20 px from the view's top (its VCard style); a legend line's height
+_MENU_BOTTOM_PX, _LEGEND_LINE_PX = 56, 16
+
+
 class TramePlayer:
     """The trame backend's state: a pyvista plotter with one mesh per layer, and `set_frame(t)` to move in time.
     Built without Jupyter (so its update logic is testable off-screen); `widget()` adds the trame view and the
@@ -371,11 +377,13 @@ class TramePlayer:
         self.panels = poses._PyvistaPanels(self.scene, size, self.shown, reach=poses._GIF_REACH)
         self.plotter = self.panels.pl
         # Legend: one text line per layer in its colour (the near-white reference darkened to stay readable),
-        # top left under the trame toolbar.
+        # top left below the band trame-pyvista's menu bar covers (it spans the whole width of a 360 px view).
         if len(lays) > 1:
+            height = float(size[1])
             for i, lay in enumerate(lay for lay in lays if lay.label):
                 rgb = tuple(0.6 * c for c in lay.color) if min(lay.color) > 0.8 else lay.color
-                self.plotter.add_text(lay.label, position=(0.02, 0.84 - 0.045 * i), viewport=True, font_size=9,
+                y = 1.0 - (_MENU_BOTTOM_PX + 4 + (i + 1) * _LEGEND_LINE_PX) / height  # text anchors at its bottom
+                self.plotter.add_text(lay.label, position=(0.02, max(y, 0.0)), viewport=True, font_size=9,
                                       color=rgb, name=f"legend{i}")
         self.text = None
         self.frame = None
@@ -405,7 +413,15 @@ class TramePlayer:
         """The trame view with a Play button and a frame slider under it (needs trame-pyvista and ipywidgets)."""
         import ipywidgets as widgets
 
-        view = self.plotter.show(jupyter_backend="trame", return_viewer=True)
+        # trame-vtklocal prints "Using wasm_dir: ..." (the empty folder of _no_wasm_download) into the cell
+        out = io.StringIO()
+        try:
+            with contextlib.redirect_stdout(out):
+                view = self.plotter.show(jupyter_backend="trame", return_viewer=True,
+                                         jupyter_kwargs={"handler": _iframe_widget})
+        finally:
+            print("".join(line for line in out.getvalue().splitlines(True) if not line.startswith("Using wasm_dir:")),
+                  end="")
         viewer = getattr(view, "viewer", None)
         slider = widgets.SelectionSlider(options=[(str(t + self.frame_offset), t) for t in self.shown],
                                          value=self.shown[0], description="frame",
@@ -429,18 +445,24 @@ class TramePlayer:
 
         play.observe(on_play, names="value")
         slider.observe(on_slide, names="value")
-        return widgets.VBox([view, widgets.HBox([play, slider])])
+        self.slider, self.play, self.handoff = slider, play, handoff
+        box = widgets.VBox([view, widgets.HBox([play, slider])])
+        box.player = self  # the state behind the widget, for a notebook (or a test) to inspect
+        return box
 
 
 class MainThreadDraw:
     """Runs draw(frame) on the thread that built the player, whatever thread asks.
 
-    JupyterLab 4 delivers widget messages on a kernel subshell thread by default (commsOverSubshells), so a slider
-    callback runs off the thread that owns VTK's OpenGL context: rendering there fails ("Frame buffer object was
-    not initialized correctly") and VTK's error output, written into the kernel's stdout, blocked the kernel.
-    A request from another thread is handed to the owning thread's asyncio loop (ipykernel runs one there);
-    requests that arrive while one waits replace its frame, so Play never queues more draws than the loop can
-    run. VTK's messages go to a log file, never to a cell's output."""
+    JupyterLab 4.6 delivers widget messages on a kernel subshell thread by default (commsOverSubshells:
+    perCommTarget), so a slider callback runs off the thread that owns VTK's OpenGL context: rendering there fails
+    ("Frame buffer object was not initialized correctly", then tens of thousands of lines), and VTK writes them
+    into the kernel's captured stdout while holding the GIL; once that pipe is full the write blocks, and the thread
+    that drains it waits for the GIL: the kernel hangs for good (issue 21).
+    A request from another thread is handed to the owning thread's asyncio loop (ipykernel runs one there, and so
+    does trame's server, which sends the new image); requests that arrive while one waits replace its frame, so
+    Play never queues more draws than the loop can run. VTK's messages go to a log file, never to a cell's output.
+    tests/test_player_jupyterlab.py plays it in a real JupyterLab with its defaults."""
 
     def __init__(self, draw, loop=None):
         import asyncio
@@ -453,6 +475,7 @@ class MainThreadDraw:
             except RuntimeError:
                 loop = None
         self.loop, self.pending, self._lock = loop, None, threading.Lock()
+        self.handed_off = 0  # requests that came from another thread
         _vtk_output_to_file()
 
     def request(self, frame) -> None:
@@ -462,6 +485,7 @@ class MainThreadDraw:
             self.draw(frame)
             return
         with self._lock:
+            self.handed_off += 1
             queued, self.pending = self.pending is not None, frame
         if not queued:
             self.loop.call_soon_threadsafe(self._run)
@@ -474,13 +498,34 @@ class MainThreadDraw:
 
 
 def _vtk_output_to_file() -> None:
-    """VTK's warnings and errors into a file in the temp folder (pyvista.set_error_output_file), not stdout."""
+    """VTK's warnings and errors (the whole process's) into <temp folder>/humangen-vtk-errors.log
+    (pyvista.set_error_output_file), not the kernel's stdout."""
     import tempfile
     from pathlib import Path
 
     import pyvista
 
     pyvista.set_error_output_file(str(Path(tempfile.gettempdir()) / "humangen-vtk-errors.log"))
+
+
+def _iframe_widget(viewer, src, **kwargs):
+    """trame-pyvista's iframe widget, its URL naming the trame server's websocket (see `session_url`)."""
+    from trame_pyvista.jupyter import Widget
+
+    return Widget(viewer, session_url(src), **kwargs)
+
+
+def session_url(src: str) -> str:
+    """The trame view's URL with `sessionURL`: without it trame's client first POSTs to a session launcher at
+    <page>/paraview/, which this server does not run (the browser console's '405 Method Not Allowed'), then falls
+    back to <host>/ws. A relative URL (jupyter-server-proxy) is left as it is: only the browser knows its base."""
+    from urllib.parse import quote
+
+    m = re.match(r"(https?)://([^/?#]+)(/(?:[^?#]*/)?)index\.html", src)
+    if not m or "sessionURL=" in src:
+        return src
+    ws = f"{'wss' if m.group(1) == 'https' else 'ws'}://{m.group(2)}{m.group(3)}ws"
+    return src + ("&" if "?" in src else "?") + "sessionURL=" + quote(ws, safe="")
 
 
 def _trame(layers, shown, fps, up, unit_cm, size, title, frame_offset, view):
