@@ -36,10 +36,11 @@ claims:
   base: {epochs: 1, batch_size: 64, lr: 1.0e-3}
   sweeps:
     lr: [1.0e-4]
-    norm: [all, none]
+    norm: [all]
     data: [walk-mix-cmu]
   data:
     walk-mix-cmu: {dataset: walk-mix, dataset_args: {sources: [cmu]}, epochs: 2}
   gaps: [8, 16]
-  stride_scale: 32.0
+  stride_scale: 64.0
   regularity_gap: 8
+  group_stride: 160  # Table 23's gaps every 160 frames (the paper profile: end to end)
