@@ -424,7 +424,7 @@ def _c02(r: _Run):
       f"else does not reproduce (one training run each: smaller differences are not called effects)")
 def _c04(r: _Run):
     t = r.sweep()
-    base, leak = t.loc["claims_base", "test cm"], t.loc["claims_norm_all", "test cm"]
+    base, leak = _setting(t, "claims_base")["test cm"], _setting(t, "claims_norm_all")["test cm"]
     none = t.loc["claims_norm_none", "test cm"] if "claims_norm_none" in t.index else float("nan")
     ours = (f"Test autoencoding error: {_g(base)} cm with training-set statistics, {_g(leak)} cm with train + test "
             f"statistics, {_g(none)} cm without normalisation ({_pct(base / leak - 1)} from the leak).")
@@ -455,6 +455,8 @@ def _c05(r: _Run):
 def _c06(r: _Run):
     t = r.sweep()
     d = t[t["sweep"].isin(["base", "lr"])].sort_values("lr")
+    if len(d) < 2:
+        raise Missing("table table_claims_sweep has one learning rate only (the profile's claims section sweeps none)")
     mse = d["test mse"].astype(float).to_numpy()
     falls = bool(np.all(np.diff(mse) > 0))
     worst_low = bool(mse[0] == mse.max())
@@ -469,6 +471,8 @@ def _c06(r: _Run):
 def _c07(r: _Run):
     t = r.sweep()
     d = t[t["sweep"].isin(["base", "batch_size"])].sort_values("batch_size")
+    if len(d) < 2:
+        raise Missing("table table_claims_sweep has one batch size only (the profile's claims section sweeps none)")
     small = d.iloc[0]
     ok = int(float(small["test mse"]) == d["test mse"].astype(float).min()) + \
         int(float(small["wall s"]) == d["wall s"].astype(float).max())
@@ -484,12 +488,19 @@ def _c07(r: _Run):
       f"alone; reproduces if both, partly if one, else does not reproduce")
 def _c14(r: _Run):
     t = r.sweep()
-    more, less = t.loc["claims_data_walk-mix"], t.loc["claims_data_walk-mix-cmu"]
+    more, less = _setting(t, "claims_data_walk-mix"), _setting(t, "claims_data_walk-mix-cmu")
     g_more, g_less = float(more["test cm"]) / float(more["train cm"]), float(less["test cm"]) / float(less["train cm"])
     ok = int(float(more["test cm"]) < float(less["test cm"]) * (1 - EFFECT)) + int(g_more < g_less * (1 - EFFECT))
     ours = (f"On CMU's test subjects: test error {_g(float(more['test cm']))} cm with every walking dataset against "
             f"{_g(float(less['test cm']))} cm with CMU alone; test / train error {_g(g_more)} against {_g(g_less)}.")
     return ours, _grade(ok, 2)
+
+
+def _setting(t: pd.DataFrame, target: str) -> pd.Series:
+    """One sweep setting's row of table_claims_sweep; Missing when the profile has no such setting."""
+    if target not in t.index:
+        raise Missing(f"table table_claims_sweep has no setting {target} (the profile's claims section lacks it)")
+    return t.loc[target]
 
 
 def _group(r: _Run, method: str, group: str) -> pd.Series:
@@ -541,13 +552,15 @@ def _c21(r: _Run):
     return ours, _grade(ok, 2)
 
 
-@rule("c23_better_vae_would_work", f"table_claims_sweep, every VAE (the sweeps and the paper's), latent "
+@rule("c23_better_vae_would_work", f"table_claims_sweep, every VAE trained and scored on the profile's dataset "
+      f"(the sweeps but the data settings, which are scored at another frame rate, and the paper's), latent "
       f"in-painting / SLERP at every gap of the table (>= 8 frames): reproduces if some VAE's interval upper end is "
       f"below 1 at every gap; else partly if the ratio at the longest gap falls with the autoencoding error "
       f"(Spearman correlation of 'test cm' and the ratio at least {TREND:g}: more accurate, better, though never "
       f"below SLERP); else does not reproduce")
 def _c23(r: _Run):
     t = r.sweep()
+    t = t[t["data"] == "default"] if "data" in t else t
     gaps = sorted(int(c.split()[-1]) for c in t.columns if c.startswith("ratio gap "))
     if not gaps:
         raise Missing("table table_claims_sweep has no 'ratio gap N' columns")

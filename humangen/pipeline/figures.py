@@ -204,11 +204,12 @@ def mix_bodies_figure(out: Outputs, role: str, motions: dict, seconds: float = 1
     return out.record_figure(png, role, walks=", ".join(motions), seconds=seconds)
 
 
-def claims_vae_figure(out: Outputs, role: str, sweep, gaps, model: str = "vae"):
+def claims_vae_figure(out: Outputs, role: str, sweep, gaps, model: str = "vae", dataset: str = ""):
     """c23: each VAE's latent in-painting / SLERP against its autoencoding error on the test motions, one panel per
     gap, the interval's upper end as a bar; sweep: claims.sweep_table's rows."""
     import matplotlib.pyplot as plt
 
+    sweep = sweep[sweep["data"] == "default"]  # the data settings are scored at another frame rate
     fig, axes = plt.subplots(1, len(gaps), figsize=(4.4 * len(gaps), 3.8), sharey=True, squeeze=False)
     marks = {"base": "o", "paper": "*", "lr": "v", "batch_size": "^", "epochs": "s", "norm": "D", "data": "P"}
     for ax, g in zip(axes[0], gaps):
@@ -228,7 +229,7 @@ def claims_vae_figure(out: Outputs, role: str, sweep, gaps, model: str = "vae"):
     axes[0, -1].legend(fontsize=8, loc="lower right")
     fig.suptitle(f"{out.artifact(role).number}: does a more accurate {model} in-paint? (below 1: better than SLERP)")
     fig.tight_layout()
-    return out.save_figure(fig, role, model=model)
+    return out.save_figure(fig, role, model=model, dataset=dataset)
 
 
 def long_gap_figure(out: Outputs, role: str, profile, model: str):
