@@ -156,7 +156,7 @@ def sweep_table(specs: dict, checkpoints: dict, datasets: dict, views: dict, gap
     rows = []
     for t, spec in specs.items():
         ck, ds = checkpoints[t], datasets[t]
-        fill = LatentFill.from_checkpoint(ck, name=t)
+        diverged = not all(bool(torch.isfinite(v).all()) for v in ck["model"].values())
         h = ck["history"] if isinstance(ck.get("history"), pd.DataFrame) else pd.DataFrame(ck.get("history") or {})
         mse = ("train_mse", "test_mse") if "train_mse" in h else ("train_loss", "test_loss")
         row = {"target": t, "sweep": spec["sweep"], "setting": spec["setting"], "data": spec["data"],
@@ -165,6 +165,11 @@ def sweep_table(specs: dict, checkpoints: dict, datasets: dict, views: dict, gap
                "train mse": float(h[mse[0]].iloc[-1]) if len(h) else math.nan,
                "test mse": float(h[mse[1]].iloc[-1]) if len(h) else math.nan}
         row["test / train mse"] = row["test mse"] / row["train mse"]
+        row["diverged"] = diverged  # weights gone non-finite: nothing to autoencode or in-paint with
+        if diverged:
+            rows.append(row)
+            continue
+        fill = LatentFill.from_checkpoint(ck, name=t)
         view = views[t]
         row["train cm"] = autoencode_cm(fill, ds, _sample(ds.train_ids, 12))
         row["test cm"] = autoencode_cm(fill, view, view.test_ids)

@@ -457,11 +457,12 @@ def _c06(r: _Run):
     d = t[t["sweep"].isin(["base", "lr"])].sort_values("lr")
     if len(d) < 2:
         raise Missing("table table_claims_sweep has one learning rate only (the profile's claims section sweeps none)")
-    mse = d["test mse"].astype(float).to_numpy()
+    mse = d["test mse"].astype(float).fillna(np.inf).to_numpy()  # a diverged training ends worst of all
     falls = bool(np.all(np.diff(mse) > 0))
     worst_low = bool(mse[0] == mse.max())
     ours = ("Final test MSE after the same epochs: " + ", ".join(
-        f"lr {_g(float(x.lr))} {_g(float(x['test mse']))} ({_g(float(x['wall s']))} s)" for _, x in d.iterrows()) + ".")
+        f"lr {_g(float(x.lr))} " + ("diverged" if not np.isfinite(float(x["test mse"])) else _g(float(x["test mse"])))
+        + f" ({_g(float(x['wall s']))} s)" for _, x in d.iterrows()) + ".")
     return ours, "reproduces" if falls else "does not reproduce" if worst_low else "partly"
 
 
@@ -474,7 +475,7 @@ def _c07(r: _Run):
     if len(d) < 2:
         raise Missing("table table_claims_sweep has one batch size only (the profile's claims section sweeps none)")
     small = d.iloc[0]
-    ok = int(float(small["test mse"]) == d["test mse"].astype(float).min()) + \
+    ok = int(float(small["test mse"]) == d["test mse"].astype(float).fillna(np.inf).min()) + \
         int(float(small["wall s"]) == d["wall s"].astype(float).max())
     ours = ("After the same epochs: " + ", ".join(
         f"batch {int(x.batch_size)} test MSE {_g(float(x['test mse']))} in {_g(float(x['wall s']))} s"
@@ -561,6 +562,7 @@ def _c21(r: _Run):
 def _c23(r: _Run):
     t = r.sweep()
     t = t[t["data"] == "default"] if "data" in t else t
+    t = t[t["test cm"].astype(float).notna()]  # a diverged training has nothing to in-paint with
     gaps = sorted(int(c.split()[-1]) for c in t.columns if c.startswith("ratio gap "))
     if not gaps:
         raise Missing("table table_claims_sweep has no 'ratio gap N' columns")
