@@ -265,3 +265,13 @@ def test_the_2020_ratio_is_a_range_of_its_printed_digits():
     lo, hi = c._printed_ratio_range("0.000004", "0.000000")  # the report printed a zero: no upper bound
     assert hi == float("inf") and lo == pytest.approx(3.5e-6 / 5e-7)
     assert all(x != x for x in c._printed_ratio_range(None, "0.1"))
+
+
+def test_a_diverged_sweep_setting_ends_worst_and_is_left_out_of_c23(tmp_path):
+    nan = float("nan")
+    out = write_run(tmp_path, sweep={"test mse": {"claims_lr_0.001": nan}, "test cm": {"claims_lr_0.001": nan},
+                                     "ratio": {"claims_lr_0.001": nan}})
+    t = c.claims_table(out).set_index("id")
+    assert "lr 0.001 diverged" in t.loc["c06_lower_lr_better", "ours"]
+    assert t.loc["c06_lower_lr_better", "verdict"] == "partly"  # 1e-5 worse than 1e-4, 1e-3 worst of all
+    assert "Over 8 VAEs" in t.loc["c23_better_vae_would_work", "ours"]  # 9 rows, the diverged one no point

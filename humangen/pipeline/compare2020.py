@@ -331,7 +331,11 @@ class _Run:
 
     def sweep(self) -> pd.DataFrame:
         """table_claims_sweep by target (index: claims_base, claims_lr_0.001, ..., paper)."""
-        return self.t("table_claims_sweep").df.set_index("target")
+        df = self.t("table_claims_sweep").df.copy()
+        for col in df.columns:  # numbers as floats (a diverged setting's empty cells: NaN, never pd.NA)
+            if col not in ("target", "sweep", "setting", "data", "norm", "diverged"):
+                df[col] = pd.to_numeric(df[col], errors="coerce").astype(float)
+        return df.set_index("target")
 
     def method_by_gap(self, name: str) -> pd.DataFrame:
         """A method x gap table (rows: methods by `header_key`; columns: gap lengths as ints)."""
@@ -425,9 +429,10 @@ def _c02(r: _Run):
 def _c04(r: _Run):
     t = r.sweep()
     base, leak = _setting(t, "claims_base")["test cm"], _setting(t, "claims_norm_all")["test cm"]
-    none = t.loc["claims_norm_none", "test cm"] if "claims_norm_none" in t.index else float("nan")
+    none = (f", {_g(t.loc['claims_norm_none', 'test cm'])} cm without normalisation"
+            if "claims_norm_none" in t.index else "")
     ours = (f"Test autoencoding error: {_g(base)} cm with training-set statistics, {_g(leak)} cm with train + test "
-            f"statistics, {_g(none)} cm without normalisation ({_pct(base / leak - 1)} from the leak).")
+            f"statistics{none} ({_pct(base / leak - 1)} from the leak).")
     return ours, "reproduces" if base > leak * (1 + EFFECT) else "does not reproduce"
 
 
