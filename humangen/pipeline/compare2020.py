@@ -396,7 +396,7 @@ NOT_RUN = {
 @rule("c01_ae_latent_not_regular", f"table_claims_regularity 're-encoding, path / real' (a code on the straight "
       f"path between two real codes, decoded and encoded again, moves this many times as far as a real pose's "
       f"code): two checks, ae_small's above {IRREGULAR:g} (its path codes are not codes the encoder makes) and "
-      f"above the vae's; reproduces if both, partly if one, else does not reproduce")
+      f"above the vae's by more than {EFFECT:.0%}; reproduces if both, partly if one, else does not reproduce")
 def _c01(r: _Run):
     reg = r.regularity_test()
     a, v = reg.loc["ae_small", "re-encoding, path / real"], reg.loc["vae", "re-encoding, path / real"]
@@ -404,7 +404,7 @@ def _c01(r: _Run):
             f"ae_small, {_g(v)}x for the vae; decoded path poses lie {_g(reg.loc['ae_small', 'nearest pose, path / real'])}x "
             f"(ae_small) and {_g(reg.loc['vae', 'nearest pose, path / real'])}x (vae) as far from the nearest "
             f"training pose as decoded real codes.")
-    return ours, _grade(int(a > IRREGULAR) + int(a > v), 2)
+    return ours, _grade(int(a > IRREGULAR) + int(a > v * (1 + EFFECT)), 2)
 
 
 @rule("c02_vae_latent_regular", f"table_claims_regularity, vae: two checks, 're-encoding, path / real' and "
@@ -768,13 +768,15 @@ def _c22(r: _Run):
 
 
 @rule("c25_vae_combats_ae_problems", "three checks, vae against ae_small, each on its family's one metric: "
-      "latent regularity, table_claims_regularity 're-encoding, path / real' lower; jitter, "
-      "table_autoencode_jumpiness 'jumps per error' lower; Table 2 'difference' positive (vae beats SLERP) at some "
-      "step; reproduces if all three, partly if one or two, else does not reproduce")
+      f"latent regularity, table_claims_regularity 're-encoding, path / real' lower by more than {EFFECT:.0%}; "
+      f"jitter, table_autoencode_jumpiness 'jumps per error' lower by more than {EFFECT:.0%}; Table 2 "
+      "'difference' positive (vae beats SLERP) at some step; reproduces if all three, partly if one or two, else "
+      "does not reproduce")
 def _c25(r: _Run):
     reg, j, t = r.regularity_test(), r.jumpiness(), r.inpaint("vae")
     rv, ra = reg.loc["vae", "re-encoding, path / real"], reg.loc["ae_small", "re-encoding, path / real"]
-    checks = [rv < ra, j.loc["vae", "jumps per error"] < j.loc["ae_small", "jumps per error"],
+    checks = [rv < ra * (1 - EFFECT),
+              j.loc["vae", "jumps per error"] < j.loc["ae_small", "jumps per error"] * (1 - EFFECT),
               bool((t.loc[[s for s in t.index if s >= 2], "difference"] > 0).any())]
     ours = (f"vae vs ae_small: re-encoding path / real {_g(rv)} vs {_g(ra)}, jumps per error "
             f"{_g(j.loc['vae', 'jumps per error'])} vs {_g(j.loc['ae_small', 'jumps per error'])}; the vae beats "
