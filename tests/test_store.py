@@ -243,8 +243,12 @@ def test_the_paper_store_holds_every_model_of_the_current_code_and_data():
     status = models.store_status(profiles.resolve("paper"))
     missing = [f"{s['target']}: {s['why']}" for s in status if s["stored"] is None]
     assert not missing, "the model store is not current:\n  " + "\n  ".join(missing)
-    total = sum(s["stored"]["bytes"] for s in status)
-    assert total < 40e6, f"the paper models take {total / 1e6:.1f} MB"
+    # issue 16's budget for the paper's models (pose models, in-betweeners and their seeds), and one of their own
+    # for the claims' sweep VAEs (notebook 43), which the README counts apart
+    paper = sum(s["stored"]["bytes"] for s in status if not s["target"].startswith("claims_"))
+    sweeps = sum(s["stored"]["bytes"] for s in status if s["target"].startswith("claims_"))
+    assert paper < 30e6, f"the paper models take {paper / 1e6:.1f} MB"
+    assert sweeps < 25e6, f"the claims' sweep models take {sweeps / 1e6:.1f} MB"
 
 
 def test_the_reproduction_record_compares_models_and_tables(stored, tmp_path, monkeypatch):
