@@ -77,3 +77,64 @@ def test_footfalls_count_contacts_begun():
     h = np.array([[5.0], [1.0], [1.0], [4.0], [0.5], [6.0]])  # down at frames 1 and 4
     assert longgaps._footfalls(h, 2.5) == 2
     assert longgaps._footfalls(np.full((5, 2), 0.1), 2.5) == 0  # always down: no new contact
+
+
+# --- c24: the VQ-VAE ---------------------------------------------------------------------------------------------
+
+
+def test_the_vqvae_quantises_and_passes_the_gradient_straight_through():
+    from humangen.models.vqvae import PoseVQVAE
+
+    torch.manual_seed(0)
+    m = PoseVQVAE(input_dim=12, latent_dim=3, codes=5)
+    m.set_codes(torch.arange(5), torch.randn(5, 3))
+    x = torch.randn(20, 12)
+    z = m.encode(x)
+    assert all(any(torch.equal(r, c) for c in m.codebook) for r in z)  # every code is a codebook row
+    out = m(x)
+    m.loss(x, out)["total"].backward()
+    assert m.encoder[-1].weight.grad.abs().sum() > 0  # the decoder's gradient reaches the encoder
+    assert not m.codebook.requires_grad  # the codes move by moving averages only
+    before = m.codebook.clone()
+    m.ema_update(out["z_e"].detach(), out["idx"], decay=0.5)
+    k = int(out["idx"][0])
+    target = out["z_e"].detach()[out["idx"] == k].mean(0)
+    assert (m.codebook[k] - target).norm() < (before[k] - target).norm()  # a chosen code moves toward its poses
+    with pytest.raises(ValueError, match="at least 2 codes"):
+        PoseVQVAE(input_dim=12, codes=1)
+
+
+def test_the_vqvae_training_resumes_where_an_unbroken_run_ends(tmp_path):
+    from humangen.training.vqvae import load_state, train_vqvae
+
+    rng = np.random.default_rng(0)
+    x, xt = rng.normal(size=(300, 12)), rng.normal(size=(60, 12))
+    kw = dict(batch_size=16, lr=1e-3, seed=3, normalizer={"mode": "plain"}, codes=8, latent_dim=3, progress=False)
+    a, ha = train_vqvae(x, xt, epochs=3, out_dir=tmp_path / "a", **kw)
+    train_vqvae(x, xt, epochs=2, out_dir=tmp_path / "b", **kw)
+    b, hb = train_vqvae(x, xt, epochs=3, out_dir=tmp_path / "b", **kw)
+    assert all(torch.equal(a.state_dict()[k], b.state_dict()[k]) for k in a.state_dict())
+    assert ha["test_mse"].tolist() == hb["test_mse"].tolist()
+    from humangen import checkpoints
+
+    ck = checkpoints.load(tmp_path / "a" / "checkpoint.pt", "pose")
+    assert ck["config"]["model"] == "vqvae" and torch.equal(load_state(ck).codebook, a.codebook)
+    for bad, match in (({"codes": 1000}, "more than the 300"), ({"decay": 1.0}, "decay"), ({"epochs": 0}, "epochs")):
+        with pytest.raises(ValueError, match=match):
+            train_vqvae(x, xt, **{**kw, "epochs": 1, "out_dir": tmp_path / "c", **bad})
+
+
+def test_the_vqvae_is_a_claims_target_of_its_own_that_stales_no_other_model():
+    from humangen.pipeline import models
+
+    prof = resolve("paper")
+    spec = claims.vqvae_spec(prof)[claims.VQVAE]
+    assert spec["hp"] == prof["claims"]["base"] and spec["vq"]["codes"] == 512 and spec["model"] == "vqvae"
+    assert claims.VQVAE in models.targets(prof) and claims.VQVAE not in claims.sweep_specs(prof)  # not a VAE sweep
+    assert claims.vqvae_spec({**prof, "claims": None}) == {}
+    with pytest.raises(ValueError, match="claims.vqvae sets"):
+        claims.vqvae_spec({**prof, "claims": {**prof["claims"], "vqvae": {"width": 3}}})
+    vq, pose = modelstore.fingerprint("vqvae"), modelstore.fingerprint("pose")
+    assert {"humangen/training/vqvae.py", "humangen/models/vqvae.py"} <= set(vq)
+    assert not {"humangen/training/vqvae.py", "humangen/models/vqvae.py"} & set(pose)
+    assert "humangen/models/vqvae.py" not in modelstore.fingerprint("inbetween")

@@ -19,7 +19,7 @@ def _linear(step):
 
 
 def write_run(out: Path, *, latent_factor=None, bold=True, unnamed_index=True, units="", skip=(),
-              jump=None, reg=None, inbetween=0.5, sweep=None, pca=None, groups=None):
+              jump=None, reg=None, inbetween=0.5, sweep=None, pca=None, groups=None, vq=None):
     """A fake output folder: every table the rules read, with the quirks the real ones have had."""
     t = out / "tables"
     t.mkdir(parents=True, exist_ok=True)
@@ -91,6 +91,12 @@ def write_run(out: Path, *, latent_factor=None, bold=True, unnamed_index=True, u
     save("table_claims_pca", pd.DataFrame(
         [dict(method=m, kind="trained", latent=k, **{"test mse": v[0]}) for (m, v), k in zip(pca.items(), (64, 4, 8))]
         + [dict(method=f"PCA {k}", kind="PCA", latent=k, **{"test mse": v[1]}) for v, k in zip(pca.values(), (64, 4, 8))]))
+    # c24: (test / train mse, test cm) of the VQ-VAE and the VAE of the same recipe
+    vq = vq or {"VQ-VAE": (2.0, 8.5), "VAE, base recipe": (4.5, 8.4)}
+    save("table_claims_vqvae", pd.DataFrame(
+        [dict(model=m, kind="vqvae" if m == "VQ-VAE" else "vae", **{"test / train mse": v[0], "test cm": v[1],
+              "codes used": 300 if m == "VQ-VAE" else np.nan, "codes": 512 if m == "VQ-VAE" else np.nan})
+         for m, v in vq.items()]))
     # per joint group at gap 32: to reference, to SLERP, speed, reference speed; SLERP's own error 10 cm
     groups = groups or {("ae_small", "all"): (14.0, 12.0, 1.0, 1.0), ("vae", "legs"): (8.0, 9.0, 1.0, 1.0),
                         ("vae", "arms"): (12.0, 6.0, 1.5, 1.0)}
@@ -192,6 +198,7 @@ def test_claims_table_rows_and_verdicts(tmp_path):
     assert v["c23_better_vae_would_work"] == "partly"  # the ratio falls with the error, never below 1
     assert v["c03_no_temporal_long_gaps"] == "reproduces"
     assert v["c27_one_test_motion_representative"] == "reproduces"
+    assert v["c24_vqvae_less_overfitting"] == "reproduces"  # test / train 2.0 against 4.5, test cm within 5%
     for cid in c.NOT_RUN:
         assert v[cid] == c.NOT_TESTED
 
@@ -207,7 +214,8 @@ def test_verdicts_follow_the_numbers(tmp_path):
                                   "ratio": {"claims_lr_0.001": 0.8}},
                            pca={"ae_large": (0.01, 0.1), "ae_small": (0.5, 0.4), "vae": (0.6, 0.45)},
                            groups={("ae_small", "all"): (9.0, 3.0, 1.0, 1.0), ("vae", "legs"): (12.0, 9.0, 1.0, 1.0),
-                                   ("vae", "arms"): (9.0, 6.0, 1.0, 1.0)}))
+                                   ("vae", "arms"): (9.0, 6.0, 1.0, 1.0)},
+                           vq={"VQ-VAE": (4.4, 12.0), "VAE, base recipe": (4.5, 8.4)}))
     assert v["c26_no_model_beats_linear"] == "does not reproduce"  # ae_large and vae beat SLERP everywhere
     assert v["c22_vae_not_better_than_linear"] == "does not reproduce"
     assert v["c11_ae_large_latent_equals_linear"] == "reproduces"  # 10% off is still "almost identical"
@@ -224,6 +232,7 @@ def test_verdicts_follow_the_numbers(tmp_path):
     assert v["c20_vae_legs_closer_to_real"] == "does not reproduce"
     assert v["c21_vae_arm_artefacts"] == "does not reproduce"
     assert v["c23_better_vae_would_work"] == "reproduces"  # one VAE's upper end is below 1 at every gap
+    assert v["c24_vqvae_less_overfitting"] == "does not reproduce"  # 4.4 vs 4.5 is within 5%; 12 cm vs 8.4
 
 
 def test_ours_is_computed_not_typed(tmp_path):

@@ -139,7 +139,7 @@ def test_plan_has_every_notebook_and_trains_the_inbetweener_beside_the_pose_mode
         assert set(by["42_walk_mix"].needs) == {"train inbetween", "train inbetween_mix", *ablations, *seeds}
         assert {f"train {t}" for t in profiles.seed_targets(prof) if t.startswith("inbetween_seed")} <= \
             set(by["41_inbetweening"].needs)
-        sweeps = {f"train {t}" for t in claims.sweep_specs(prof)}  # notebook 43: the claims' sweeps
+        sweeps = {f"train {t}" for t in claims.claim_targets(prof)}  # notebook 43: the sweeps and the VQ-VAE
         assert sweeps and sweeps <= set(by["43_claims"].needs) and all(by[t].cores == 1 for t in sweeps)
         assert by["train inbetween_mix"].needs == ()
 
@@ -175,7 +175,7 @@ def test_select_keeps_named_steps_and_drops_needs_on_the_rest():
     assert {s.name for s in steps} == {"30_inpainting", "train vae", "train ae_small", "train ae_large",
                                        "train inbetween", "train inbetween_mix", "train inbetween_mix_cmu",
                                        *(f"train {t}" for t in profiles.seed_targets(prof)),
-                                       *(f"train {t}" for t in claims.sweep_specs(prof))}
+                                       *(f"train {t}" for t in claims.claim_targets(prof))}
     assert set(next(s for s in steps if s.name == "30_inpainting").needs) <= {s.name for s in steps}
 
 

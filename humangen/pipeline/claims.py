@@ -20,6 +20,7 @@ from .. import summaries as S
 from ..datasets import Dataset
 from ..features import Normalizer
 from ..fills import LatentFill, fill_slerp
+from . import rowcache
 
 SWEEPS = ("lr", "batch_size", "epochs", "norm", "data")
 NORMS = ("shared", "all", "none")  # the dataset's own (training split); train + test (the leak); none
@@ -57,6 +58,34 @@ def sweep_specs(prof: dict) -> dict:
                 s["hp"].update({k: data[v][k] for k in ("epochs", "batch_size", "lr") if k in data[v]})
             out[f"claims_{key}_{_tag(v)}".replace("/", "-")] = s
     return out
+
+
+VQVAE = "claims_vqvae"  # c24's training target: the VQ-VAE on the sweeps' base recipe
+# Table 25's rows: the VQ-VAE, the VAE of the same recipe (claims_base), the paper profile's VAE
+VQ_ROWS = {"vqvae": "VQ-VAE", "base": "VAE, base recipe", "paper": "VAE, paper recipe"}
+
+
+def vqvae_spec(prof: dict) -> dict:
+    """{"claims_vqvae": spec} for a profile with a `claims` section (its `vqvae` entry: codebook settings, the rest
+    the code's humangen.training.vqvae.DEFAULTS), else {}: the VQ-VAE trained with the sweeps' base recipe (epochs,
+    batch, lr) on the profile's dataset, so that it compares with the base VAE row of Table 20."""
+    c = prof.get("claims")
+    if not c:
+        return {}
+    from ..training.vqvae import DEFAULTS
+
+    vq = dict(c.get("vqvae") or {})
+    if set(vq) - set(DEFAULTS):
+        raise ValueError(f"profile {prof['name']}: claims.vqvae sets {sorted(set(vq) - set(DEFAULTS))}; it may set "
+                         f"{sorted(DEFAULTS)}")
+    return {VQVAE: {"sweep": "vqvae", "setting": "vqvae", "model": "vqvae", "hp": dict(c["base"]), "norm": "shared",
+                    "data": "default", "dataset": prof["dataset"], "dataset_args": dict(prof["dataset_args"]),
+                    "vq": {**DEFAULTS, **vq}}}
+
+
+def claim_targets(prof: dict) -> dict:
+    """Every training of notebook 43: the sweeps' settings (sweep_specs) and the VQ-VAE (vqvae_spec)."""
+    return {**sweep_specs(prof), **vqvae_spec(prof)}
 
 
 def with_all_statistics(ds: Dataset) -> Dataset:
@@ -139,16 +168,17 @@ def test_view(ds: Dataset, subjects=None) -> Dataset:
     return dataclasses.replace(ds, spec=spec, motions={t.id: ds.motions[t.id] for t in keep}, _split={})
 
 
-def inpaint_ratios(ds: Dataset, fills: dict, gaps, stride_scale: float, n_boot: int, seed: int) -> pd.DataFrame:
+def inpaint_ratios(ds: Dataset, fills: dict, gaps, stride_scale: float, n_boot: int, seed: int,
+                   store=None) -> pd.DataFrame:
     """Each fill's latent in-painting / SLERP mean joint position error per gap (keyframes protocol), paired
-    bootstrap interval, n placements and trials; ds's test split."""
-    rows = E.evaluate(ds, {"SLERP": fill_slerp, **fills}, gaps, protocol="keyframes", stride_scale=stride_scale)
+    bootstrap interval, n placements and trials; ds's test split (rows kept in `store`: pipeline.rowcache)."""
+    rows = rowcache.evaluate(ds, {"SLERP": fill_slerp, **fills}, gaps, "keyframes", stride_scale, store=store)
     r = S.ratio_to(rows, "SLERP", n_boot=n_boot, seed=seed)
     return r[r.method != "SLERP"].reset_index(drop=True)
 
 
 def sweep_table(specs: dict, checkpoints: dict, datasets: dict, views: dict, gaps, stride_scale: float, n_boot: int,
-                seed: int) -> pd.DataFrame:
+                seed: int, store=None) -> pd.DataFrame:
     """One row per sweep setting: what it changes, its training (epochs, batch, lr, wall s), final losses (the
     normalised MSE of its own data: compare within one normalisation only), the train/test gap, autoencoding error
     in cm on train and test (comparable across normalisations and data), and latent in-painting / SLERP per gap
@@ -173,7 +203,7 @@ def sweep_table(specs: dict, checkpoints: dict, datasets: dict, views: dict, gap
         view = views[t]
         row["train cm"] = autoencode_cm(fill, ds, _sample(ds.train_ids, 12))
         row["test cm"] = autoencode_cm(fill, view, view.test_ids)
-        r = inpaint_ratios(view, {t: fill}, gaps, stride_scale, n_boot, seed)
+        r = inpaint_ratios(view, {t: fill}, gaps, stride_scale, n_boot, seed, store)
         for _, g in r.iterrows():
             row[f"ratio gap {int(g.gap)}"], row[f"hi gap {int(g.gap)}"] = float(g.ratio), float(g.hi)
             row[f"n gap {int(g.gap)}"], row[f"trials gap {int(g.gap)}"] = int(g.n), int(g.trials)
@@ -189,14 +219,15 @@ def _sample(ids, k: int) -> list:
     return [ids[round(i * (len(ids) - 1) / (k - 1))] for i in range(k)]
 
 
-def pca_table(ds: Dataset, fills: dict, gaps, stride_scale: float, n_boot: int, seed: int) -> pd.DataFrame:
+def pca_table(ds: Dataset, fills: dict, gaps, stride_scale: float, n_boot: int, seed: int,
+              store=None) -> pd.DataFrame:
     """c05: per model (the paper's) and PCA of each model's latent size: latent size, reconstruction MSE on train
     and test (normalised units, the models' own), autoencoding error in cm, latent in-painting / SLERP per gap."""
     xtr, xte = ds.split_features("train"), ds.split_features("test")
     every = dict(fills)
     for k in sorted({int(f.model.latent_dim) for f in fills.values()}):
         every[f"PCA {k}"] = pca_fill(ds, k)
-    r = inpaint_ratios(ds, every, gaps, stride_scale, n_boot, seed)
+    r = inpaint_ratios(ds, every, gaps, stride_scale, n_boot, seed, store)
     rows = []
     for name, f in every.items():
         row = {"method": name, "kind": "PCA" if name.startswith("PCA") else "trained",
@@ -204,6 +235,66 @@ def pca_table(ds: Dataset, fills: dict, gaps, stride_scale: float, n_boot: int, 
                "test cm": autoencode_cm(f, ds, ds.test_ids)}
         for _, g in r[r.method == name].iterrows():
             row[f"ratio gap {int(g.gap)}"], row[f"hi gap {int(g.gap)}"] = float(g.ratio), float(g.hi)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# --- c24: a VQ-VAE beside the VAE ---------------------------------------------------------------------------------
+
+
+def vqvae_fill(ck: dict, name: str = "VQ-VAE") -> LatentFill:
+    """The report's latent in-painting with the VQ-VAE of checkpoint ck (humangen.models.vqvae: its encode gives
+    the quantised code; the path between two codes is decoded as it is)."""
+    from ..training.vqvae import load_state
+
+    cfg = ck["config"]
+    return LatentFill(model=load_state(ck), normalizer=Normalizer.from_dict(ck["normalizer"]),
+                      joints=list(cfg["joints"]), rep=str(cfg.get("rep", "matrix")), name=name)
+
+
+def vqvae_models(vq_ck: dict, base_ck: dict, paper_ck: dict | None = None) -> tuple[dict, dict]:
+    """(fills, checkpoints) of Table 25's rows by name (VQ_ROWS): the VQ-VAE, the VAE of the same recipe, and
+    the paper profile's VAE when given."""
+    cks = {VQ_ROWS["vqvae"]: vq_ck, VQ_ROWS["base"]: base_ck, **({VQ_ROWS["paper"]: paper_ck} if paper_ck else {})}
+    fills = {k: vqvae_fill(ck, k) if k == VQ_ROWS["vqvae"] else LatentFill.from_checkpoint(ck, name=k)
+             for k, ck in cks.items()}
+    return fills, cks
+
+
+def codes_used(model, x: np.ndarray, batch: int = 4096) -> int:
+    """How many of a VQ-VAE's codes the poses x (N, D) choose."""
+    seen = set()
+    with torch.no_grad():
+        for i in range(0, len(x), batch):
+            xb = torch.as_tensor(x[i:i + batch], dtype=torch.float32)
+            seen.update(model.nearest(model.encoder(xb)).tolist())
+    return len(seen)
+
+
+def vqvae_table(ds: Dataset, fills: dict, checkpoints: dict, gaps, stride_scale: float, n_boot: int,
+                seed: int, store=None) -> pd.DataFrame:
+    """c24, one row per model (the VQ-VAE and the VAEs beside it, all on ds): epochs and wall seconds of its
+    training, reconstruction MSE of normalised poses on train and test measured the same way for every model
+    (eval mode, the VAE by its mean; recon_mse's unit), test / train MSE (how much it overfits), autoencoding
+    error in cm on training and test motions, the codes the training poses use (VQ-VAE only), and latent
+    in-painting / SLERP per gap with the interval's upper end and n."""
+    xtr, xte = ds.split_features("train"), ds.split_features("test")
+    r = inpaint_ratios(ds, fills, gaps, stride_scale, n_boot, seed, store)
+    rows = []
+    for name, f in fills.items():
+        ck = checkpoints[name]
+        row = {"model": name, "kind": str(ck["config"]["model"]), "latent": int(f.model.latent_dim),
+               "epochs": int(ck.get("epoch", 0)), "batch_size": int(ck["config"]["batch_size"]),
+               "lr": float(ck["config"]["lr"]), "wall s": float(ck.get("train_s", math.nan)),
+               "train mse": recon_mse(f, xtr), "test mse": recon_mse(f, xte)}
+        row["test / train mse"] = row["test mse"] / row["train mse"]
+        row["train cm"] = autoencode_cm(f, ds, _sample(ds.train_ids, 12))
+        row["test cm"] = autoencode_cm(f, ds, ds.test_ids)
+        row["codes used"] = codes_used(f.model, xtr) if hasattr(f.model, "codebook") else math.nan
+        row["codes"] = int(f.model.codes) if hasattr(f.model, "codebook") else math.nan
+        for _, g in r[r.method == name].iterrows():
+            row[f"ratio gap {int(g.gap)}"], row[f"hi gap {int(g.gap)}"] = float(g.ratio), float(g.hi)
+            row[f"n gap {int(g.gap)}"] = int(g.n)
         rows.append(row)
     return pd.DataFrame(rows)
 

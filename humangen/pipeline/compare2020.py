@@ -387,11 +387,7 @@ def rule(cid: str, text: str):
 
 
 # Claims that need an experiment this project does not run: the reason.
-NOT_RUN = {
-    "c24_vqvae_less_overfitting": "no VQ-VAE is trained: its training path (a codebook, the straight-through "
-                                  "estimator, the commitment loss) is not built yet",
-}
-
+NOT_RUN: dict[str, str] = {}
 
 @rule("c01_ae_latent_not_regular", f"table_claims_regularity 're-encoding, path / real' (a code on the straight "
       f"path between two real codes, decoded and encoded again, moves this many times as far as a real pose's "
@@ -579,6 +575,28 @@ def _c23(r: _Run):
             f"ratio at gap {gaps[-1]} is {_g(float(best[f'ratio gap {gaps[-1]}']))} ({best.name}); Spearman "
             f"correlation of error and ratio {_g(rho)}.")
     return ours, "reproduces" if len(below) else "partly" if rho >= TREND else "does not reproduce"
+
+
+@rule("c24_vqvae_less_overfitting", f"table_claims_vqvae, the VQ-VAE against the VAE trained with the same recipe "
+      f"(the claims' base: epochs, batch, lr, data): two checks, its test / train reconstruction MSE below the "
+      f"VAE's by more than {EFFECT:.0%} (it overfits less), and its test autoencoding error (cm) at most "
+      f"{EFFECT:.0%} above the VAE's (it still learns the poses); reproduces if both, partly if one, else does not "
+      f"reproduce (one training run each)")
+def _c24(r: _Run):
+    from .claims import VQ_ROWS
+
+    t = r.t("table_claims_vqvae").df.set_index("model")
+    for row in (VQ_ROWS["vqvae"], VQ_ROWS["base"]):
+        if row not in t.index:
+            raise Missing(f"table table_claims_vqvae has no row {row!r}")
+    vq, vae = t.loc[VQ_ROWS["vqvae"]], t.loc[VQ_ROWS["base"]]
+    f = lambda row, col: float(row[col])  # noqa: E731
+    less = f(vq, "test / train mse") < f(vae, "test / train mse") * (1 - EFFECT)
+    learns = f(vq, "test cm") <= f(vae, "test cm") * (1 + EFFECT)
+    ours = (f"Test / train reconstruction MSE: VQ-VAE {_g(f(vq, 'test / train mse'))}, VAE of the same recipe "
+            f"{_g(f(vae, 'test / train mse'))}; test autoencoding error {_g(f(vq, 'test cm'))} cm against "
+            f"{_g(f(vae, 'test cm'))} cm ({int(f(vq, 'codes used'))} of {int(f(vq, 'codes'))} codes in use).")
+    return ours, _grade(int(less) + int(learns), 2)
 
 
 @rule("c03_no_temporal_long_gaps", "Tables 1a/1b/2 'latent loss' at steps 32, 64, 128, and table_inbetween_pos_"

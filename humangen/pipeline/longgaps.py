@@ -108,3 +108,22 @@ def long_gap_tables(view: Dataset, fills: dict, gaps, feet, bins: int = 8) -> tu
             profiles.append(prof.assign(gap=g, protocol=p))
             summaries.append(summ)
     return pd.concat(profiles, ignore_index=True), pd.concat(summaries, ignore_index=True)
+
+
+def choice(summary: pd.DataFrame, gap: int, default: str) -> str:
+    """One paragraph from long_gap_tables' summary at one gap: each model's mean joint position error and footfall
+    difference averaged over the protocols, on the validation trials, and which model is lowest there (the choice
+    of a next default, made on validation; one training per ablation, so a small lead is no effect)."""
+    d = summary[summary.gap == gap]
+    if d.empty:
+        return f"No validation placement holds a gap of {gap} frames."
+    by = d.groupby("method", sort=False)[["joint error cm", "footfall difference", "reference footfalls"]].mean()
+    models = by.drop(index="SLERP", errors="ignore")
+    best = models["joint error cm"].idxmin()
+    parts = [f"{m} {r['joint error cm']:.2f} cm (footfalls off by {r['footfall difference']:.1f} of "
+             f"{r['reference footfalls']:.1f})" for m, r in models.iterrows()]
+    slerp = f"; SLERP {by.loc['SLERP', 'joint error cm']:.2f} cm" if "SLERP" in by.index else ""
+    lead = (f"{best} is lowest, {1 - models.loc[best, 'joint error cm'] / models.loc[default, 'joint error cm']:.1%} "
+            f"below {default}" if best != default else f"{default} stays lowest")
+    return (f"On the validation trials at a gap of {gap} frames (mean over both protocols): " + "; ".join(parts) +
+            f"{slerp}. {lead}.")

@@ -8,7 +8,7 @@ import pandas as pd
 from .. import evaluation as E
 from ..datasets import Dataset
 from ..fills import InbetweenFill, RetargetedFill, fill_hold, fill_lerp, fill_slerp
-from . import registry
+from . import registry, rowcache
 
 
 def baselines(latent_fills: dict) -> dict:
@@ -18,9 +18,11 @@ def baselines(latent_fills: dict) -> dict:
     return methods
 
 
-def baseline_rows(out: Path, ds: Dataset, latent_fills, gaps, stride_scale: float, progress=None) -> pd.DataFrame:
+def baseline_rows(out: Path, ds: Dataset, latent_fills, gaps, stride_scale: float, progress=None,
+                  store=None) -> pd.DataFrame:
     """Notebook 40's per-window rows when it ran into the same folder with the same gaps and test trials, else
-    computed anew; latent_fills is called (it loads the pose models) only then."""
+    computed anew (or read from the store's rows: pipeline.rowcache); latent_fills is called (it loads the pose
+    models) only then."""
     path = Path(out) / registry.find("eval_rows").file
     if path.exists():
         rows = pd.read_csv(path, dtype={"trial": str, "subject": str})
@@ -28,7 +30,7 @@ def baseline_rows(out: Path, ds: Dataset, latent_fills, gaps, stride_scale: floa
         if sorted(rows["gap"].unique()) == sorted(gaps) and set(rows["trial"]) == set(ds.test_ids):
             return rows
     methods = baselines(latent_fills())
-    return pd.concat([E.evaluate(ds, methods, gaps, protocol=p, stride_scale=stride_scale, progress=progress)
+    return pd.concat([rowcache.evaluate(ds, methods, gaps, p, stride_scale, store=store, progress=progress)
                       for p in E.PROTOCOLS], ignore_index=True)
 
 
@@ -40,7 +42,8 @@ CALIBRATIONS = (("", "per gap", "cal", "trained", True),
                 (", gated", "on/off per gap", "gate", "gated", True),
                 (", uncalibrated", "none", "raw", "trained", False))
 # the profile's mix.ablations -> the model's name in notebook 42's tables
-ABLATION_LABELS = {"cmu": "CMU only, 30 fps", "small": "walk-mix, small network"}
+ABLATION_LABELS = {"cmu": "CMU only, 30 fps", "small": "walk-mix, small network", "tokens64": "walk-mix, 64 tokens",
+                   "steps12k": "walk-mix, 12,000 steps"}
 
 
 def ablation_label(ablation: str) -> str:
@@ -90,10 +93,11 @@ def seed_methods(models: dict) -> dict:
 
 
 def inbetween_seed_ratios(ds: Dataset, checkpoints: dict, base: pd.DataFrame, shipped: pd.DataFrame, gaps,
-                          stride_scale: float, n_boot: int, seed: int) -> dict:
+                          stride_scale: float, n_boot: int, seed: int, store=None) -> dict:
     """{training seed: notebook 41's in-betweener / SLERP ratios (tables.inbetween_ratios)} for each checkpoint of
     the recipe (checkpoints: seed -> checkpoint, the shipped seed first, whose ratios are `shipped`), every seed
-    scored on the placements of `base` (notebook 40's baseline rows, SLERP among them)."""
+    scored on the placements of `base` (notebook 40's baseline rows, SLERP among them); store: where scored rows
+    are kept (pipeline.rowcache)."""
     from .models import inbetween_fills
     from .tables import inbetween_ratios
 
@@ -103,25 +107,27 @@ def inbetween_seed_ratios(ds: Dataset, checkpoints: dict, base: pd.DataFrame, sh
             out[k] = shipped
             continue
         fills = inbetween_fills(ck)
-        results = {p: pd.concat([base[base.protocol == p], E.evaluate(ds, {"in-betweener": fills[p]}, gaps, protocol=p,
-                                                                       stride_scale=stride_scale)], ignore_index=True)
+        results = {p: pd.concat([base[base.protocol == p],
+                                 rowcache.evaluate(ds, {"in-betweener": fills[p]}, gaps, p, stride_scale, store=store)],
+                                ignore_index=True)
                    for p in E.PROTOCOLS}
         out[k] = inbetween_ratios(results, n_boot, seed)
     return out
 
 
 def mix_seed_ratios(ds: Dataset, checkpoints: dict, bodies: dict, shipped: pd.DataFrame, gaps, stride_scale: float,
-                    n_boot: int, seed: int) -> dict:
+                    n_boot: int, seed: int, store=None) -> dict:
     """{training seed: notebook 42's ratios (tables.mix_ratios) of the headline models as trained} for every seed;
     checkpoints: model name -> {seed: checkpoint}, the shipped seed first, whose ratios are `shipped`; bodies:
-    model name -> the body it was trained on. Every seed is scored on the same placements of ds's test split."""
+    model name -> the body it was trained on. Every seed is scored on the same placements of ds's test split;
+    store: where scored rows are kept (pipeline.rowcache)."""
     from .tables import mix_ratios
 
     seeds = list(dict.fromkeys(k for cks in checkpoints.values() for k in cks))
     out = {seeds[0]: shipped}
     for k in seeds[1:]:  # a model trained with fewer seeds is left out of the seeds it lacks
         have = {name: (cks[k], bodies[name]) for name, cks in checkpoints.items() if k in cks}
-        rows = pd.concat([E.evaluate(ds, seed_methods(have)[p], gaps, protocol=p, stride_scale=stride_scale)
+        rows = pd.concat([rowcache.evaluate(ds, seed_methods(have)[p], gaps, p, stride_scale, store=store)
                           for p in E.PROTOCOLS], ignore_index=True)
         out[k] = mix_ratios(rows, list(have), n_boot, seed)
     return out

@@ -69,6 +69,14 @@ def pose_material(ds: Dataset, name: str, hparams: dict, seed: int) -> dict:
             "code": modelstore.fingerprint("pose")}
 
 
+def vqvae_material(ds: Dataset, hp: dict, vq: dict, seed: int) -> dict:
+    """The VQ-VAE's request (claim c24): the pose models' recipe entries and its codebook settings."""
+    return {"kind": "vqvae", "model": "vqvae", **_dataset_fields(ds), "epochs": int(hp["epochs"]),
+            "batch_size": int(hp["batch_size"]), "lr": float(hp["lr"]), "seed": int(seed),
+            "vq": {k: (float(v) if isinstance(v, float) else int(v)) for k, v in sorted(vq.items())},
+            "code": modelstore.fingerprint("vqvae")}
+
+
 # train_inbetween's keyword defaults that change what it computes (the rest say how often it writes files)
 INBETWEEN_ARGS = ("max_gap", "context", "calibrate_stride_scale")
 
@@ -159,6 +167,27 @@ def pose_checkpoint(ds: Dataset, name: str, hparams: dict, models_dir: str | Pat
 
     per_epoch = math.ceil(len(ds.split_features("train")) / material["batch_size"])
     return _train_or_load(model_dir(models_dir, where_name, material), where_name, material, "pose",
+                          lambda ck: int(ck["epoch"]) >= material["epochs"], train, store, retrain,
+                          lambda ck: int(ck["epoch"]) * per_epoch, profile)
+
+
+def vqvae_checkpoint(ds: Dataset, hp: dict, vq: dict, models_dir: str | Path, seed: int = 0,
+                     progress: bool | None = None, store: str | Path | None = None, retrain: bool = False,
+                     profile: str | None = None, name: str = "claims_vqvae") -> dict:
+    """The finished checkpoint of the VQ-VAE (humangen.training.vqvae) trained on ds with the pose recipe hp
+    (epochs, batch_size, lr) and codebook settings vq: from the store, else trained on one thread and stored."""
+    material = vqvae_material(ds, hp, vq, seed)
+
+    def train(folder, resume):
+        from ..training.vqvae import train_vqvae
+
+        train_vqvae(ds.split_features("train"), ds.split_features("test"), epochs=material["epochs"],
+                    batch_size=material["batch_size"], lr=material["lr"], seed=material["seed"], out_dir=folder,
+                    normalizer=ds.normalizer.to_dict(), progress=progress, threads=1, resume=resume,
+                    config={**_dataset_fields(ds), "joints": list(ds.joints), "rep": ds.rep}, **material["vq"])
+
+    per_epoch = math.ceil(len(ds.split_features("train")) / material["batch_size"])
+    return _train_or_load(model_dir(models_dir, name, material), name, material, "pose",
                           lambda ck: int(ck["epoch"]) >= material["epochs"], train, store, retrain,
                           lambda ck: int(ck["epoch"]) * per_epoch, profile)
 
@@ -265,19 +294,21 @@ def targets(prof: dict) -> list[str]:
     from .profiles import mix_ablations, mix_target
 
     mixes = [mix_target(a) for a in [None, *mix_ablations(prof)]] if "mix" in prof else []
-    from .claims import sweep_specs
+    from .claims import claim_targets
 
     return [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes, *seed_targets(prof),
-            *sweep_specs(prof)]
+            *claim_targets(prof)]
 
 
 def _target_recipe(prof: dict, target: str, load) -> tuple[str, Dataset, dict]:
     """(kind, dataset, hyperparameters) of a training target; load(name, args) gives the dataset. A seed target
     (<target>_seed<k>) has its target's; a claims sweep setting (claims_*) its own (claims.sweep_specs)."""
     if target.startswith("claims_"):
-        from .claims import claim_dataset, sweep_specs
+        from .claims import claim_dataset, claim_targets
 
-        spec = sweep_specs(prof)[target]
+        spec = claim_targets(prof)[target]
+        if spec["model"] == "vqvae":
+            return "vqvae", claim_dataset(spec, load), {**spec["hp"], "vq": spec["vq"]}
         return "pose", claim_dataset(spec, load), spec["hp"]
     target = seed_of(target)[0]
     if target.startswith("inbetween_mix"):  # inbetween_mix, or inbetween_mix_<ablation>
@@ -312,15 +343,17 @@ def train_target(prof: dict, target: str, retrain: bool = False, progress: bool 
                  retrain=retrain, profile=prof["name"])
     if kind == "inbetween":
         return inbetween_checkpoint(ds, hp, name=target, **where)
+    if kind == "vqvae":
+        return vqvae_checkpoint(ds, hp, hp["vq"], name=target, **where)
     return pose_checkpoint(ds, pose_model(prof, target), hp, as_name=target, **where)
 
 
 def pose_model(prof: dict, target: str) -> str:
     """The network a pose training target trains: its own name, or a claims setting's model."""
     if target.startswith("claims_"):
-        from .claims import sweep_specs
+        from .claims import claim_targets
 
-        return sweep_specs(prof)[target]["model"]
+        return claim_targets(prof)[target]["model"]
     return target
 
 
@@ -338,8 +371,9 @@ def store_status(prof: dict) -> list[dict]:
     st, load, out = modelstore.Store(prof["store"]), _loader(), []
     for t in targets(prof):
         kind, ds, hp = _target_recipe(prof, t, load)
-        material = inbetween_material(ds, hp, target_seed(prof, t)) if kind == "inbetween" else \
-            pose_material(ds, pose_model(prof, t), hp, target_seed(prof, t))
+        k = target_seed(prof, t)
+        material = inbetween_material(ds, hp, k) if kind == "inbetween" else \
+            vqvae_material(ds, hp, hp["vq"], k) if kind == "vqvae" else pose_material(ds, pose_model(prof, t), hp, k)
         rec = st.record(t, material)
         out.append({"target": t, "material": material, "digest": modelstore.digest(material), "stored": rec,
                     "why": None if rec else st.why_missing(t, material)})

@@ -33,7 +33,8 @@ from ..atomic import write_text
 from .profiles import relative
 
 ROOTS = {"pose": ("humangen.training.pose", "humangen.datasets"),
-         "inbetween": ("humangen.training.inbetween", "humangen.datasets")}
+         "inbetween": ("humangen.training.inbetween", "humangen.datasets"),
+         "vqvae": ("humangen.training.vqvae", "humangen.datasets")}
 # drawing: imported by a preview helper, never by what a training computes; readers: hashed by what they return
 NOT_TRAINING = ("humangen.viz", "humangen.io", "humangen.retarget")
 DROPPED = ("optimizer", "rng")  # what resuming needs and a finished model does not

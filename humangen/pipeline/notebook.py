@@ -104,6 +104,24 @@ class Run:
                                                    store=self.store, profile=self.prof["name"], as_name=t), ds)
         return out
 
+    def vqvae_checkpoint(self) -> dict | None:
+        """The VQ-VAE of the profile's `claims.vqvae` (claim c24), trained once into the store; None without one."""
+        from .claims import VQVAE, claim_dataset, vqvae_spec
+
+        spec = vqvae_spec(self.prof).get(VQVAE)
+        if spec is None:
+            return None
+        return models.vqvae_checkpoint(claim_dataset(spec, models._loader()), spec["hp"], spec["vq"],
+                                       self.prof["models_dir"], self.seed, store=self.store,
+                                       profile=self.prof["name"])
+
+    def evaluate(self, ds: Dataset, methods: dict, gaps, protocol: str, stride_scale: float):
+        """The evaluation's rows (humangen.evaluation.evaluate on ds's test split), each method's read from the
+        profile's store when a run already scored it on the same inputs (pipeline.rowcache), else scored and kept."""
+        from . import rowcache
+
+        return rowcache.evaluate(ds, methods, gaps, protocol, stride_scale, store=self.store)
+
     def gated_checkpoint(self, ck: dict, ds: Dataset) -> dict:
         """ck with its on/off gate fitted on its validation trials of ds (models.gated_checkpoint), kept in the
         profile's store."""

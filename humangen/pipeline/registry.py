@@ -224,15 +224,17 @@ _add("table_mix_ablation", "table", MIX, "42_walk_mix", "What the data, the fram
 _add("table_mix_calibration", "table", MIX, "42_walk_mix", "What each calibration chose on its model's validation "
      "trials before the test split was scored: the factor on the correction per gap length (frames at the model's "
      "rate; 0: SLERP there), with one frame known before the gap and with more.", "Table 17")
-_add("table_mix_long_gaps", "table", MIX, "42_walk_mix", "Why long gaps fail, on the walk-mix model's validation "
-     "trials only (a CMU subject and a Bandai style of the training side; no test motion is read): per gap (frames "
+_add("table_mix_long_gaps", "table", MIX, "42_walk_mix", "Why long gaps fail, on the validation trials of the "
+     "walk-mix model and its ablations (Table 16) only (a CMU subject and a Bandai style of the training side; no "
+     "test motion is read; where an ablation may become the default is decided here): per gap (frames "
      "at 30 fps), protocol and method, the placements (end to end), the mean joint position error and the root's "
      "horizontal error in the gap (cm), the root's share of the error, and the footfalls in the gap (contacts "
      "begun: a foot joint below {threshold:g} cm over the reference's floor) against the reference's, their mean "
      "absolute difference and the share of placements with the same count.", "Table 24")
 _add("fig23_mix_long_gaps", "figure", MIX, "42_walk_mix", "Where the error of a gap lies, on the {model} model's "
      "validation trials: mean joint position error (solid) and the root's horizontal error (dashed) against the "
-     "position in the gap, SLERP grey and the model green; one column per gap, one row per protocol.", "Figure 23")
+     "position in the gap, SLERP grey, the model green and each ablation of Table 16 in a colour of its own; one "
+     "column per gap, one row per protocol.", "Figure 23")
 _add("eval_windows_mix", "rows", MIX, "42_walk_mix", "Every gap placement's metrics on walk-mix's test split for "
      "SLERP and every in-betweener, each with three calibrations.", role="mix_rows")
 _add("inbetween_mix", "model", MIX, "42_walk_mix", "The in-betweener trained on every walking dataset: "
@@ -269,6 +271,14 @@ _add("table_claims_joint_groups", "table", CLAIMS, "43_claims", "c17, c20 and c2
      "SLERP fill (to SLERP), SLERP's own error beside, and the group's mean speed in the gap (cm per frame) "
      "against the reference's; every test motion of {dataset}, gaps placed end to end, keyframes protocol.",
      "Table 23")
+
+_add("table_claims_vqvae", "table", CLAIMS, "43_claims", "c24, a VQ-VAE beside the VAE: the VQ-VAE "
+     "(humangen.models.vqvae: the VAE's layers and latent size, a codebook of {codes} codes, straight-through "
+     "gradients, commitment loss) trained with the claims' base recipe, the VAE of that recipe (Table 20's base) "
+     "and the paper profile's VAE, on {dataset}: reconstruction MSE of normalised poses on train and test, all "
+     "measured the same way (eval mode, the VAE by its mean), test / train MSE (how much each overfits), "
+     "autoencoding error in cm, the codes the training poses use, and latent in-painting / SLERP per gap "
+     "(keyframes protocol) with the paired 95% interval's upper end (hi) over n placements.", "Table 25")
 
 BY_KEY = {a.key: a for a in ARTIFACTS}
 

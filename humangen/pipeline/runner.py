@@ -26,7 +26,7 @@ from pathlib import Path
 
 from .. import paths
 from ..atomic import write_text
-from . import registry, schedule
+from . import registry, rowcache, schedule
 from .artifacts import out_dir as make_out_dir, prune
 from .profiles import relative, resolve
 
@@ -226,7 +226,7 @@ def run(profile: str, out: str | None = None, only: list[str] | None = None, cor
         kernel: str | None = None, plan_only: bool = False, retrain=None, reproduce: bool = False) -> Path:
     from ..datasets import load_dataset
 
-    t0 = time.perf_counter()
+    t0, started = time.perf_counter(), time.time()
     prof = resolve(profile, out_dir=out)
     cores = cores or os.cpu_count() or 1
     ds = load_dataset(prof["dataset"], **prof["dataset_args"])  # fails early on a bad dataset; warms its cache
@@ -246,6 +246,7 @@ def run(profile: str, out: str | None = None, only: list[str] | None = None, cor
         from .reproduce import snapshot
 
         before = snapshot(prof, out_path)
+        os.environ[rowcache.REFRESH] = "1"  # every method scored again too; the notebooks' kernels inherit it
     times = []
     try:
         execute(steps, cores, profile_arg(profile), out_path, kernel, paths.BUILD / "logs" / prof["name"], times,
@@ -260,6 +261,9 @@ def run(profile: str, out: str | None = None, only: list[str] | None = None, cor
         write_models(out_path, prof, status)
         for f in prune_store(prof, status):
             print(f"removed {prof['store']}/{f}: stale (no model of this run)", flush=True)
+        if len(times) == len(steps):  # every notebook ran: rows none of them read or wrote are stale
+            for f in rowcache.RowCache(prof["store"]).prune(started):
+                print(f"removed {prof['store']}/rows/{f}: stale (no method of this run)", flush=True)
     if before is not None and not only:
         from .reproduce import compare
 

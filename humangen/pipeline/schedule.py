@@ -29,6 +29,7 @@ SECONDS_PER_SAMPLE = {
     "inbetween_mix": 1993 / (6000 * 32),
     "inbetween_mix_cmu": 1876 / (6000 * 32),
     "inbetween_mix_small": 1236 / (6000 * 32),
+    "vqvae": 26 / (2023 * 8),  # an epoch of 2,023 steps of 8 poses (autograd, one thread)
 }
 PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
 # the same runs (00_data and 10_train beside the trainings; 10_train: loading a trained model, drawing its figures;
@@ -64,10 +65,10 @@ def training_samples(prof: dict, model: str, n_train: int) -> int:
     if model.startswith("inbetween"):
         hp = prof["inbetween"] if seed_of(model)[0] == "inbetween" else _mix_hp(prof, model)
         return int(hp["steps"]) * int(hp["batch_size"])
-    if model.startswith("claims_"):  # a claims sweep setting (its dataset's size taken as the profile's)
-        from .claims import sweep_specs
+    if model.startswith("claims_"):  # a claims setting or the VQ-VAE (its dataset's size taken as the profile's)
+        from .claims import claim_targets
 
-        hp = sweep_specs(prof)[model]["hp"]
+        hp = claim_targets(prof)[model]["hp"]
     else:
         hp = prof["models"][model]
     return int(hp["epochs"]) * math.ceil(n_train / int(hp["batch_size"])) * int(hp["batch_size"])
@@ -76,9 +77,9 @@ def training_samples(prof: dict, model: str, n_train: int) -> int:
 def plan(prof: dict, n_train: int) -> list[Step]:
     """Every step of a run of the profile; n_train: the dataset's training poses (sets the pose models' steps)."""
     mixes = [mix_target(a) for a in [None, *mix_ablations(prof)]] if "mix" in prof else []
-    from .claims import sweep_specs
+    from .claims import claim_targets
 
-    seeds, sweeps = seed_targets(prof), sweep_specs(prof)
+    seeds, sweeps = seed_targets(prof), claim_targets(prof)
     trainings = [*prof["models"], *(["inbetween"] if "inbetween" in prof else []), *mixes, *seeds, *sweeps]
     steps = []
     for m in trainings:

@@ -6,10 +6,9 @@ dataset: cmu-walk
 dataset_args: {}
 seed: 0
 # the two headline in-betweeners (inbetween, inbetween_mix) trained again with these seeds: each verdict needs every
-# seed, and the seeds' range stands beside each headline ratio (seed 0 above stays the shipped model). One extra
-# seed this round: the session that filled the store had the two cores for four in-betweener trainings, not six;
-# seed 2 of each returns with the next round (a list per model is allowed: {inbetween: [1, 2], inbetween_mix: [1]})
-seeds: [1]
+# seed, and the seeds' range stands beside each headline ratio (seed 0 above stays the shipped model). Three seeds in
+# all for each (a list per model is allowed: {inbetween: [1, 2], inbetween_mix: [1]})
+seeds: [1, 2]
 models:
   ae_large: {epochs: 400, batch_size: 128, lr: 1.0e-5}
   ae_small: {epochs: 400, batch_size: 8, lr: 1.0e-5}
@@ -35,9 +34,13 @@ mix:
   # ablations (Table 16): each this recipe with the entries given replaced, trained and scored the same way, e.g.
   #   cmu: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}   (walk-mix's CMU trials alone)
   #   small: {arch: {d_model: 64, n_layers: 2, d_ff: 128}}             (a smaller network)
-  # None this round: on this machine each costs about an hour of one core, and the session that filled the model
-  # store could not afford them beside the headline models; they return trained into the store with the seeds.
-  ablations: {}
+  # Two this round, both aimed at long gaps (issue 19's diagnosis, Table 24: at 4 s the fill takes too few steps),
+  # chosen before any was scored: the gap seen through 64 tokens instead of 32 (a 4 s gap: a token every 1.9 frames
+  # instead of 3.8), and twice the optimiser steps. Each is one training (seed 0) and is judged on the validation
+  # trials (Table 24) before it may become the default.
+  ablations:
+    tokens64: {hp: {max_tokens: 64}}
+    steps12k: {steps: 12000}
 # claims (notebook 43): the 2020 report's claims that its tables cannot decide, each with an experiment. Sweeps of the
 # VAE's training: the base recipe (a tenth of the paper VAE's optimiser steps, at a 10x learning rate) with one entry
 # replaced per setting; every setting trained once into the store (about 40 minutes of one core in all here).
@@ -55,6 +58,9 @@ claims:
   data:
     walk-mix: {dataset: walk-mix, dataset_args: {}}
     walk-mix-cmu: {dataset: walk-mix, dataset_args: {sources: [cmu]}, epochs: 115}
+  # c24: a VQ-VAE (humangen.models.vqvae) on the base recipe, beside the base VAE: 512 codes of the VAE's latent
+  # size (8), commitment weight 0.25 (van den Oord et al. 2017), codes moved by moving averages (decay 0.99)
+  vqvae: {codes: 512, beta: 0.25, decay: 0.99}
   gaps: [8, 16, 32]
   stride_scale: 8.0
   regularity_gap: 16

@@ -41,6 +41,7 @@ claims:
   data:
     walk-mix: {dataset: walk-mix, dataset_args: {}}
     walk-mix-cmu: {dataset: walk-mix, dataset_args: {sources: [cmu]}, epochs: 12}
+  vqvae: {codes: 128}
   gaps: [8, 16, 32]
   stride_scale: 8.0
   regularity_gap: 16

@@ -40,6 +40,7 @@ claims:
     data: [walk-mix-cmu]
   data:
     walk-mix-cmu: {dataset: walk-mix, dataset_args: {sources: [cmu]}, epochs: 2}
+  vqvae: {codes: 16}  # c24: the VQ-VAE on the base recipe
   gaps: [8, 16]
   stride_scale: 64.0
   regularity_gap: 8

@@ -1,0 +1,162 @@
+"""Evaluation rows kept beside the models, so a model is scored once: humangen.evaluation.evaluate's rows of one
+method on one dataset, gap list and protocol, stored in the profile's store under a digest of everything they are
+computed from, and read back on the next run instead of filling and scoring every placement again.
+
+    <store>/rows/<method>-<digest>.csv.gz   the method's rows, floats written with 17 significant digits (they read
+                                            back bit for bit)
+    <store>/rows/<method>-<digest>.json     {"digest", "file", "sha256", "rows", "material"}
+
+A complete pipeline run removes the rows it neither read nor wrote (stale: another model, data or code); with
+HUMANGEN_ROWS_REFRESH=1 (what `make reproduce` sets) every method is scored again and its rows replaced.
+
+The material: the method's name and what its fill computes with (`fill_key`: the network's weights and config for
+a model, the function's name for SLERP, hold and lerp, and the body for a retargeted fill), the dataset's content
+(modelstore.data_hash) and test trials, the gaps, protocol and stride, and `code`: the syntax-tree hashes of the
+evaluation, the fills and everything they import (the readers and retargeting included). A change to any of them
+is another digest: the rows are computed again, never reused stale. A method whose fill is none of the kinds known
+here is always computed. Rows of one call come back in evaluate's own order, so every table is the same whether a
+row was stored or computed (tests/test_rowcache.py).
+"""
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import pandas as pd
+
+from .. import evaluation as E
+from .. import paths
+from ..atomic import atomic_path, write_text
+from . import modelstore
+
+CODE_ROOTS = ("humangen.evaluation", "humangen.fills")
+REFRESH = "HUMANGEN_ROWS_REFRESH"  # set to 1 (make reproduce does): every method scored again, its rows replaced
+STR_COLUMNS = {"method": str, "protocol": str, "trial": str, "subject": str}
+
+
+@functools.lru_cache(maxsize=None)
+def _code() -> tuple:
+    # drawing reads nothing; the readers act only through the data, which data_hash covers (retargeting stays:
+    # RetargetedFill runs it)
+    return tuple(modelstore.fingerprint_of(CODE_ROOTS, paths.ROOT, exclude=("humangen.viz", "humangen.io")).items())
+
+
+def _weights(module) -> str:
+    h = hashlib.blake2b(digest_size=10)
+    for k, v in sorted(module.state_dict().items()):
+        h.update(k.encode())
+        h.update(v.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+def fill_key(fill) -> dict | None:
+    """What a fill computes with, as plain data; None for a fill of a kind this module does not know."""
+    from .. import fills as F
+
+    if fill in (F.fill_slerp, F.fill_hold, F.fill_lerp):
+        return {"function": fill.__name__}
+    if isinstance(fill, F.RetargetedFill):
+        inner = fill_key(fill.fill)
+        return None if inner is None else {"retargeted": inner, "body": modelstore.canonical(fill.skeleton.signature())}
+    if isinstance(fill, F.InbetweenFill):
+        return {"inbetween": _weights(fill.model), "config": modelstore.digest(json.loads(json.dumps(fill.config))),
+                "context": fill.context, "calibrated": fill.calibrated, "batch_size": fill.batch_size}
+    if isinstance(fill, F.LatentFill):
+        return {"latent": _weights(fill.model), "model": type(fill.model).__name__, "joints": list(fill.joints),
+                "rep": fill.rep, "normalizer": modelstore.digest(json.loads(json.dumps(
+                    {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in fill.normalizer.to_dict().items()})))}
+    return None
+
+
+def material(ds, name: str, fill, gaps, protocol: str, stride_scale: float) -> dict | None:
+    key = fill_key(fill)
+    if key is None:
+        return None
+    return {"kind": "rows", "method": name, "fill": key, "data": modelstore.data_hash(ds),
+            "trials": list(ds.test_ids), "gaps": [int(g) for g in gaps], "protocol": protocol,
+            "stride_scale": float(stride_scale), "code": dict(_code())}
+
+
+class RowCache:
+    """One folder of stored rows (see the module docstring)."""
+
+    def __init__(self, store: str | Path):
+        folder = Path(store)
+        self.dir = (folder if folder.is_absolute() else paths.ROOT / folder) / "rows"
+
+    def _paths(self, m: dict) -> tuple[Path, Path]:
+        stem = f"{m['method'].replace('/', '-').replace(' ', '_')}-{modelstore.digest(m)}"
+        return self.dir / f"{stem}.csv.gz", self.dir / f"{stem}.json"
+
+    def get(self, m: dict) -> pd.DataFrame | None:
+        """The stored rows of this material (verified), or None; StoreError for a pair that does not verify."""
+        data, rec = self._paths(m)
+        if not rec.exists():
+            return None
+        r = json.loads(rec.read_text())
+        if modelstore.canonical(r.get("material", {})) != modelstore.canonical(m) or not data.is_file() or \
+                modelstore._sha256(data) != r.get("sha256"):
+            raise modelstore.StoreError(f"{data}: stored evaluation rows that do not verify against {rec.name}: "
+                                        "delete both and the next run scores the method again")
+        rows = pd.read_csv(data, dtype=STR_COLUMNS, keep_default_na=False, na_values=[""])
+        rows["subject"] = rows["subject"].fillna("")
+        os.utime(rec)  # read by this run: prune() keeps it
+        return rows
+
+    def put(self, m: dict, rows: pd.DataFrame) -> None:
+        data, rec = self._paths(m)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        with atomic_path(data) as tmp:
+            # mtime=0: the same rows give the same bytes, so a rerun leaves git nothing to commit
+            import gzip
+
+            with open(tmp, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as gz:
+                gz.write(rows.to_csv(index=False, float_format="%.17g").encode())
+        write_text(rec, json.dumps({"digest": modelstore.digest(m), "file": data.name,
+                                    "sha256": modelstore._sha256(data), "rows": len(rows), "material": m},
+                                   indent=1, sort_keys=True) + "\n")
+
+    def prune(self, since: float) -> list[str]:
+        """Remove the rows no call read or wrote since `since` (time.time()): after a complete run, the rows of
+        methods, data or code that run no longer has. Returns the files removed."""
+        gone = []
+        for rec in sorted(self.dir.glob("*.json")) if self.dir.is_dir() else []:
+            if rec.stat().st_mtime < since:
+                for f in (rec.parent / (rec.stem + ".csv.gz"), rec):
+                    if f.exists():
+                        f.unlink()
+                        gone.append(f.name)
+        return gone
+
+
+def evaluate(ds, methods: dict, gaps, protocol: str = "keyframes", stride_scale: float = 1.0,
+             store: str | Path | None = None, progress=None) -> pd.DataFrame:
+    """humangen.evaluation.evaluate(ds, methods, gaps, protocol, stride_scale=...) on ds's test split, each method's
+    rows read from the store when it holds them and computed (all missing methods in one call, so they share
+    their work on each motion) and stored otherwise. store None: computed, nothing kept."""
+    if store is None:
+        return E.evaluate(ds, methods, list(gaps), protocol=protocol, stride_scale=stride_scale, progress=progress)
+    cache = RowCache(store)
+    mats = {n: material(ds, n, f, gaps, protocol, stride_scale) for n, f in methods.items()}
+    fresh = os.environ.get(REFRESH) == "1"
+    got = {} if fresh else {n: cache.get(m) for n, m in mats.items() if m is not None}
+    missing = {n: f for n, f in methods.items() if got.get(n) is None}
+    if missing:
+        new = E.evaluate(ds, missing, list(gaps), protocol=protocol, stride_scale=stride_scale, progress=progress)
+        for n in missing:
+            mine = new[new.method == n].reset_index(drop=True)
+            got[n] = mine
+            if mats[n] is not None and len(mine):
+                cache.put(mats[n], mine)
+    parts = [got[n] for n in methods if len(got[n])]
+    if not parts:
+        return E.evaluate(ds, {}, list(gaps), protocol=protocol, stride_scale=stride_scale)  # its empty frame
+    rows = pd.concat(parts, ignore_index=True)
+    # evaluate's order: trials, then gaps, then methods, then placements
+    order = pd.DataFrame({"t": rows.trial.map({t: i for i, t in enumerate(ds.test_ids)}),
+                          "g": rows.gap.map({int(g): i for i, g in enumerate(gaps)}),
+                          "m": rows.method.map({n: i for i, n in enumerate(methods)}), "i": range(len(rows))})
+    return rows.iloc[order.sort_values(["t", "g", "m", "i"], kind="stable").index].reset_index(drop=True)
