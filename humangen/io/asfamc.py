@@ -23,6 +23,10 @@ AMC files store no frame rate: `fps` defaults to CMU's 120.
 
 Not supported: translation or length dofs (tx, ty, tz, l) on bones; the reader refuses them by name.
 
+Limits, as the BVH reader's: a line over 1 MB, an ASF over 16 MB, an AMC of over a million frames, a value
+beyond 1e6 (file units or degrees: a root position, axis, bone vector, AMC value) and a file that is not a regular
+file (a FIFO, which would wait for a writer; /dev/zero) are ASFAMCErrors naming the file and, where known, the line.
+
 Checks: there is no BVH of trial 35_01 in the project, so these readers cannot be cross-checked against the BVH
 conversion; tests check one bone against an independent computation and the real trial for a plausible body.
 """
@@ -30,6 +34,7 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +48,13 @@ _ROT_DOF = {"rx": "X", "ry": "Y", "rz": "Z"}
 _TRANS_DOF = {"tx", "ty", "tz", "l"}
 _ROOT_CH = {"TX", "TY", "TZ", "RX", "RY", "RZ"}
 _FRAME_NUMBER = re.compile(r"[0-9]+")  # not str.isdigit, which takes digits int() cannot read ("²")
+# Caps far above any real file, as io.bvh's (CMU lines are under 100 characters, its ASF files ~10 KB, its longest
+# trials a few minutes at 120 fps, its largest values ~200), so only what no body or exporter produces is refused:
+# a line or ASF without end, an AMC that would ask for more memory than a machine has, a 1e30 bone or angle.
+_MAX_LINE = 1 << 20  # characters per line
+_MAX_ASF = 16 << 20  # characters of an ASF file (io.bvh's header cap)
+_MAX_FRAMES = 1_000_000  # AMC frames: 2.3 hours at 120 fps; a CMU skeleton's lrot alone is then 2.2 GB
+_MAX_VALUE = 1e6  # |value| of a root position or translation, bone vector (file units) or angle (degrees or radians)
 
 
 class ASFAMCError(ValueError):
@@ -54,18 +66,38 @@ def _err(path, line, msg):
     return ASFAMCError(f"{where}: {msg}")
 
 
-def _read_text(path: Path, what: str) -> str:
+def _lines(path: Path, what: str, cap: int | None = None):
+    """(line number, line) of a text file, as str.splitlines numbers them, read one capped line at a time: a stream
+    without line breaks is an error after _MAX_LINE characters, and `cap` bounds the characters of the whole file.
+    A pipe, device or socket is refused before it is opened (opening a FIFO waits for a writer; /dev/zero never
+    ends)."""
     try:
-        return path.read_text()
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            if path.is_dir():
+                raise _err(path, None, f"is a folder, not an {what} file")
+            raise _err(path, None, f"not a regular file (a pipe, device or socket); save the {what} data to a file "
+                                   "first")
+        with open(path) as f:  # newline=None, as Path.read_text: CRLF and CR read as '\n'
+            ln, chars = 0, 0
+            while line := f.readline(_MAX_LINE + 1):
+                if len(line.rstrip("\n")) > _MAX_LINE:
+                    raise _err(path, ln + 1, f"line longer than {_MAX_LINE} characters (no line breaks: not an "
+                                             f"{what} file?)")
+                chars += len(line)
+                if cap is not None and chars > cap:
+                    raise _err(path, ln + 1, f"the {what} file is over {cap} characters; not an {what} file?")
+                for piece in line.splitlines():  # and the other breaks str.splitlines knows (\f, \x85, ...)
+                    ln += 1
+                    yield ln, piece
     except FileNotFoundError:
         raise _err(path, None, f"no such {what} file") from None
-    except IsADirectoryError:
-        raise _err(path, None, f"is a folder, not an {what} file") from None
     except UnicodeDecodeError as e:
         raise _err(path, None, f"not a text file ({e})") from None
 
 
-def _floats(toks, n, path, ln, what):
+def _floats(toks, n, path, ln, what, bounded=True):
+    """n finite values; `bounded`: none beyond _MAX_VALUE (a bone's direction and length are bounded as their
+    product, in _build)."""
     if len(toks) != n:
         raise _err(path, ln, f"{what} needs {n} value(s), got {len(toks)}")
     try:
@@ -74,6 +106,9 @@ def _floats(toks, n, path, ln, what):
         raise _err(path, ln, f"bad {what} values {toks}") from None
     if not np.isfinite(v).all():
         raise _err(path, ln, f"non-finite {what} values {toks}")
+    if bounded and np.abs(v).max() > _MAX_VALUE:
+        raise _err(path, ln, f"{what} value {v[np.abs(v).argmax()]:g} is beyond {_MAX_VALUE:g} (units or degrees), "
+                             "far beyond a body's scale")
     return v
 
 
@@ -87,7 +122,7 @@ def _axis_order(tok, path, ln) -> str:
 # --- ASF ---------------------------------------------------------------------------------------------------------
 
 
-def _parse_asf(text: str, path) -> dict:
+def _parse_asf(lines, path) -> dict:
     """The ASF file as plain values. One pass over its lines with the section state in locals: long, because
     splitting the keyword cases apart would only pass that state around."""
     units = {"length": 1.0, "angle": "deg"}
@@ -97,9 +132,9 @@ def _parse_asf(text: str, path) -> dict:
     hierarchy: list[tuple[int, list[str]]] = []
     section, bone, in_block = None, None, False
     # the spec treats commas and parentheses as whitespace: limits read "(-160.0 20.0)"
-    text = text.translate(str.maketrans(",()", "   "))
-    for ln, raw in enumerate(text.splitlines(), 1):
-        toks = raw.split("#", 1)[0].split()
+    blank = str.maketrans(",()", "   ")
+    for ln, raw in lines:
+        toks = raw.translate(blank).split("#", 1)[0].split()
         if not toks:
             continue
         key = toks[0]
@@ -111,8 +146,9 @@ def _parse_asf(text: str, path) -> dict:
         if section == "units":
             if key == "length":
                 v = _floats(toks[1:], 1, path, ln, "length unit")[0]
-                if not v > 0 or not np.isfinite(INCH_CM / float(v)):  # a Python float: inf, no warning
-                    raise _err(path, ln, f"length unit must be positive (and not tiny), got {v}")
+                if not INCH_CM / _MAX_VALUE <= v:  # unit_cm = 2.54 / v: a unit of over 1e6 cm is no body's
+                    raise _err(path, ln, f"length unit must be positive (and not tiny), got {v}: one unit would "
+                                         f"be over {_MAX_VALUE:g} cm")
                 units["length"] = v
             elif key == "angle":
                 a = toks[1].lower() if len(toks) > 1 else ""
@@ -152,9 +188,9 @@ def _parse_asf(text: str, path) -> dict:
             elif key == "name":
                 bone["name"] = " ".join(toks[1:])
             elif key == "direction":
-                bone["direction"] = _floats(toks[1:], 3, path, ln, "direction")
+                bone["direction"] = _floats(toks[1:], 3, path, ln, "direction", bounded=False)
             elif key == "length":
-                bone["length"] = _floats(toks[1:], 1, path, ln, "length")[0]
+                bone["length"] = _floats(toks[1:], 1, path, ln, "length", bounded=False)[0]
             elif key == "axis":
                 bone["axis"] = _floats(toks[1:4], 3, path, ln, "axis")
                 bone["axis_order"] = _axis_order(toks[4] if len(toks) > 4 else "", path, ln)
@@ -208,7 +244,8 @@ def _build(asf: dict, path, unit_cm: float | None) -> dict:
         names.append(name)
         parents.append(p)
         stack.extend((k, len(names) - 1) for k in reversed(children.get(name, [])))
-    loose = [b for b in bones if b not in names]
+    reached = set(names)  # a set: an ASF of 10^5 bones would take hours against the list
+    loose = [b for b in bones if b not in reached]
     if loose:
         raise _err(path, None, f"bone(s) {loose} are not reachable from the root in :hierarchy")
 
@@ -218,6 +255,9 @@ def _build(asf: dict, path, unit_cm: float | None) -> dict:
     for b, v in vec.items():
         if not np.isfinite(v).all():
             raise _err(path, bones[b]["line"], f"bone '{b}': direction * length overflows ({v.tolist()})")
+        if np.abs(v).max() > _MAX_VALUE:  # it becomes an offset, scaled into every retargeted position
+            raise _err(path, bones[b]["line"], f"bone '{b}': direction * length is {np.abs(v).max():g} units, beyond "
+                                               f"{_MAX_VALUE:g}, far beyond a body's scale")
     offsets = np.zeros((len(names), 3))
     offsets[0] = root["position"]
     end_sites = {}
@@ -261,7 +301,7 @@ def _ordered_rotation(angles: np.ndarray, axes: str, degrees: bool) -> np.ndarra
 # --- AMC ---------------------------------------------------------------------------------------------------------
 
 
-def _parse_amc(text: str, path, ndof: dict[str, int]) -> tuple[dict[str, np.ndarray], str | None, int]:
+def _parse_amc(lines, path, ndof: dict[str, int]) -> tuple[dict[str, np.ndarray], str | None, int]:
     """Values per bone, (T, ndof) each; the angle unit the header declares (or None); the frame count."""
     vals: dict[str, list[str]] = {}
     frames_of: dict[str, list[int]] = {}
@@ -269,7 +309,7 @@ def _parse_amc(text: str, path, ndof: dict[str, int]) -> tuple[dict[str, np.ndar
     frame_nums: list[int] = []
     frame_lines: list[int] = []
     angle = None
-    for ln, raw in enumerate(text.splitlines(), 1):
+    for ln, raw in lines:
         toks = raw.split()
         if not toks or toks[0].startswith("#"):
             continue
@@ -282,6 +322,10 @@ def _parse_amc(text: str, path, ndof: dict[str, int]) -> tuple[dict[str, np.ndar
                 angle = "rad"
             continue
         if len(toks) == 1 and _FRAME_NUMBER.fullmatch(key):
+            if len(key.lstrip("0")) > 9:  # int() refuses over 4,300 digits in a message naming no file
+                raise _err(path, ln, f"frame number {key[:10]}... has over 9 digits")
+            if len(frame_nums) == _MAX_FRAMES:
+                raise _err(path, ln, f"more than {_MAX_FRAMES} frames; not an AMC motion?")
             num = int(key)
             if frame_nums and num != frame_nums[-1] + 1:
                 raise _err(path, ln, f"frame number {num} follows {frame_nums[-1]}; frames must be consecutive")
@@ -326,6 +370,11 @@ def _parse_amc(text: str, path, ndof: dict[str, int]) -> tuple[dict[str, np.ndar
         if bad.any():
             i = int(np.argwhere(bad)[0, 0])
             raise _err(path, lines_of[name][i], f"bone '{name}': non-finite value(s) {out[name][i].tolist()}")
+        big = np.abs(out[name]) > _MAX_VALUE
+        if big.any():
+            i, k = (int(x) for x in np.argwhere(big)[0])
+            raise _err(path, lines_of[name][i], f"bone '{name}': value {out[name][i, k]:g} is beyond {_MAX_VALUE:g} "
+                                                "(units or degrees), far beyond a body's scale")
     return out, angle, t
 
 
@@ -342,10 +391,9 @@ def read_asfamc(asf_path: str | os.PathLike, amc_path: str | os.PathLike, source
     if not fps > 0:
         raise ValueError(f"fps must be positive, got {fps}")
     asf_path, amc_path = Path(asf_path), Path(amc_path)
-    asf = _parse_asf(_read_text(asf_path, "ASF"), asf_path)
+    asf = _parse_asf(_lines(asf_path, "ASF", _MAX_ASF), asf_path)
     b = _build(asf, asf_path, unit_cm)
-    amc_text = _read_text(amc_path, "AMC")
-    values, amc_angle, t = _parse_amc(amc_text, amc_path, b["ndof"])
+    values, amc_angle, t = _parse_amc(_lines(amc_path, "AMC"), amc_path, b["ndof"])
     degrees = (amc_angle or asf["units"]["angle"]) == "deg"
     skel = b["skeleton"]
 

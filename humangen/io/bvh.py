@@ -15,6 +15,7 @@ import io
 import math
 import os
 import re
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -407,6 +408,8 @@ def read_bvh(path: str | os.PathLike, unit_cm: float = 1.0, source: dict | None 
     """Read a BVH file into a Motion (rotations as matrices, float64)."""
     path = Path(path)
     try:
+        if stat.S_ISFIFO(mode := os.stat(path).st_mode) or stat.S_ISSOCK(mode):  # open() would wait for a writer
+            raise _err(path, None, "is a pipe or socket, not a BVH file; save the stream to a file first")
         # utf-8-sig drops a byte-order mark; newline=None reads CRLF and CR line ends as '\n'
         with open(path, encoding="utf-8-sig", newline=None) as f:
             return _read(f, path, os.fstat(f.fileno()).st_size, unit_cm, source)
@@ -437,15 +440,15 @@ def _layout(motion: Motion) -> list[list[str]]:
     if sk.channels:
         return sk.channels
     joint = _DEFAULT_ROOT if motion.joint_trans is not None else _DEFAULT_JOINT
-    return [_DEFAULT_ROOT if i == 0 else joint for i in range(sk.n_joints)]
+    return [_DEFAULT_ROOT if p < 0 else joint for p in sk.parents]
 
 
 def _blocks(motion: Motion, chans: list[list[str]], frames=slice(None)) -> list[np.ndarray]:
-    """Per joint, the (T, C_j) values of its channels at `frames`, in its own channel order."""
+    """Per joint, the (T, C_j) values of its channels at `frames`, in its own channel order (Euler angles in the
+    principal branch). The root is the joint without a parent, wherever it is numbered."""
     sk = motion.skeleton
     lrot, root = motion.lrot[frames], motion.root_pos[frames]
-    trans = motion._trans()
-    trans = trans[frames] if trans is not None else None
+    trans = motion.joint_trans[frames] if motion.joint_trans is not None else None
     t = lrot.shape[0]
     out = []
     for j, cj in enumerate(chans):
@@ -456,7 +459,8 @@ def _blocks(motion: Motion, chans: list[list[str]], frames=slice(None)) -> list[
             block[:, rk] = rot.matrix_to_euler(lrot[:, j], order)
         for k, c in enumerate(cj):
             if c in _POS:
-                src = root if j == 0 else (trans[:, j] if trans is not None else np.broadcast_to(sk.offsets[j], (t, 3)))
+                src = root if sk.parents[j] < 0 else (trans[:, j] if trans is not None else
+                                                      np.broadcast_to(sk.offsets[j], (t, 3)))
                 block[:, k] = src[:, _POS[c]]
         out.append(block)
     return out
@@ -469,18 +473,69 @@ def motion_to_channels(motion: Motion) -> tuple[list[list[str]], np.ndarray]:
     return chans, np.concatenate(_blocks(motion, chans), axis=1)
 
 
-def _depth_first(sk: Skeleton) -> list[int]:
-    """Joint indices in the order a BVH file lists them, which is the order read_bvh numbers them in."""
-    kids: list[list[int]] = [[] for _ in sk.names]
-    for j, p in enumerate(sk.parents):
+def _tree(sk: Skeleton, path) -> tuple[list[list[int]], list[int]]:
+    """Each joint's children, and the joints depth first from the root: the order a BVH file lists them in, which
+    is the order read_bvh numbers them in. Any numbering is taken, a child before its parent included (Skeleton()
+    refuses that order, but code that sets a skeleton's fields can make it); parents that are no tree (a second
+    root, a cycle, which would be left out of the file, or an index out of range) are refused."""
+    parents, n = [int(p) for p in sk.parents], sk.n_joints
+
+    def no_tree(why):
+        return _err(path, None, f"cannot write: the joint parents are no tree ({why})")
+
+    bad = next((j for j, p in enumerate(parents) if not -1 <= p < n), None)
+    if bad is not None:
+        raise no_tree(f"parent index {parents[bad]} of joint {sk.names[bad]!r}")
+    roots = [j for j, p in enumerate(parents) if p < 0]
+    if len(roots) != 1:
+        raise no_tree(f"{len(roots)} roots: {', '.join(repr(sk.names[j]) for j in roots)}" if roots else "no root")
+    kids: list[list[int]] = [[] for _ in range(n)]
+    for j, p in enumerate(parents):
         if p >= 0:
             kids[p].append(j)
-    order, stack = [], [0]
-    while stack:
+    order, stack = [], list(roots)
+    while stack:  # each joint is pushed once, by its one parent, so this ends even on a cycle
         j = stack.pop()
         order.append(j)
         stack.extend(reversed(kids[j]))
-    return order
+    if len(order) < n:
+        missed = [sk.names[j] for j in sorted(set(range(n)) - set(order))]
+        raise no_tree(f"joint(s) {missed[:10]} are not reached from the root: a cycle")
+    return kids, order
+
+
+def _continuous(blocks: list[np.ndarray], chans: list[list[str]]) -> None:
+    """Make each joint's Euler angles, in place, continuous from frame to frame: frame t takes the equivalent
+    triple nearest frame t-1, as _nearest_branch picks it, so a motion through +-180 degrees, or past a middle
+    angle of 90, is written without the 360- or 180-degree jumps of the principal branch; each frame keeps its
+    rotation (one of its two Tait-Bryan solutions plus whole turns). No per-frame loop: which solution follows
+    which is a two-state chain, solved with cumulative sums, and the turns come from an unwrap."""
+    rk = [(j, k) for j, k in ((j, [k for k, c in enumerate(cj) if c in _ROT]) for j, cj in enumerate(chans)) if k]
+    if not rk or blocks[0].shape[0] < 2:
+        return
+    e = np.stack([blocks[j][:, k] for j, k in rk], axis=1)  # (T, n, 3); one branch identity serves every order
+    t, n = e.shape[:2]
+
+    def wrap(x):
+        return (x + 180.0) % 360.0 - 180.0
+
+    sol = np.stack([e, e * [1.0, -1.0, 1.0] + 180.0])  # (2, T, n, 3)
+    # d[i, j]: the step from solution i at t-1 to solution j at t, whole turns aside; after i, take 1 where nearer
+    d = np.abs(wrap(sol[None, :, 1:] - sol[:, None, :-1])).sum(-1)  # (2, 2, T-1, n)
+    after = d[:, 1] < d[:, 0] - 1e-9  # (2, T-1, n): the solution at t after solution 0 or 1 at t-1
+    fixed = np.concatenate([np.ones((1, n), bool), after[0] == after[1]])  # both lead to the same solution
+    flips = np.concatenate([np.zeros((1, n), int), after[0] & ~after[1]]).cumsum(0)  # 0 -> 1 and 1 -> 0
+    last = np.maximum.accumulate(np.where(fixed, np.arange(t)[:, None], 0), axis=0)  # (T, n)
+    cols = np.arange(n)
+    start = np.concatenate([np.zeros((1, n), bool), after[0]])[last, cols]
+    pick = start ^ ((flips - flips[last, cols]) % 2 == 1)  # (T, n) solution per frame, frame 0 the principal
+    x = np.where(pick[..., None], sol[1], sol[0])
+    smooth = x[0] + np.concatenate([np.zeros((1, n, 3)), wrap(np.diff(x, axis=0)).cumsum(0)])
+    x = x + 360.0 * np.round((smooth - x) / 360.0)  # whole turns only, so each frame's rotation stays exact
+    # a spin of ~2,800 turns would pass the bound read_bvh takes: fold those angles back by whole turns
+    x = np.where(np.abs(x) > _MAX_VALUE, wrap(x), x)
+    for i, (j, k) in enumerate(rk):
+        blocks[j][:, k] = x[:, i]
 
 
 def _check_writable(motion: Motion, data: np.ndarray, path) -> None:
@@ -520,14 +575,10 @@ def _frame_time(fps: float) -> str:
     return text if abs(back - fps) <= 1e-6 * fps else repr(1.0 / fps)
 
 
-def _hierarchy_text(sk: Skeleton, chans: list[list[str]], fmt) -> list[str]:
+def _hierarchy_text(sk: Skeleton, chans: list[list[str]], fmt, kids: list[list[int]], root: int) -> list[str]:
     """HIERARCHY lines, depth first with an explicit stack (a 1,500-joint chain would exhaust recursion)."""
-    kids: list[list[int]] = [[] for _ in sk.names]
-    for j, p in enumerate(sk.parents):
-        if p >= 0:
-            kids[p].append(j)
     out = ["HIERARCHY\n"]
-    stack = [(0, 0, True)]  # (joint, depth, opening the block?)
+    stack = [(root, 0, True)]  # (joint, depth, opening the block?)
     while stack:
         j, depth, opening = stack.pop()
         pad = "\t" * depth
@@ -548,12 +599,15 @@ def _hierarchy_text(sk: Skeleton, chans: list[list[str]], fmt) -> list[str]:
 def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6) -> Path:
     """Write a Motion as BVH (atomically: a failed write leaves any existing file untouched).
 
-    The file lists joints depth first, and its data columns follow the same order: a skeleton numbered otherwise
-    (SMPL's, from read_amass) is read back renumbered depth first, each joint with its own values."""
+    The file lists joints depth first from the root, and its data columns follow the same order: a skeleton
+    numbered otherwise (SMPL's, from read_amass, or any order with a child before its parent) is read back
+    renumbered depth first, each joint with its own values. Euler angles are continuous from frame to frame (see
+    _continuous), not in the principal branch."""
     path = Path(path)
+    kids, order = _tree(motion.skeleton, path)
     chans = _layout(motion)
     blocks = _blocks(motion, chans)
-    order = _depth_first(motion.skeleton)
+    _continuous(blocks, chans)
     data = np.concatenate([blocks[j] for j in order], axis=1)
     _check_writable(motion, data, path)
 
@@ -561,7 +615,7 @@ def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6) -> Pa
         return " ".join(f"{x:.{precision}f}" for x in v)
 
     out = io.StringIO()
-    out.writelines(_hierarchy_text(motion.skeleton, chans, fmt))
+    out.writelines(_hierarchy_text(motion.skeleton, chans, fmt, kids, order[0]))
     out.write(f"MOTION\nFrames: {motion.n_frames}\nFrame Time: {_frame_time(motion.fps)}\n")
     np.savetxt(out, data, fmt=f"%.{precision}f", delimiter=" ")
     with atomic_path(path) as tmp:

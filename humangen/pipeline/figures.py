@@ -210,7 +210,8 @@ def claims_vae_figure(out: Outputs, role: str, sweep, gaps, model: str = "vae", 
     import matplotlib.pyplot as plt
 
     sweep = sweep[sweep["data"] == "default"]  # the data settings are scored at another frame rate
-    fig, axes = plt.subplots(1, len(gaps), figsize=(4.4 * len(gaps), 3.8), sharey=True, squeeze=False)
+    # a log axis of its own per panel: the ratios run from about 2 to 30 and fall with the gap
+    fig, axes = plt.subplots(1, len(gaps), figsize=(4.4 * len(gaps), 3.8), sharey=False, squeeze=False)
     marks = {"base": "o", "paper": "*", "lr": "v", "batch_size": "^", "epochs": "s", "norm": "D", "data": "P"}
     for ax, g in zip(axes[0], gaps):
         for sweep_name, d in sweep.groupby("sweep", sort=False):
@@ -221,11 +222,11 @@ def claims_vae_figure(out: Outputs, role: str, sweep, gaps, model: str = "vae", 
                 if s not in ("base", "paper"):
                     ax.annotate(str(s), (xi, yi), xytext=(4, 3), textcoords="offset points", fontsize=7)
         ax.axhline(1.0, color="r", lw=1)
+        ax.set_yscale("log")
         ax.set_title(f"gap {g} frames")
         ax.set_xlabel(f"{model} autoencoding error, test (cm)")
-        ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("latent in-painting / SLERP")
-    axes[0, 0].set_ylim(bottom=0)
+        ax.grid(alpha=0.3, which="both")
+    axes[0, 0].set_ylabel("latent in-painting / SLERP (log)")
     axes[0, -1].legend(fontsize=8, loc="lower right")
     fig.suptitle(f"{out.artifact(role).number}: does a more accurate {model} in-paint? (below 1: better than SLERP)")
     fig.tight_layout()

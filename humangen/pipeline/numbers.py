@@ -193,7 +193,8 @@ def specs() -> list[Number]:
 MIX_MODELS = {"walk-mix": "mix", "CMU only": "cmu"}  # notebook 42's model names -> the numbers' name part
 # Table 16's rows: model and calibration names -> the numbers' name parts (abl_<model>_<calibration>_<set>_<protocol>)
 # (the profile's ablation cmu is "cmu30" here: "cmu" is notebook 41's CMU-only model)
-ABLATION_MODELS = {**MIX_MODELS, ablation_label("small"): "small", ablation_label("cmu"): "cmu30"}
+ABLATION_MODELS = {**MIX_MODELS, ablation_label("small"): "small", ablation_label("cmu"): "cmu30",
+                   ablation_label("tokens64"): "tokens64", ablation_label("steps12k"): "steps12k"}
 ABLATION_CALIBRATIONS = {label: short for _, label, short, *_ in CALIBRATIONS}
 MIX_TEST_SETS = {"CMU": "cmu", "CMU 08": "cmu08", "CMU 09": "cmu09", "Bandai": "bandai"}
 

@@ -253,8 +253,8 @@ _add("table_claims_sweep", "table", CLAIMS, "43_claims", "The claims' sweeps of 
 _add("fig22_claims_vae_accuracy", "figure", CLAIMS, "43_claims", "c23, a more accurate VAE: latent in-painting / "
      "SLERP (mean joint position error, keyframes protocol; bars: paired 95% interval) against the VAE's "
      "autoencoding error on the test motions (cm), one point per VAE of the claims' sweeps trained on {dataset} "
-     "(and the paper's; the data settings are scored at another frame rate and left out), one panel per gap; below the "
-     "red line latent in-painting would beat SLERP.", "Figure 22")
+     "(and the paper's; the data settings are scored at another frame rate and left out), one panel per gap, each "
+     "on a log axis of its own; below the red line latent in-painting would beat SLERP.", "Figure 22")
 _add("table_claims_pca", "table", CLAIMS, "43_claims", "c05, an autoencoder like PCA: the paper's pose models "
      "beside a PCA of each one's latent size fitted on the same normalised training poses: reconstruction MSE on "
      "train and test (the models' training unit), autoencoding error on the test motions (cm), and latent "
