@@ -75,6 +75,7 @@ bench: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/bench_train.py
 	$(BIN)/python benchmarks/bench_denormal.py
 	$(BIN)/python benchmarks/bench_inbetween_step.py
+	$(BIN)/python benchmarks/bench_rowcache.py
 
 clean:
 	rm -rf build
