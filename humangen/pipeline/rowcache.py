@@ -23,6 +23,7 @@ import functools
 import hashlib
 import json
 import os
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -91,14 +92,19 @@ class RowCache:
         stem = f"{m['method'].replace('/', '-').replace(' ', '_')}-{modelstore.digest(m)}"
         return self.dir / f"{stem}.csv.gz", self.dir / f"{stem}.json"
 
-    def get(self, m: dict) -> pd.DataFrame | None:
-        """The stored rows of this material (verified), or None; StoreError for a pair that does not verify."""
+    def get(self, m: dict, tries: int = 3) -> pd.DataFrame | None:
+        """The stored rows of this material (verified), or None; StoreError for a pair that does not verify (read
+        again first: two processes of one run, nbval's and the pipeline's in CI, may be replacing the pair)."""
         data, rec = self._paths(m)
-        if not rec.exists():
-            return None
-        r = json.loads(rec.read_text())
-        if modelstore.canonical(r.get("material", {})) != modelstore.canonical(m) or not data.is_file() or \
-                modelstore._sha256(data) != r.get("sha256"):
+        for attempt in range(tries):
+            if not rec.exists():
+                return None
+            r = json.loads(rec.read_text())
+            if modelstore.canonical(r.get("material", {})) == modelstore.canonical(m) and data.is_file() and \
+                    modelstore._sha256(data) == r.get("sha256"):
+                break
+            time.sleep(0.5 * (attempt + 1))
+        else:
             raise modelstore.StoreError(f"{data}: stored evaluation rows that do not verify against {rec.name}: "
                                         "delete both and the next run scores the method again")
         rows = pd.read_csv(data, dtype=STR_COLUMNS, keep_default_na=False, na_values=[""])
