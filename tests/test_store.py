@@ -243,12 +243,19 @@ def test_the_paper_store_holds_every_model_of_the_current_code_and_data():
     status = models.store_status(profiles.resolve("paper"))
     missing = [f"{s['target']}: {s['why']}" for s in status if s["stored"] is None]
     assert not missing, "the model store is not current:\n  " + "\n  ".join(missing)
-    # issue 16's budget for the paper's models (pose models, in-betweeners and their seeds), and one of their own
-    # for the claims' sweep VAEs (notebook 43), which the README counts apart
-    paper = sum(s["stored"]["bytes"] for s in status if not s["target"].startswith("claims_"))
-    sweeps = sum(s["stored"]["bytes"] for s in status if s["target"].startswith("claims_"))
-    assert paper < 30e6, f"the paper models take {paper / 1e6:.1f} MB"
-    assert sweeps < 25e6, f"the claims' sweep models take {sweeps / 1e6:.1f} MB"
+    # issue 16's budget for the paper's own models (the pose models and the two shipped in-betweeners); budgets of
+    # their own for what later issues added: the headline models' extra seeds and the walk-mix ablations, and the
+    # claims' sweep VAEs and VQ-VAE (notebook 43)
+    prof = profiles.resolve("paper")
+    extra = set(profiles.seed_targets(prof)) | {profiles.mix_target(a) for a in profiles.mix_ablations(prof)}
+
+    def group(t):
+        return "claims" if t.startswith("claims_") else "extra" if t in extra else "paper"
+
+    size = {g: sum(s["stored"]["bytes"] for s in status if group(s["target"]) == g) for g in ("paper", "extra", "claims")}
+    assert size["paper"] < 30e6, f"the paper models take {size['paper'] / 1e6:.1f} MB"
+    assert size["extra"] < 25e6, f"the extra seeds and ablations take {size['extra'] / 1e6:.1f} MB"
+    assert size["claims"] < 25e6, f"the claims' models take {size['claims'] / 1e6:.1f} MB"
 
 
 def test_the_reproduction_record_compares_models_and_tables(stored, tmp_path, monkeypatch):
