@@ -20,6 +20,7 @@ row was stored or computed (tests/test_rowcache.py).
 from __future__ import annotations
 
 import functools
+import gzip
 import hashlib
 import json
 import os
@@ -117,8 +118,6 @@ class RowCache:
         self.dir.mkdir(parents=True, exist_ok=True)
         with atomic_path(data) as tmp:
             # mtime=0: the same rows give the same bytes, so a rerun leaves git nothing to commit
-            import gzip
-
             with open(tmp, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as gz:
                 gz.write(rows.to_csv(index=False, float_format="%.17g").encode())
         write_text(rec, json.dumps({"digest": modelstore.digest(m), "file": data.name,
