@@ -8,7 +8,9 @@ fill starts and ends on, and a model that uses context reads the frames before A
 The default model is the in-betweener trained on every walking dataset (notebook 42), on the shared body of
 humangen.retarget: a CMU, Bandai Namco or AMASS-layout file is retargeted onto it through the joint map its joint
 names choose, filled at the model's frame rate, and mapped back; an unknown skeleton gets an error listing the
-supported ones and how to train on your own data.
+supported ones and how to train on your own data. With the default model the fill is blended with motion matching
+(humangen.matching: a real stretch of walking from the model's training trials, weighted per gap length as chosen on
+validation in notebook 42); `--match none` turns that off, `--match FILE` names another database.
 """
 from __future__ import annotations
 
@@ -20,6 +22,8 @@ from pathlib import Path
 from . import paths
 
 DEFAULT_MODEL = paths.REPORTS / "models" / "inbetween_mix.pt"
+# motion matching's database with the k and blend weights notebook 42 chose on validation (humangen.matching)
+DEFAULT_MATCH = paths.REPORTS / "models" / "inbetween_mix_match.npz"
 
 
 def parse_frames(specs: list[str], n_frames: int) -> list[tuple[int, int]]:
@@ -101,6 +105,20 @@ def _trained(ckpt: Path) -> dict:
     if int(ck.get("step", 0)) < 1:
         raise ValueError(f"{ckpt}: an untrained model (0 optimiser steps); train it first, or pass --method slerp")
     return ck
+
+
+def _match_path(args) -> Path | None:
+    """The motion-matching database to blend with: --match FILE, none for --match none, and by default the shipped
+    one when the default model is used and the file is there."""
+    if args.match is None:
+        return DEFAULT_MATCH if not args.model and DEFAULT_MATCH.exists() else None
+    if args.match == "none":
+        return None
+    path = Path(args.match)
+    if not path.is_file():
+        raise FileNotFoundError(f"{args.match}: motion-matching database not found (notebook 42 writes "
+                                f"{_shown(DEFAULT_MATCH)}; or pass --match none)")
+    return path
 
 
 def _warn_long_gaps(gaps, fps: float, cfg: dict) -> None:
@@ -187,6 +205,8 @@ def cmd_inpaint(args) -> int:
     if args.method == "slerp":
         if args.model:
             raise ValueError("--model and --method slerp exclude each other (SLERP uses no model)")
+        if args.match not in (None, "none"):
+            raise ValueError("--match and --method slerp exclude each other (SLERP uses no database)")
         out = fill_slerp(motion, gaps, root="lerp")
         used = "SLERP"
     else:
@@ -200,6 +220,16 @@ def cmd_inpaint(args) -> int:
         _warn_long_gaps(gaps, motion.fps, fill.config)
         body = shared_body()
         on_shared = fill.config["skeleton"] == body.signature()
+        match_path, blended = _match_path(args), ""
+        if match_path is not None:
+            from .matching import BlendFill, MatchFill, load
+
+            if not on_shared:
+                raise ValueError(f"--match: the database is on the shared body, the model {ckpt} is not (pass "
+                                 "--match none)")
+            db, k, table, _ = load(match_path, body)
+            fill = BlendFill(fill, MatchFill(db, k=k), table)
+            blended = f", blended with motion matching ({_shown(match_path)}, k={k})"
         try:
             extended = _at_edge(motion, gaps, rate)
             if on_shared and motion.skeleton.signature() != body.signature():
@@ -214,7 +244,7 @@ def cmd_inpaint(args) -> int:
             out = out[:motion.n_frames]
         except ValueError as e:  # the fill's own message, with the file it is about
             raise ValueError(_about(args.input, e)) from None
-        used = f"model {ckpt}" + (f" (resampled {motion.fps:g} -> {rate:g} -> {motion.fps:g} fps{via})"
+        used = f"model {ckpt}{blended}" + (f" (resampled {motion.fps:g} -> {rate:g} -> {motion.fps:g} fps{via})"
                                   if abs(rate - motion.fps) > 1e-6 else f" ({via[2:]})" if via else "")
     # the input's own lines for every frame outside the gaps: its values, Euler branches and line ends as written
     text = filled_text(out, args.input, [f for a, b in gaps for f in range(a + 1, b)])
@@ -237,6 +267,9 @@ def main(argv=None) -> int:
     ip.add_argument("--model", default=None,
                     help=f"in-betweening checkpoint (default: {_shown(DEFAULT_MODEL)})")
     ip.add_argument("--method", choices=["model", "slerp"], default="model")
+    ip.add_argument("--match", default=None, metavar="FILE|none",
+                    help=f"blend the model with motion matching from this database (default with the default model: "
+                         f"{_shown(DEFAULT_MATCH)} when present; none: the model alone)")
     ip.add_argument("-o", "--output", required=True, help="BVH file to write")
     ip.add_argument("--force", action="store_true", help="allow -o to be the input file (overwrites it)")
     ip.add_argument("--device", default="auto", help="auto (CUDA when present, else CPU), cpu or cuda[:N]")

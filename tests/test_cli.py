@@ -294,3 +294,40 @@ def test_an_unknown_skeleton_is_one_line(tmp_path, capsys):
     assert cli.main(["inpaint", str(f), "--frames", "5:10", "-o", str(tmp_path / "o.bvh")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "no joint map fits" in err and "cmu, bandai, smpl" in err
+
+
+# --- motion matching beside the default model (humangen.matching) --------------------------------------------------
+
+
+def test_the_default_model_is_blended_with_motion_matching_unless_told_not_to(tmp_path):
+    if not (cli.DEFAULT_MODEL.exists() and cli.DEFAULT_MATCH.exists()):
+        pytest.skip(f"{cli.DEFAULT_MATCH} is written by the paper profile's notebook 42")
+    outs = {}
+    for match in (None, "none"):
+        out = tmp_path / f"filled-{match}.bvh"
+        extra = [] if match is None else ["--match", match]
+        r = subprocess.run([sys.executable, "-m", "humangen", "inpaint", str(SHIPPED), "--frames", "100:220",
+                            "-o", str(out)] + extra, capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode == 0, r.stderr
+        assert ("blended with motion matching" in r.stdout) == (match is None), r.stdout
+        outs[match] = read_bvh(out)
+    a, b = outs[None], outs["none"]
+    np.testing.assert_array_equal(a.lrot[:99], b.lrot[:99])
+    np.testing.assert_array_equal(a.lrot[221:], b.lrot[221:])
+    assert np.abs(a.lrot[100:220] - b.lrot[100:220]).max() > 1e-3  # the blend changed the gap
+
+
+def test_match_errors_are_clear(tmp_path, capsys):
+    out = tmp_path / "o.bvh"
+    assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--match", str(tmp_path / "absent.npz"),
+                     "-o", str(out)]) == 2
+    assert "absent.npz: motion-matching database not found" in capsys.readouterr().err
+    assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--method", "slerp", "--match", "x.npz",
+                     "-o", str(out)]) == 2
+    assert "--match and --method slerp" in capsys.readouterr().err
+    cmu_only = cli.paths.REPORTS / "models" / "inbetween.pt"
+    if cli.DEFAULT_MATCH.exists() and cmu_only.exists():  # the CMU-only model is on CMU's own skeleton
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--model", str(cmu_only), "--match",
+                         str(cli.DEFAULT_MATCH), "-o", str(out)]) == 2
+        assert "is not" in capsys.readouterr().err
+    assert not out.exists()

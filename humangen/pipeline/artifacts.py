@@ -113,6 +113,13 @@ class Outputs:
         self._record(a, values)
         return self.dir / a.file
 
+    def save_with(self, role: str, write, **values) -> Path:
+        """An artefact that `write(path)` writes (atomically itself), recorded."""
+        a = self.artifact(role, **values)
+        write(self.dir / a.file)
+        self._record(a, values)
+        return self.dir / a.file
+
     def save_bvh(self, motion, name: str) -> Path:
         """A motion as bvh/<name>.bvh, so in-painted motions open in Blender (not a report artefact)."""
         from ..io.bvh import write_bvh

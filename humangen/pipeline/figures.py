@@ -242,6 +242,10 @@ def long_gap_figure(out: Outputs, role: str, profile, model: str):
     fig, axes = plt.subplots(len(protocols), len(gaps), figsize=(4.2 * len(gaps), 3.2 * len(protocols)),
                              sharex=True, sharey=True, squeeze=False)
     colours = {"SLERP": "0.45", model: "#2ca02c"}
+    others = ["#1f77b4", "#ff7f0e", "#9467bd", "#d62728", "#8c564b", "#e377c2", "#17becf"]
+    for name in dict.fromkeys(profile["method"]):  # one colour a method, its joints and root lines alike
+        if name not in colours:
+            colours[name] = others[(len(colours) - 2) % len(others)]
     for i, p in enumerate(protocols):
         for j, g in enumerate(gaps):
             ax = axes[i, j]

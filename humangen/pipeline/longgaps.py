@@ -12,6 +12,7 @@ import pandas as pd
 from .. import evaluation as E
 from ..datasets import Dataset
 from ..fills import fill_slerp
+from ..matching import BlendFill, MatchFill, Memo, MotionDatabase
 
 
 def validation_view(ds: Dataset, val_ids) -> Dataset:
@@ -127,3 +128,118 @@ def choice(summary: pd.DataFrame, gap: int, default: str) -> str:
             f"below {default}" if best != default else f"{default} stays lowest")
     return (f"On the validation trials at a gap of {gap} frames (mean over both protocols): " + "; ".join(parts) +
             f"{slerp}. {lead}.")
+
+
+# --- motion matching (humangen.matching): chosen on the validation trials ------------------------------------------
+
+MATCH_KS = (4, 8)  # candidates averaged
+BLEND_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # 0: the in-betweener alone, 1: matching alone
+
+
+def match_database(view: Dataset) -> MotionDatabase:
+    """The view's training trials (its validation trials excluded) and their mirror images, as matching's database."""
+    return MotionDatabase([view.motions[t] for t in view.train_ids], view.spec.forward_axis,
+                          names=list(view.train_ids))
+
+
+def blend_name(k: int, w: float) -> str:
+    return f"matching k={k}" if w == 1.0 else f"blend k={k} w={w:g}"
+
+
+def match_grid(inbetween: dict, db: MotionDatabase, name: str, ks=MATCH_KS, weights=BLEND_WEIGHTS) -> dict:
+    """protocol -> {method: fill} over the grid: SLERP, the in-betweener (inbetween[protocol], named `name`), and
+    for every k matching alone and its blends with the in-betweener at every weight strictly inside (0, 1)."""
+    out = {}
+    for p, f in inbetween.items():
+        first = Memo(f)
+        methods = {"SLERP": fill_slerp, name: first}
+        for k in ks:
+            second = Memo(MatchFill(db, k=k))
+            for w in weights:
+                if w == 1.0:
+                    methods[blend_name(k, w)] = second
+                elif w > 0:
+                    methods[blend_name(k, w)] = BlendFill(first, second, [(1.0, w)])
+        out[p] = methods
+    return out
+
+
+def blend_choice(rows: pd.DataFrame, name: str, ks=MATCH_KS, weights=BLEND_WEIGHTS):
+    """From match_grid's evaluation rows on the validation trials: per gap (both protocols pooled) the weight with
+    the lowest mean joint position error for each k, and the k whose chosen weights give the lowest mean ratio to
+    SLERP over the gaps. Returns (table, k, blend table [(gap s, weight)]): the table has per gap and k every
+    weight's mean error and ratio, n placements and which weight was chosen."""
+    slerp = rows[rows.method == "SLERP"].groupby("gap")["pos_cm"].mean()
+    secs = rows.groupby("gap")["gap_s"].first()
+    n = rows[rows.method == "SLERP"].groupby("gap").size()
+    parts = []
+    for k in ks:
+        for w in weights:
+            m = name if w == 0 else blend_name(k, w)
+            e = rows[rows.method == m].groupby("gap")["pos_cm"].mean()
+            parts.append(pd.DataFrame({"gap": e.index, "gap_s": secs[e.index].values, "k": k, "weight": w,
+                                       "n": n[e.index].values, "SLERP cm": slerp[e.index].values,
+                                       "cm": e.values, "ratio": (e / slerp[e.index]).values}))
+    t = pd.concat(parts, ignore_index=True)
+    best = t.loc[t.groupby(["k", "gap"])["cm"].idxmin()]
+    k = int(best.groupby("k")["ratio"].mean().idxmin())
+    t["chosen"] = False
+    t.loc[best[best.k == k].index, "chosen"] = True
+    chosen = t[t.chosen].sort_values("gap")
+    return t, k, [(float(s), float(w)) for s, w in zip(chosen.gap_s, chosen.weight)]
+
+
+def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool = True) -> dict:
+    """protocol -> {method: fill} for the test split: SLERP, the in-betweener (inbetween[protocol]) blended with
+    matching by the table chosen on validation ("walk-mix + matching"), and matching alone ("motion matching")."""
+    out = {}
+    for p, f in inbetween.items():
+        second = Memo(match)
+        out[p] = {"SLERP": fill_slerp, "walk-mix + matching": BlendFill(f, second, table)}
+        if with_matching:
+            out[p]["motion matching"] = second
+    return out
+
+
+BLEND = "walk-mix + matching"
+
+
+def matching_comparison(walkmix: pd.DataFrame, per_seed: dict) -> pd.DataFrame:
+    """Per protocol, test set and gap: the walk-mix model's ratio to SLERP (walkmix: tables.mix_ratios rows of
+    model "walk-mix"), the blend's (the shipped seed's, its interval, and its range over per_seed: seed ->
+    mix_ratios rows of the blend, the shipped seed first, which also holds matching alone) and matching alone's,
+    with n placements and trials."""
+    keys = ["protocol", "test set", "gap"]
+    first = per_seed[next(iter(per_seed))]
+    base = walkmix[walkmix.model == "walk-mix"].set_index(keys)
+    blend = first[first.model == BLEND].set_index(keys)
+    alone = first[first.model == "motion matching"].set_index(keys)
+    seeds = pd.concat([r[r.model == BLEND].set_index(keys)["ratio"].rename(s) for s, r in per_seed.items()], axis=1)
+    out = pd.DataFrame({"gap_s": blend["gap_s"], "n": blend["n"], "trials": blend["trials"],
+                        "SLERP cm": blend["SLERP cm"], "walk-mix": base["ratio"].reindex(blend.index),
+                        BLEND: blend["ratio"], "lo": blend["lo"], "hi": blend["hi"],
+                        "seed min": seeds.min(axis=1), "seed max": seeds.max(axis=1), "seeds": seeds.count(axis=1),
+                        "motion matching": alone["ratio"].reindex(blend.index)})
+    out["blend / walk-mix"] = out[BLEND] / out["walk-mix"]
+    return out.reset_index()
+
+
+def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFrame, k: int) -> str:
+    """A paragraph from Tables 26-28: what was chosen on validation, and what the test split says."""
+    chosen = val[val.chosen].sort_values("gap")
+    picks = ", ".join(f"{r.gap_s:.3g} s: {r.weight:g}" for r in chosen.itertuples())
+    c = compare.groupby("gap_s")[["walk-mix", BLEND, "motion matching", "blend / walk-mix"]].mean()
+    lines = [f"Chosen on the validation trials: k = {k} candidates, blend weight per gap {picks} "
+             f"(0: the in-betweener alone, 1: matching alone)."]
+    lines.append("On the test split, the mean over protocols and test sets of each ratio to SLERP: " + "; ".join(
+        f"{s:.3g} s: walk-mix {r['walk-mix']:.3f}, blend {r[BLEND]:.3f}, matching alone {r['motion matching']:.3f}"
+        for s, r in c.iterrows()) + ".")
+    worse = compare[compare["blend / walk-mix"] > 1]
+    above = "; ".join(f"{r['test set']} {r.protocol} {r.gap_s:.3g} s {r['blend / walk-mix']:.3f}x (n={int(r.n)}, "
+                      f"{int(r.trials)} trial{'' if int(r.trials) == 1 else 's'})" for _, r in worse.iterrows())
+    lines.append(f"The blend is below the walk-mix model in {len(compare) - len(worse)} of {len(compare)} cells of "
+                 f"Table 27" + (f"; above it in {len(worse)}: {above}." if len(worse) else "."))
+    met = int(goal.met.sum())
+    lines.append(f"The goals of Table 15, for the blend (Table 28: decided over every seed of the model, by the "
+                 f"interval's upper end): {met} of {len(goal)} met.")
+    return " ".join(lines)

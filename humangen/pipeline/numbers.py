@@ -229,7 +229,7 @@ def mix_specs() -> list[Number]:
     for p in PROTOCOLS:
         for ts, tag in MIX_TEST_SETS.items():
             for model, short in MIX_MODELS.items():
-                for seconds, sec in ((1.0, "1s"), (2.0, "2s")):  # by seconds: the gap in frames follows the rate
+                for seconds, sec in ((1.0, "1s"), (2.0, "2s"), (4.0, "4s")):  # by seconds: frames follow the rate
                     out.append(Number(f"mix_{short}_{tag}_{p}_{sec}", ratio, {"protocol": p, "test set": ts,
                                                                              "model": model, "gap_s": seconds},
                                       "ratio", ".3f", f"{model} / SLERP, {ts}, {p}, {sec}"))
@@ -237,6 +237,31 @@ def mix_specs() -> list[Number]:
                 out.append(Number(f"abl_{ms}_{cs}_{tag}_{p}", ablation, {"model": model, "calibration": cal},
                                   f"{p}, {ts}", ".3f",
                                   f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= {MIX_ABLATION_FROM_S:g} s"))
+    return out + matching_specs()
+
+
+def matching_specs() -> list[Number]:
+    """Notebook 42's motion matching: the blend's and matching alone's ratios to SLERP at 1, 2 and 4 s per test set
+    and protocol (Table 27), and each goal's verdict and worst ratio for the blend over the seeds (Table 28)."""
+    from ..summaries import mix_goal_names
+    from .longgaps import BLEND
+
+    out = []
+    match, goal = _file("table_mix_matching"), _file("table_mix_matching_goal")
+    for p in PROTOCOLS:
+        for ts, tag in MIX_TEST_SETS.items():
+            for seconds, sec in ((1.0, "1s"), (2.0, "2s"), (4.0, "4s")):
+                for col, short in ((BLEND, "blend"), ("motion matching", "alone")):
+                    out.append(Number(f"match_{short}_{tag}_{p}_{sec}", match,
+                                      {"protocol": p, "test set": ts, "gap_s": seconds}, col, ".3f",
+                                      f"{col} / SLERP, {ts}, {p}, {sec}"))
+    for i, (*_, name) in enumerate(mix_goal_names(), start=1):
+        out += [Number(f"matchgoal{i}_verdict", goal, {"goal": name}, "verdict", "text",
+                       f"{BLEND}: {name}: verdict over the seeds"),
+                Number(f"matchgoal{i}_worst", goal, {"goal": name}, "worst ratio", ".3f",
+                       f"{BLEND}: worst ratio, {name}"),
+                Number(f"matchgoal{i}_hi", goal, {"goal": name}, "hi, seed max", ".3f",
+                       f"{BLEND}: {name}: the deciding gap's interval upper end, highest over seeds")]
     return out
 
 

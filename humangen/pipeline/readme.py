@@ -65,16 +65,23 @@ def table_mix(reports: Path) -> str | None:
     goal = pd.read_csv(path)
     cmu = goal[goal.model == "CMU only"].set_index("goal")["worst ratio"]
     seeds = "seeds" in goal
+    mpath = reports / "tables" / "table_mix_matching_goal.csv"  # the blend with motion matching (Table 28)
+    match = pd.read_csv(mpath).set_index("goal") if mpath.exists() else None
     rows = ["| goal (model / SLERP position error) | walk-mix: deciding gap, ratio [95% interval], n | "
-            + ("over the seeds | " if seeds else "") + "CMU-only model, worst | verdict (walk-mix) |",
-            "|---|---|" + ("---|" if seeds else "") + "---|---|"]
+            + ("over the seeds | " if seeds else "") + "CMU-only model, worst | verdict (walk-mix) |"
+            + (" walk-mix + matching: deciding gap, ratio [interval], verdict |" if match is not None else ""),
+            "|---|---|" + ("---|" if seeds else "") + "---|---|" + ("---|" if match is not None else "")]
     for _, r in goal[goal.model == "walk-mix"].iterrows():
         other = f"{cmu[r['goal']]:.3f}" if r["goal"] in cmu else ""
         spread = (f"{r['ratio, seed min']:.3f} to {r['ratio, seed max']:.3f} ({int(r['seeds'])} seeds) | "
                   if seeds else "")
+        blend = ""
+        if match is not None and r["goal"] in match.index:
+            m = match.loc[r["goal"]]
+            blend = f" {m['at gap s']:g} s: {m['ratio']:.3f} [{m['lo']:.3f}, {m['hi']:.3f}], {m['verdict']} |"
         rows.append(f"| {r['goal']} | {r['at gap s']:g} s: {r['ratio']:.3f} [{r['lo']:.3f}, {r['hi']:.3f}], "
                     f"n={int(r['n'])} in {int(r['trials'])} trial{'' if int(r['trials']) == 1 else 's'} | {spread}"
-                    f"{other} | {r['verdict']} |")
+                    f"{other} | {r['verdict']} |{blend}")
     return "\n".join(rows)
 
 
@@ -105,7 +112,9 @@ def block(reports: Path = paths.REPORTS) -> str:
         "(`reports/tables/table_inbetween_goal.csv`):", "",
         table_goal(reports), "",
         *(["Trained on every walking dataset (notebook 42; CMU's and Bandai Namco's held-out people at 30 fps, "
-           "`reports/tables/table_mix_goal.csv`):", "", mix, ""] if (mix := table_mix(reports)) else []),
+           "`reports/tables/table_mix_goal.csv`; the last column: the model blended with motion matching, "
+           "`humangen inpaint`'s default, over the same seeds, `reports/tables/table_mix_matching_goal.csv`):", "",
+           mix, ""] if (mix := table_mix(reports)) else []),
         END])
 
 

@@ -46,6 +46,13 @@ def _code() -> tuple:
     return tuple(modelstore.fingerprint_of(CODE_ROOTS, paths.ROOT, exclude=("humangen.viz", "humangen.io")).items())
 
 
+@functools.lru_cache(maxsize=None)
+def _match_code() -> tuple:
+    # motion matching lives outside the fills the evaluation imports; its rows follow its own code
+    return tuple(modelstore.fingerprint_of(("humangen.matching",), paths.ROOT,
+                                           exclude=("humangen.viz", "humangen.io")).items())
+
+
 def _weights(module) -> str:
     h = hashlib.blake2b(digest_size=10)
     for k, v in sorted(module.state_dict().items()):
@@ -57,7 +64,15 @@ def _weights(module) -> str:
 def fill_key(fill) -> dict | None:
     """What a fill computes with, as plain data; None for a fill of a kind this module does not know."""
     from .. import fills as F
+    from .. import matching as M
 
+    if isinstance(fill, M.Memo):
+        return fill_key(fill.inner)
+    if isinstance(fill, M.MatchFill):
+        return {**fill.key(), "code": dict(_match_code())}
+    if isinstance(fill, M.BlendFill):
+        parts = [fill_key(fill.first), fill_key(fill.second)]
+        return None if None in parts else {"blend": parts, "table": [list(r) for r in fill.table]}
     if fill in (F.fill_slerp, F.fill_hold, F.fill_lerp):
         return {"function": fill.__name__}
     if isinstance(fill, F.RetargetedFill):

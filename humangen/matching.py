@@ -1,0 +1,333 @@
+"""Motion matching for long gaps: fill a gap with a real stretch of walking from a database of training motion,
+bent to meet both keyframes, and blend it with the in-betweener.
+
+Why (issue 19, Table 24): at 4 s the in-betweener takes fewer than half the reference's steps, since a regressor
+averages over the step phase. A stretch copied from real walking takes whole steps; matching its start pose, end
+pose, the root's displacement and turn over the gap picks one whose step count and phase fit both ends.
+
+- MotionDatabase: motions on one body (the shared body of humangen.retarget, at one frame rate), and their
+  mirror images, as per-frame descriptors in each frame's own heading: joint positions about the root (cm) and
+  their velocities (cm per frame).
+- MatchFill: per gap, the k candidates (start, length) with the lowest cost, over lengths of the gap x WARPS
+  (time-warped, then resampled to the gap); cost = start-pose + end-pose distance (+ start velocity when the frame
+  before the keyframe is known) + root displacement and turn mismatch + a warp penalty. Each candidate is turned
+  and moved onto keyframe a, its rotations corrected by a rotation that SLERPs from (keyframe a x candidate start
+  inverse) to (keyframe b x candidate end inverse), its root path by the end's offset, linearly; the k
+  candidates' rotations are averaged (chordal mean, nearest rotation), their roots too. The cost weights were set
+  once by hand, before any validation score was seen; only k and the blend weights are chosen on validation.
+- BlendFill: per gap, SLERP from the first fill's rotations to the second's by a weight interpolated in log gap
+  length from a table chosen on validation (0: the first fill alone), roots lerped.
+
+Nothing here trains; the database is data. `save`/`load` keep a database with its chosen k and blend table in one
+.npz (no pickle), which `humangen inpaint` uses beside its default model.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import rotations as rot
+from .atomic import atomic_path
+from .fills import check_gaps
+from .motion import Motion, mirror_motion
+from .skeleton import Skeleton, forward_kinematics, lateral_axis, mirror_permutation
+
+WARPS = (0.8, 0.9, 1.0, 1.1, 1.25)  # candidate lengths / the gap's
+# cost weights (set by hand, see the module docstring): pose terms are mean squared cm over the joints' coordinates
+W_VEL = 30.0  # start velocity, per (cm per frame)^2
+W_TURN = 100.0  # per rad^2 of turn mismatch
+W_WARP = 50.0  # per log(warp)^2
+FORMAT = "humangen-match-1"
+
+
+def _heading_descriptors(sk: Skeleton, lrot: np.ndarray, root: np.ndarray, up: int, fwd: int):
+    """H (T, 3, 3) world -> heading frame, rel (T, J*3) joint positions about the root in the heading frame (cm),
+    gpos (T, J, 3) world positions (skeleton units)."""
+    _, gpos = forward_kinematics(sk, lrot, root, None)
+    H = rot.facing_rotation(lrot[:, 0], up, fwd)
+    rel = np.einsum("tij,tkj->tki", H, gpos - root[:, None]) * sk.unit_cm
+    return H, rel.reshape(len(rel), -1), gpos
+
+
+def _yaw(R: np.ndarray) -> np.ndarray:
+    """Turn angle about the canonical up (Y) of heading-to-heading rotations (..., 3, 3)."""
+    return np.arctan2(R[..., 0, 2] - R[..., 2, 0], R[..., 0, 0] + R[..., 2, 2])
+
+
+class MotionDatabase:
+    """Training motion on one skeleton and frame rate, concatenated: lrot (N, J, 3, 3), root (N, 3), clip (N,)
+    and the descriptors H (N, 3, 3), rel (N, J*3), vel (N, J*3); `mirror` adds every motion's mirror image."""
+
+    def __init__(self, motions: list[Motion], forward_axis: int, mirror: bool = True, names: list[str] | None = None):
+        if not motions:
+            raise ValueError("motion matching needs at least one motion in its database")
+        m0 = motions[0]
+        names = list(names or [m.name for m in motions])
+        for name, m in zip(names, motions):
+            if m.skeleton.signature() != m0.skeleton.signature():
+                raise ValueError(f"motion matching: {name} is on another skeleton than {names[0]} (retarget "
+                                 "every motion onto one body first)")
+            if abs(m.fps - m0.fps) > 1e-6 or m.up_axis != m0.up_axis:
+                raise ValueError(f"motion matching: {name} is at {m.fps:g} fps / up axis {m.up_axis}, the database "
+                                 f"at {m0.fps:g} fps / up axis {m0.up_axis}")
+            if not (np.isfinite(m.lrot).all() and np.isfinite(m.root_pos).all()):
+                raise ValueError(f"motion matching: {name} has non-finite frames")
+        # kept as float32 quaternions and roots (save's file), so a database read back is this one bit for bit
+        originals = [(rot.matrix_to_quat(m.lrot).astype(np.float32), m.root_pos.astype(np.float32)) for m in motions]
+        self._setup(m0.skeleton, m0.fps, m0.up_axis, forward_axis, originals, mirror, names)
+
+    @classmethod
+    def from_arrays(cls, skeleton: Skeleton, fps: float, up: int, forward_axis: int, originals, mirror: bool,
+                    names: list[str]) -> "MotionDatabase":
+        """originals: per motion (quaternions (T, J, 4) float32, roots (T, 3) float32), as save writes them."""
+        db = cls.__new__(cls)
+        db._setup(skeleton, fps, up, forward_axis, originals, mirror, names)
+        return db
+
+    def _setup(self, skeleton, fps, up, fwd, originals, mirror, names) -> None:
+        self.skeleton, self.fps, self.up, self.fwd = skeleton, float(fps), int(up), int(fwd)
+        self.names, self.mirror = list(names), bool(mirror)
+        perm = mirror_permutation(skeleton.names) if mirror else None
+        lat = lateral_axis(skeleton.offsets, perm) if perm is not None else None
+        world_axis = lat if lat not in (None, self.up) else next(a for a in range(3) if a != self.up)
+        quats, roots = [], []
+        for q, r in originals:
+            quats.append(q)
+            roots.append(r)
+            if perm is not None:
+                l2, r2, _ = mirror_motion(rot.quat_to_matrix(q.astype(np.float64)), r.astype(np.float64), None, perm,
+                                          lat, world_axis)
+                quats.append(rot.matrix_to_quat(l2).astype(np.float32))
+                roots.append(r2.astype(np.float32))
+        self.quat = np.concatenate(quats)
+        self.lrot = rot.quat_to_matrix(self.quat.astype(np.float64))
+        self.root = np.concatenate(roots).astype(np.float64)
+        self.clip = np.concatenate([np.full(len(q), i) for i, q in enumerate(quats)])
+        self.H, self.rel, gpos = _heading_descriptors(self.skeleton, self.lrot, self.root, self.up, self.fwd)
+        vel = np.zeros_like(gpos)
+        vel[1:] = np.einsum("tij,tkj->tki", self.H[1:], gpos[1:] - gpos[:-1]) * self.skeleton.unit_cm
+        first = np.r_[True, self.clip[1:] != self.clip[:-1]]
+        vel[first] = vel[np.minimum(np.flatnonzero(first) + 1, len(vel) - 1)]  # a clip's first frame: its second's
+        self.vel = vel.reshape(len(vel), -1)
+        self._starts: dict[int, np.ndarray] = {}
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.lrot)
+
+    def digest(self) -> str:
+        h = hashlib.blake2b(digest_size=10)
+        for a in (self.lrot, self.root, self.clip):
+            h.update(np.ascontiguousarray(a).tobytes())
+        h.update(json.dumps([self.skeleton.signature(), self.fps, self.up, self.fwd], default=str).encode())
+        h.update(np.ascontiguousarray(self.skeleton.offsets, dtype=np.float64).tobytes())
+        return h.hexdigest()
+
+    def starts(self, length: int) -> np.ndarray:
+        """Frames s where s .. s + length lie in one clip."""
+        if length not in self._starts:
+            n = self.n_frames - length
+            s = np.arange(max(n, 0))
+            self._starts[length] = s[self.clip[s] == self.clip[s + length]]
+        return self._starts[length]
+
+
+class MatchFill:
+    """`fill(motion, gaps, root="lerp") -> Motion` by motion matching (module docstring); the motion must be on the
+    database's skeleton (wrap in fills.RetargetedFill for another), at any frame rate."""
+
+    name = "motion matching"
+
+    def __init__(self, db: MotionDatabase, k: int = 8, warps=WARPS):
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ValueError(f"k must be an integer >= 1, got {k!r}")
+        self.db, self.k, self.warps = db, int(k), tuple(float(w) for w in warps)
+
+    def key(self) -> dict:
+        return {"db": self.db.digest(), "k": self.k, "warps": list(self.warps),
+                "weights": [W_VEL, W_TURN, W_WARP]}
+
+    def candidates(self, qa, qb, va, disp, turn, length: float) -> list[tuple[int, int]]:
+        """The k best (start, candidate length in database frames) for a gap of `length` database frames."""
+        db = self.db
+        costs, starts, lens = [], [], []
+        for w in self.warps:
+            lc = max(2, int(round(length * w)))
+            s = db.starts(lc)
+            if not s.size:
+                continue
+            e = s + lc
+            c = ((db.rel[s] - qa) ** 2).mean(1) + ((db.rel[e] - qb) ** 2).mean(1)
+            if va is not None:
+                c += W_VEL * ((db.vel[s] - va) ** 2).mean(1)
+            d = np.einsum("sij,sj->si", db.H[s], db.root[e] - db.root[s]) * db.skeleton.unit_cm
+            d[:, rot.CANONICAL_UP] = 0.0
+            c += ((d - disp) ** 2).sum(1) / max(length, 1.0)
+            dy = _yaw(np.einsum("sij,skj->sik", db.H[e], db.H[s])) - turn
+            c += W_TURN * np.angle(np.exp(1j * dy)) ** 2 + W_WARP * np.log(lc / length) ** 2
+            costs.append(c)
+            starts.append(s)
+            lens.append(np.full(s.size, lc))
+        if not costs:
+            raise ValueError(f"motion matching: no database clip holds {int(round(length * min(self.warps)))} frames "
+                             f"(the gap at the database's {db.fps:g} fps)")
+        c, s, lc = np.concatenate(costs), np.concatenate(starts), np.concatenate(lens)
+        best = np.argsort(c, kind="stable")[:self.k]
+        return [(int(s[i]), int(lc[i])) for i in best]
+
+    def _segment(self, s: int, lc: int, n: int):
+        """Database frames s .. s + lc resampled to n + 1 frames: lrot (n+1, J, 3, 3), root (n+1, 3)."""
+        db = self.db
+        u = np.arange(n + 1) * (lc / n)
+        i0 = np.minimum(np.floor(u).astype(int), lc - 1)
+        f = u - i0
+        j = db.lrot.shape[1]
+        lr = rot.slerp_pairs(db.lrot[s + i0].reshape(-1, 3, 3), db.lrot[s + i0 + 1].reshape(-1, 3, 3),
+                             np.repeat(f, j)).reshape(n + 1, j, 3, 3)
+        root = (1 - f)[:, None] * db.root[s + i0] + f[:, None] * db.root[s + i0 + 1]
+        return lr, root
+
+    def __call__(self, motion: Motion, gaps, root: str = "lerp") -> Motion:
+        check_gaps(motion.n_frames, gaps)
+        db = self.db
+        if motion.skeleton.signature() != db.skeleton.signature():
+            raise ValueError("motion matching: the motion is not on the database's skeleton (wrap the fill in "
+                             "fills.RetargetedFill)")
+        out = motion.copy()
+        sk, up, unit = motion.skeleton, motion.up_axis, motion.skeleton.unit_cm
+        rate = db.fps / motion.fps  # database frames per motion frame
+        for a, b in gaps:
+            n = b - a
+            if n < 2:
+                continue
+            H, rel, _ = _heading_descriptors(sk, motion.lrot[[a, b]], motion.root_pos[[a, b]], up, db.fwd)
+            va = None
+            if a >= 1 and np.isfinite(motion.lrot[a - 1]).all() and np.isfinite(motion.root_pos[a - 1]).all():
+                Hp, _, gp = _heading_descriptors(sk, motion.lrot[[a - 1, a]], motion.root_pos[[a - 1, a]], up, db.fwd)
+                va = (np.einsum("ij,kj->ki", Hp[1], gp[1] - gp[0]) * unit).reshape(-1) / rate
+            disp = H[0] @ (motion.root_pos[b] - motion.root_pos[a]) * unit
+            disp[rot.CANONICAL_UP] = 0.0
+            turn = _yaw(H[1] @ H[0].T)
+            tt = np.arange(n + 1) / n
+            mats, roots = [], []
+            for s, lc in self.candidates(rel[0], rel[1], va, disp, turn, n * rate):
+                lr, croot = self._segment(s, lc, n)
+                j = lr.shape[1]
+                da = motion.lrot[a] @ np.swapaxes(lr[0], -1, -2)  # (J, 3, 3)
+                dbb = motion.lrot[b] @ np.swapaxes(lr[-1], -1, -2)
+                corr = rot.slerp_pairs(np.broadcast_to(da, (n + 1, j, 3, 3)).reshape(-1, 3, 3),
+                                       np.broadcast_to(dbb, (n + 1, j, 3, 3)).reshape(-1, 3, 3),
+                                       np.repeat(tt, j)).reshape(n + 1, j, 3, 3)
+                mats.append(corr @ lr)
+                # the candidate's world onto the motion's: both heading frames agree at the start
+                turn_onto = H[0].T @ db.H[s]
+                p = np.einsum("ij,tj->ti", turn_onto, croot - croot[0]) + motion.root_pos[a]
+                roots.append(p + tt[:, None] * (motion.root_pos[b] - p[-1]))
+            lr = mats[0] if len(mats) == 1 else rot.nearest_rotation(np.mean(mats, axis=0))
+            out.lrot[a + 1:b] = lr[1:-1]
+            out.root_pos[a + 1:b] = np.mean(roots, axis=0)[1:-1]
+            if out.joint_trans is not None:  # per-joint translations: lerped, as SLERP's
+                out.joint_trans[a + 1:b] = ((1 - tt[1:-1, None, None]) * motion.joint_trans[a]
+                                            + tt[1:-1, None, None] * motion.joint_trans[b])
+        return out
+
+
+class BlendFill:
+    """Per gap, `second`'s rotations SLERPed onto `first`'s by a weight from `table` ([(gap seconds, weight)], a gap's
+    seconds being its missing frames over the frame rate as in the evaluation's gap_s,
+    interpolated in log gap length, clamped at its ends; 0 = first alone, 1 = second alone), roots lerped. Both
+    fills see the same motion; the result keeps every known frame."""
+
+    def __init__(self, first, second, table, name: str | None = None):
+        table = sorted((float(g), float(w)) for g, w in table)
+        if not table or any(g <= 0 or not 0.0 <= w <= 1.0 for g, w in table):
+            raise ValueError(f"blend table must hold (gap seconds > 0, weight in [0, 1]) pairs, got {table!r}")
+        self.first, self.second, self.table = first, second, table
+        self.name = name or "blend"
+        if hasattr(first, "context"):
+            self.context = first.context
+
+    def weight(self, gap_s: float) -> float:
+        g, w = zip(*self.table)
+        return float(np.interp(np.log(gap_s), np.log(g), w))
+
+    def __call__(self, motion: Motion, gaps, root: str = "lerp") -> Motion:
+        check_gaps(motion.n_frames, gaps)
+        ws = [self.weight(max(b - a - 1, 1) / motion.fps) for a, b in gaps]  # missing frames, as gap_s counts
+        one = self.first(motion, gaps, root)
+        if not any(w > 0 for w in ws):
+            return one
+        two = self.second(motion, gaps, root)
+        out = one.copy()
+        j = motion.skeleton.n_joints
+        for (a, b), w in zip(gaps, ws):
+            if w <= 0 or b - a < 2:
+                continue
+            f = slice(a + 1, b)
+            n = b - a - 1
+            out.lrot[f] = rot.slerp_pairs(one.lrot[f].reshape(-1, 3, 3), two.lrot[f].reshape(-1, 3, 3),
+                                          np.full(n * j, w)).reshape(n, j, 3, 3)
+            out.root_pos[f] = (1 - w) * one.root_pos[f] + w * two.root_pos[f]
+            if out.joint_trans is not None:
+                out.joint_trans[f] = (1 - w) * one.joint_trans[f] + w * two.joint_trans[f]
+        return out
+
+
+class Memo:
+    """A fill that remembers its last answer: the evaluation hands every method the same motion object, so blends
+    of one fill at several weights compute it once."""
+
+    def __init__(self, fill):
+        self.inner = fill
+        self._last = None
+        if hasattr(fill, "context"):
+            self.context = fill.context
+
+    def __call__(self, motion: Motion, gaps, root: str = "lerp") -> Motion:
+        key = (tuple(map(tuple, gaps)), root)
+        if self._last is None or self._last[0] is not motion or self._last[1] != key:
+            self._last = (motion, key, self.inner(motion, gaps, root))  # holds the motion: its id stays its own
+        return self._last[2].copy()
+
+
+# --- one file: the database, its k and the blend table -----------------------------------------------------------
+
+
+def save(path, db: MotionDatabase, k: int, table, meta: dict | None = None) -> Path:
+    """Write db (its motions as stored, mirror images rebuilt on load), k and the blend table to one .npz, atomically."""
+    n_orig = np.unique(db.clip).size // (2 if db.mirror else 1)
+    keep = db.clip % 2 == 0 if db.mirror else np.ones(db.n_frames, dtype=bool)
+    info = {"format": FORMAT, "skeleton": db.skeleton.signature(), "fps": db.fps, "up": db.up, "fwd": db.fwd,
+            "mirror": db.mirror, "names": db.names, "k": int(k), "table": [list(map(float, r)) for r in table],
+            "clips": n_orig, **(meta or {})}
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, quat=db.quat[keep], root=db.root[keep].astype(np.float32), clip=db.clip[keep] // (2 if db.mirror else 1),
+                                info=np.frombuffer(json.dumps(info, default=str).encode(), dtype=np.uint8))
+    return path
+
+
+def load(path, skeleton: Skeleton) -> tuple[MotionDatabase, int, list, dict]:
+    """(database, k, blend table, info) from save's file; skeleton: the body it was built on (its signature is
+    checked). A missing or damaged file is an error naming it."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: motion-matching database not found")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            info = json.loads(bytes(z["info"]).decode())
+            quat, root, clip = z["quat"], z["root"], z["clip"]
+    except (OSError, ValueError, KeyError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: not a readable motion-matching database ({e})") from None
+    if info.get("format") != FORMAT:
+        raise ValueError(f"{path}: format {info.get('format')!r}, expected {FORMAT!r}")
+    if json.dumps(info["skeleton"], default=str) != json.dumps(skeleton.signature(), default=str):
+        raise ValueError(f"{path}: built on another skeleton than the one given")
+    originals = [(quat[clip == i], root[clip == i]) for i in range(len(info["names"]))]
+    db = MotionDatabase.from_arrays(skeleton, float(info["fps"]), int(info["up"]), int(info["fwd"]), originals,
+                                    bool(info["mirror"]), info["names"])
+    return db, int(info["k"]), [tuple(r) for r in info["table"]], info
