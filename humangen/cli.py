@@ -214,7 +214,7 @@ def cmd_inpaint(args) -> int:
         if not ckpt.exists():
             raise FileNotFoundError(f"{ckpt}: model checkpoint not found (train one with `make report`, or pass "
                                     "--model CKPT, e.g. --model reports/models/inbetween.pt, or --method slerp)")
-        _trained(ckpt)  # read twice: from_checkpoint names the file in its errors
+        trained = _trained(ckpt)  # read twice: from_checkpoint names the file in its errors
         fill = InbetweenFill.from_checkpoint(ckpt, device=args.device)
         rate = float(fill.config["fps"])
         _warn_long_gaps(gaps, motion.fps, fill.config)
@@ -222,12 +222,17 @@ def cmd_inpaint(args) -> int:
         on_shared = fill.config["skeleton"] == body.signature()
         match_path, blended = _match_path(args), ""
         if match_path is not None:
-            from .matching import BlendFill, MatchFill, load
+            from .matching import BlendFill, MatchFill, load, model_digest
 
             if not on_shared:
                 raise ValueError(f"--match: the database is on the shared body, the model {ckpt} is not (pass "
                                  "--match none)")
-            db, k, table, _ = load(match_path, body)
+            db, k, table, info = load(match_path, body)
+            want, have = info["meta"].get("model"), model_digest(trained["model"])
+            if want and want != have:  # its weights per gap were chosen on validation for another model
+                raise ValueError(f"{_shown(match_path)}: its blend weights were chosen for another model (weights "
+                                 f"{want}), not {_shown(ckpt)} ({have}); rerun notebook 42 (`make report`) or pass "
+                                 "--match none")
             fill = BlendFill(fill, MatchFill(db, k=k), table)
             blended = f", blended with motion matching ({_shown(match_path)}, k={k})"
         try:

@@ -66,6 +66,8 @@ class MotionDatabase:
             raise ValueError("motion matching needs at least one motion in its database")
         m0 = motions[0]
         names = list(names or [m.name for m in motions])
+        if len(names) != len(motions):
+            raise ValueError(f"motion matching: {len(names)} names for {len(motions)} motions")
         for name, m in zip(names, motions):
             if m.skeleton.signature() != m0.skeleton.signature():
                 raise ValueError(f"motion matching: {name} is on another skeleton than {names[0]} (retarget "
@@ -89,8 +91,9 @@ class MotionDatabase:
 
     def _setup(self, skeleton, fps, up, fwd, originals, mirror, names) -> None:
         self.skeleton, self.fps, self.up, self.fwd = skeleton, float(fps), int(up), int(fwd)
-        self.names, self.mirror = list(names), bool(mirror)
+        self.names = list(names)
         perm = mirror_permutation(skeleton.names) if mirror else None
+        self.mirror = perm is not None  # joint names with no left/right pairs: no mirror images, and it says so
         lat = lateral_axis(skeleton.offsets, perm) if perm is not None else None
         world_axis = lat if lat not in (None, self.up) else next(a for a in range(3) if a != self.up)
         quats, roots = [], []
@@ -154,8 +157,8 @@ class MatchFill:
         """The k best (start, candidate length in database frames) for a gap of `length` database frames."""
         db = self.db
         costs, starts, lens = [], [], []
-        for w in self.warps:
-            lc = max(2, int(round(length * w)))
+        # each candidate length once: short gaps round several warps to one length, which would repeat candidates
+        for lc in sorted({max(2, int(round(length * w))) for w in self.warps}):
             s = db.starts(lc)
             if not s.size:
                 continue
@@ -192,47 +195,74 @@ class MatchFill:
 
     def __call__(self, motion: Motion, gaps, root: str = "lerp") -> Motion:
         check_gaps(motion.n_frames, gaps)
+        if root != "lerp":  # the root's path is matching's own, between the keyframes' positions
+            raise ValueError(f"motion matching fills the root's path itself: root must be 'lerp', got {root!r}")
         db = self.db
         if motion.skeleton.signature() != db.skeleton.signature():
             raise ValueError("motion matching: the motion is not on the database's skeleton (wrap the fill in "
                              "fills.RetargetedFill)")
         out = motion.copy()
+        missing = np.zeros(motion.n_frames, dtype=bool)
+        for a, b in gaps:
+            missing[a + 1:b] = True
+        for a, b in gaps:
+            for f in (a, b):
+                if not (np.isfinite(motion.lrot[f]).all() and np.isfinite(motion.root_pos[f]).all()):
+                    raise ValueError(f"motion matching: keyframe {f} of {motion.name} is not known (NaN)")
+            if b - a >= 2:
+                self._fill(motion, out, a, b, missing)
+        return out
+
+    def _fill(self, motion: Motion, out: Motion, a: int, b: int, missing: np.ndarray) -> None:
+        db = self.db
         sk, up, unit = motion.skeleton, motion.up_axis, motion.skeleton.unit_cm
         rate = db.fps / motion.fps  # database frames per motion frame
-        for a, b in gaps:
-            n = b - a
-            if n < 2:
-                continue
-            H, rel, _ = _heading_descriptors(sk, motion.lrot[[a, b]], motion.root_pos[[a, b]], up, db.fwd)
-            va = None
-            if a >= 1 and np.isfinite(motion.lrot[a - 1]).all() and np.isfinite(motion.root_pos[a - 1]).all():
-                Hp, _, gp = _heading_descriptors(sk, motion.lrot[[a - 1, a]], motion.root_pos[[a - 1, a]], up, db.fwd)
-                va = (np.einsum("ij,kj->ki", Hp[1], gp[1] - gp[0]) * unit).reshape(-1) / rate
-            disp = H[0] @ (motion.root_pos[b] - motion.root_pos[a]) * unit
-            disp[rot.CANONICAL_UP] = 0.0
-            turn = _yaw(H[1] @ H[0].T)
-            tt = np.arange(n + 1) / n
-            mats, roots = [], []
-            for s, lc in self.candidates(rel[0], rel[1], va, disp, turn, n * rate):
-                lr, croot = self._segment(s, lc, n)
-                j = lr.shape[1]
-                da = motion.lrot[a] @ np.swapaxes(lr[0], -1, -2)  # (J, 3, 3)
-                dbb = motion.lrot[b] @ np.swapaxes(lr[-1], -1, -2)
-                corr = rot.slerp_pairs(np.broadcast_to(da, (n + 1, j, 3, 3)).reshape(-1, 3, 3),
-                                       np.broadcast_to(dbb, (n + 1, j, 3, 3)).reshape(-1, 3, 3),
-                                       np.repeat(tt, j)).reshape(n + 1, j, 3, 3)
-                mats.append(corr @ lr)
-                # the candidate's world onto the motion's: both heading frames agree at the start
-                turn_onto = H[0].T @ db.H[s]
-                p = np.einsum("ij,tj->ti", turn_onto, croot - croot[0]) + motion.root_pos[a]
-                roots.append(p + tt[:, None] * (motion.root_pos[b] - p[-1]))
-            lr = mats[0] if len(mats) == 1 else rot.nearest_rotation(np.mean(mats, axis=0))
-            out.lrot[a + 1:b] = lr[1:-1]
-            out.root_pos[a + 1:b] = np.mean(roots, axis=0)[1:-1]
-            if out.joint_trans is not None:  # per-joint translations: lerped, as SLERP's
-                out.joint_trans[a + 1:b] = ((1 - tt[1:-1, None, None]) * motion.joint_trans[a]
-                                            + tt[1:-1, None, None] * motion.joint_trans[b])
-        return out
+        n = b - a
+        H, rel, _ = _heading_descriptors(sk, motion.lrot[[a, b]], motion.root_pos[[a, b]], up, db.fwd)
+        va = None  # the start velocity, from frame a - 1 when the caller knows it (not hidden, not in a gap)
+        if a >= 1 and not missing[a - 1] and np.isfinite(motion.lrot[a - 1]).all() \
+                and np.isfinite(motion.root_pos[a - 1]).all():
+            Hp, _, gp = _heading_descriptors(sk, motion.lrot[[a - 1, a]], motion.root_pos[[a - 1, a]], up, db.fwd)
+            va = (np.einsum("ij,kj->ki", Hp[1], gp[1] - gp[0]) * unit).reshape(-1) / rate
+        disp = H[0] @ (motion.root_pos[b] - motion.root_pos[a]) * unit
+        disp[rot.CANONICAL_UP] = 0.0
+        turn = _yaw(H[1] @ H[0].T)
+        tt = np.arange(n + 1) / n
+        j = motion.lrot.shape[1]
+
+        def along(r0, r1, t):  # (..., 3, 3) x2 -> (len(t), ..., 3, 3): SLERP from r0 to r1
+            shape = (len(t),) + r0.shape
+            return rot.slerp_pairs(np.broadcast_to(r0, shape).reshape(-1, 3, 3),
+                                   np.broadcast_to(r1, shape).reshape(-1, 3, 3),
+                                   np.repeat(t, r0.size // 9)).reshape(shape)
+
+        mats, roots = [], []
+        for s, lc in self.candidates(rel[0], rel[1], va, disp, turn, n * rate):
+            lr, croot = self._segment(s, lc, n)
+            # joints below the root: their local rotations corrected on the left, from the mismatch at a to b's
+            da = motion.lrot[a, 1:] @ np.swapaxes(lr[0, 1:], -1, -2)
+            dbb = motion.lrot[b, 1:] @ np.swapaxes(lr[-1, 1:], -1, -2)
+            new = lr.copy()
+            new[:, 1:] = along(da, dbb, tt) @ lr[:, 1:]
+            # the root: the candidate turned about up onto the motion's heading (at a, and at b: the turn between
+            # them SLERPed, so the path turns with the body), the pose's remaining tilt corrected on the right
+            ya, yb = H[0].T @ db.H[s], H[1].T @ db.H[s + lc]
+            y = along(ya, yb, tt)  # (n+1, 3, 3)
+            ra = (ya @ lr[0, 0]).T @ motion.lrot[a, 0]
+            rb = (yb @ lr[-1, 0]).T @ motion.lrot[b, 0]
+            new[:, 0] = y @ lr[:, 0] @ along(ra, rb, tt)
+            mats.append(new)
+            # the path: the candidate's steps, each turned by the turn at its middle, then its end moved onto b
+            mid = along(ya, yb, (np.arange(n) + 0.5) / n)
+            steps = np.einsum("tij,tj->ti", mid, np.diff(croot, axis=0))
+            p = motion.root_pos[a] + np.concatenate([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+            roots.append(p + tt[:, None] * (motion.root_pos[b] - p[-1]))
+        lr = mats[0] if len(mats) == 1 else rot.nearest_rotation(np.mean(mats, axis=0))
+        out.lrot[a + 1:b] = lr[1:-1]
+        out.root_pos[a + 1:b] = np.mean(roots, axis=0)[1:-1]
+        if out.joint_trans is not None:  # per-joint translations: lerped, as SLERP's
+            out.joint_trans[a + 1:b] = ((1 - tt[1:-1, None, None]) * motion.joint_trans[a]
+                                        + tt[1:-1, None, None] * motion.joint_trans[b])
 
 
 class BlendFill:
@@ -296,24 +326,38 @@ class Memo:
 # --- one file: the database, its k and the blend table -----------------------------------------------------------
 
 
+def model_digest(state_dict) -> str:
+    """A digest of a model's weights: the file records the model its blend weights were chosen for."""
+    h = hashlib.blake2b(digest_size=10)
+    for k, v in sorted(state_dict.items()):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(v.detach().cpu().numpy() if hasattr(v, "detach") else v).tobytes())
+    return h.hexdigest()
+
+
 def save(path, db: MotionDatabase, k: int, table, meta: dict | None = None) -> Path:
-    """Write db (its motions as stored, mirror images rebuilt on load), k and the blend table to one .npz, atomically."""
-    n_orig = np.unique(db.clip).size // (2 if db.mirror else 1)
-    keep = db.clip % 2 == 0 if db.mirror else np.ones(db.n_frames, dtype=bool)
+    """Write db (its motions as stored, mirror images rebuilt on load), k, the blend table and `meta` (under its own
+    key: e.g. the model the table was chosen for) to one .npz, atomically."""
+    per = 2 if db.mirror else 1
+    keep = db.clip % per == 0
     info = {"format": FORMAT, "skeleton": db.skeleton.signature(), "fps": db.fps, "up": db.up, "fwd": db.fwd,
             "mirror": db.mirror, "names": db.names, "k": int(k), "table": [list(map(float, r)) for r in table],
-            "clips": n_orig, **(meta or {})}
+            "frames": int(keep.sum()), "meta": dict(meta or {})}
     path = Path(path)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, quat=db.quat[keep], root=db.root[keep].astype(np.float32), clip=db.clip[keep] // (2 if db.mirror else 1),
+            np.savez_compressed(fh, quat=db.quat[keep], root=db.root[keep].astype(np.float32),
+                                clip=db.clip[keep] // per,
                                 info=np.frombuffer(json.dumps(info, default=str).encode(), dtype=np.uint8))
     return path
 
 
 def load(path, skeleton: Skeleton) -> tuple[MotionDatabase, int, list, dict]:
     """(database, k, blend table, info) from save's file; skeleton: the body it was built on (its signature is
-    checked). A missing or damaged file is an error naming it."""
+    checked). A missing, damaged or inconsistent file is an error naming it and what is wrong."""
+    import zipfile
+    import zlib
+
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: motion-matching database not found")
@@ -321,13 +365,39 @@ def load(path, skeleton: Skeleton) -> tuple[MotionDatabase, int, list, dict]:
         with np.load(path, allow_pickle=False) as z:
             info = json.loads(bytes(z["info"]).decode())
             quat, root, clip = z["quat"], z["root"], z["clip"]
-    except (OSError, ValueError, KeyError, json.JSONDecodeError) as e:
-        raise ValueError(f"{path}: not a readable motion-matching database ({e})") from None
-    if info.get("format") != FORMAT:
-        raise ValueError(f"{path}: format {info.get('format')!r}, expected {FORMAT!r}")
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: not a readable motion-matching database ({type(e).__name__}: {e})") from None
+
+    def bad(what):
+        return ValueError(f"{path}: not a motion-matching database of this body: {what}")
+
+    if not isinstance(info, dict) or info.get("format") != FORMAT:
+        raise bad(f"format {info.get('format') if isinstance(info, dict) else None!r}, expected {FORMAT!r}")
+    need = ("skeleton", "fps", "up", "fwd", "mirror", "names", "k", "table", "frames")
+    if missing := [key for key in need if key not in info]:
+        raise bad(f"its header lacks {missing}")
     if json.dumps(info["skeleton"], default=str) != json.dumps(skeleton.signature(), default=str):
-        raise ValueError(f"{path}: built on another skeleton than the one given")
-    originals = [(quat[clip == i], root[clip == i]) for i in range(len(info["names"]))]
+        raise bad("built on another skeleton than the one given")
+    names, j = info["names"], skeleton.n_joints
+    if quat.dtype != np.float32 or quat.ndim != 3 or quat.shape[1:] != (j, 4) or root.shape != (len(quat), 3) \
+            or clip.shape != (len(quat),) or len(quat) != info["frames"]:
+        raise bad(f"arrays quat {quat.shape}, root {root.shape}, clip {clip.shape} for {info['frames']} frames of "
+                  f"{j} joints")
+    if not (np.isfinite(quat).all() and np.isfinite(root).all()):
+        raise bad("non-finite values")
+    if not isinstance(names, list) or not names or sorted(set(clip.tolist())) != list(range(len(names))):
+        raise bad(f"{len(names) if isinstance(names, list) else 0} names for clips {sorted(set(clip.tolist()))[:5]}...")
+    if not (isinstance(info["fps"], (int, float)) and info["fps"] > 0) or info["up"] not in (0, 1, 2) \
+            or info["fwd"] not in (0, 1, 2) or info["fwd"] == info["up"]:
+        raise bad(f"fps {info['fps']!r}, up axis {info['up']!r}, forward axis {info['fwd']!r}")
+    if isinstance(info["k"], bool) or not isinstance(info["k"], int) or info["k"] < 1:
+        raise bad(f"k {info['k']!r}")
+    try:
+        table = [(float(g), float(w)) for g, w in info["table"]]
+        BlendFill(None, None, table)  # its checks
+    except (TypeError, ValueError) as e:
+        raise bad(f"blend table {info['table']!r} ({e})") from None
+    originals = [(quat[clip == i], root[clip == i]) for i in range(len(names))]
     db = MotionDatabase.from_arrays(skeleton, float(info["fps"]), int(info["up"]), int(info["fwd"]), originals,
-                                    bool(info["mirror"]), info["names"])
-    return db, int(info["k"]), [tuple(r) for r in info["table"]], info
+                                    bool(info["mirror"]), names)
+    return db, int(info["k"]), table, info

@@ -303,18 +303,23 @@ def test_the_default_model_is_blended_with_motion_matching_unless_told_not_to(tm
     if not (cli.DEFAULT_MODEL.exists() and cli.DEFAULT_MATCH.exists()):
         pytest.skip(f"{cli.DEFAULT_MATCH} is written by the paper profile's notebook 42")
     outs = {}
-    for match in (None, "none"):
+    for match in (None, "none", str(cli.DEFAULT_MATCH)):
         out = tmp_path / f"filled-{match}.bvh"
         extra = [] if match is None else ["--match", match]
         r = subprocess.run([sys.executable, "-m", "humangen", "inpaint", str(SHIPPED), "--frames", "100:220",
                             "-o", str(out)] + extra, capture_output=True, text=True, cwd=ROOT)
         assert r.returncode == 0, r.stderr
-        assert ("blended with motion matching" in r.stdout) == (match is None), r.stdout
+        assert ("blended with motion matching" in r.stdout) == (match != "none"), r.stdout
         outs[match] = read_bvh(out)
     a, b = outs[None], outs["none"]
-    np.testing.assert_array_equal(a.lrot[:99], b.lrot[:99])
-    np.testing.assert_array_equal(a.lrot[221:], b.lrot[221:])
+    np.testing.assert_array_equal(a.lrot, outs[str(cli.DEFAULT_MATCH)].lrot)  # the default is that file
+    np.testing.assert_array_equal(a.lrot[:100], b.lrot[:100])  # known frames, keyframe 99 included
+    np.testing.assert_array_equal(a.lrot[220:], b.lrot[220:])
     assert np.abs(a.lrot[100:220] - b.lrot[100:220]).max() > 1e-3  # the blend changed the gap
+    ref = read_bvh(SHIPPED)  # a test subject: both fills beat SLERP's distance from the truth here
+    err = {k: np.abs(v.positions()[100:220] - ref.positions()[100:220]).mean() for k, v in outs.items()}
+    hold = np.abs(ref.positions()[99][None] - ref.positions()[100:220]).mean()
+    assert err[None] < hold and err["none"] < hold
 
 
 def test_match_errors_are_clear(tmp_path, capsys):
@@ -330,4 +335,12 @@ def test_match_errors_are_clear(tmp_path, capsys):
         assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--model", str(cmu_only), "--match",
                          str(cli.DEFAULT_MATCH), "-o", str(out)]) == 2
         assert "is not" in capsys.readouterr().err
+    if cli.DEFAULT_MATCH.exists() and cli.DEFAULT_MODEL.exists():  # a database chosen for another model
+        from humangen import matching
+        from humangen.retarget import shared_body
+
+        db, k, table, info = matching.load(cli.DEFAULT_MATCH, shared_body())
+        other = matching.save(tmp_path / "other.npz", db, k, table, {"model": "0" * 20})
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--match", str(other), "-o", str(out)]) == 2
+        assert "chosen for another model" in capsys.readouterr().err
     assert not out.exists()

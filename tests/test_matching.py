@@ -138,3 +138,106 @@ def test_row_cache_keys_follow_what_matching_computes_with(db, walks, cmu):
     assert rowcache.fill_key(a) != rowcache.fill_key(b) and rowcache.fill_key(a)["blend"][0] == {"function": "fill_slerp"}
     assert rowcache.fill_key(M.BlendFill(lambda m, g, root="lerp": m, one, [(1.0, 0.5)])) is None  # unknown fill
     assert "humangen/matching.py" in rowcache.fill_key(one)["code"]
+
+
+def test_k_candidates_are_distinct_even_for_short_gaps(db):
+    """Short gaps round several warps to one length: each length is searched once, so k means k stretches."""
+    m = M.MatchFill(db, k=8)
+    rel = db.rel[50]
+    got = m.candidates(rel, db.rel[53], None, np.zeros(3), 0.0, 3.0)
+    assert len(got) == 8 and len(set(got)) == 8
+
+
+def test_a_frame_inside_another_gap_is_not_read(db, walks):
+    """Adjacent gaps: frame a - 1 of the second gap lies in the first; its stale values must not steer the fill."""
+    m = walks[0]
+    fill = M.MatchFill(db, k=4)
+    gaps = [(10, 21), (21, 50)]  # frame 20, before the second gap's keyframe 21, is missing
+    one = fill(m, gaps)
+    other = m.copy()
+    other.lrot[11:21] = other.lrot[10]  # what the first gap held before: changed
+    two = fill(other, gaps)
+    np.testing.assert_array_equal(one.lrot[22:50], two.lrot[22:50])
+
+
+def test_blend_weight_follows_missing_frames_over_the_rate(db, walks):
+    """A gap of 30 missing frames at 30 fps is 1 s: the table's weight at 1 s applies (not 31 / 30 s)."""
+    m = walks[0]
+    seen = E.visible(m, E.Window("t", 10, 41, 10))
+    match = M.MatchFill(db, k=2)
+    table = [(1.0, 1.0), (31 / 30, 0.0)]  # 1 s: matching alone; a frame longer: SLERP alone
+    out = M.BlendFill(fill_slerp, match, table)(seen, [(10, 41)])
+    np.testing.assert_allclose(out.lrot[11:41], match(seen, [(10, 41)]).lrot[11:41], atol=1e-9)
+
+
+def test_a_hidden_keyframe_or_another_root_mode_is_a_named_error(db, walks):
+    m = walks[0]
+    seen = E.visible(m, E.Window("t", 10, 30, 1))
+    broken = seen.copy()
+    broken.lrot[30] = np.nan
+    with pytest.raises(ValueError, match="keyframe 30"):
+        M.MatchFill(db)(broken, [(10, 30)])
+    with pytest.raises(ValueError, match="root must be 'lerp'"):
+        M.MatchFill(db)(seen, [(10, 30)], root="true")
+
+
+def test_memo_recomputes_for_other_gaps_on_the_same_motion(walks):
+    calls = []
+
+    def fill(motion, gaps, root="lerp"):
+        calls.append(tuple(gaps))
+        return fill_slerp(motion, gaps, root=root)
+
+    memo = M.Memo(fill)
+    memo(walks[0], [(3, 9)])
+    memo(walks[0], [(3, 12)])
+    assert calls == [((3, 9),), ((3, 12),)]
+
+
+def test_unpaired_names_and_no_mirror_round_trip(walks, tmp_path, cmu):
+    flat = M.MotionDatabase(walks, cmu.spec.forward_axis, mirror=False)
+    back, *_ = M.load(M.save(tmp_path / "flat.npz", flat, 4, [(1.0, 0.5)]), walks[0].skeleton)
+    assert back.digest() == flat.digest() and not back.mirror and back.n_frames == sum(m.n_frames for m in walks)
+    odd = replace(walks[0].skeleton, names=[f"j{i}" for i in range(walks[0].skeleton.n_joints)])  # no left/right
+    motions = [replace(m, skeleton=odd) for m in walks]
+    db = M.MotionDatabase(motions, cmu.spec.forward_axis, mirror=True)
+    assert not db.mirror and db.n_frames == sum(m.n_frames for m in walks)
+    back, *_ = M.load(M.save(tmp_path / "odd.npz", db, 4, [(1.0, 0.5)]), odd)
+    assert back.digest() == db.digest()
+
+
+def _rewrite(path, out, **change):
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    import json
+
+    info = json.loads(bytes(arrays["info"]).decode())
+    for k, v in change.items():
+        if k in arrays and k != "info":
+            arrays[k] = v
+        elif v is None:
+            info.pop(k)
+        else:
+            info[k] = v
+    arrays["info"] = np.frombuffer(json.dumps(info).encode(), dtype=np.uint8)
+    np.savez(out, **arrays)
+    return out
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"fps": 0}, "fps 0"), ({"k": 0}, "k 0"), ({"table": [[1.0, 2.0]]}, "blend table"), ({"frames": None}, "lacks"),
+    ({"names": ["a"]}, "names for clips"), ({"up": 5}, "up axis 5"), ({"quat": np.zeros((3, 4), np.float32)}, "arrays"),
+])
+def test_an_inconsistent_file_is_refused_naming_it(db, walks, tmp_path, change, message):
+    good = M.save(tmp_path / "good.npz", db, 4, [(1.0, 0.5)])
+    bad = _rewrite(good, tmp_path / "bad.npz", **change)
+    with pytest.raises(ValueError, match=f"bad.npz.*{message}"):
+        M.load(bad, walks[0].skeleton)
+
+
+def test_a_truncated_file_is_refused_naming_it(db, walks, tmp_path):
+    good = M.save(tmp_path / "good.npz", db, 4, [(1.0, 0.5)])
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(ValueError, match="cut.npz: not a readable"):
+        M.load(cut, walks[0].skeleton)

@@ -165,18 +165,22 @@ def match_grid(inbetween: dict, db: MotionDatabase, name: str, ks=MATCH_KS, weig
 
 
 def blend_choice(rows: pd.DataFrame, name: str, ks=MATCH_KS, weights=BLEND_WEIGHTS):
-    """From match_grid's evaluation rows on the validation trials: per gap (both protocols pooled) the weight with
-    the lowest mean joint position error for each k, and the k whose chosen weights give the lowest mean ratio to
-    SLERP over the gaps. Returns (table, k, blend table [(gap s, weight)]): the table has per gap and k every
-    weight's mean error and ratio, n placements and which weight was chosen."""
-    slerp = rows[rows.method == "SLERP"].groupby("gap")["pos_cm"].mean()
+    """From match_grid's evaluation rows on the validation trials: per gap the weight with the lowest mean joint
+    position error (the mean of each protocol's mean: both weigh alike, though keyframes places more gaps) for each
+    k, and the k whose chosen weights give the lowest mean ratio to SLERP over the gaps. Returns (table, k, blend
+    table [(gap s, weight)]): the table has per gap and k every weight's mean error and ratio, n placements (both
+    protocols) and which weight was chosen."""
+    def mean_cm(d):  # (gap,) the protocols' means, averaged
+        return d.groupby(["gap", "protocol"])["pos_cm"].mean().groupby("gap").mean()
+
+    slerp = mean_cm(rows[rows.method == "SLERP"])
     secs = rows.groupby("gap")["gap_s"].first()
     n = rows[rows.method == "SLERP"].groupby("gap").size()
     parts = []
     for k in ks:
         for w in weights:
             m = name if w == 0 else blend_name(k, w)
-            e = rows[rows.method == m].groupby("gap")["pos_cm"].mean()
+            e = mean_cm(rows[rows.method == m])
             parts.append(pd.DataFrame({"gap": e.index, "gap_s": secs[e.index].values, "k": k, "weight": w,
                                        "n": n[e.index].values, "SLERP cm": slerp[e.index].values,
                                        "cm": e.values, "ratio": (e / slerp[e.index]).values}))
@@ -228,17 +232,20 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
     """A paragraph from Tables 26-28: what was chosen on validation, and what the test split says."""
     chosen = val[val.chosen].sort_values("gap")
     picks = ", ".join(f"{r.gap_s:.3g} s: {r.weight:g}" for r in chosen.itertuples())
-    c = compare.groupby("gap_s")[["walk-mix", BLEND, "motion matching", "blend / walk-mix"]].mean()
+    cells = compare[compare["test set"] != "CMU"].dropna(subset=["blend / walk-mix"])  # CMU pools CMU 08 and 09
+    c = cells.groupby("gap_s")[["walk-mix", BLEND, "motion matching", "blend / walk-mix"]].mean()
     lines = [f"Chosen on the validation trials: k = {k} candidates, blend weight per gap {picks} "
              f"(0: the in-betweener alone, 1: matching alone)."]
-    lines.append("On the test split, the mean over protocols and test sets of each ratio to SLERP: " + "; ".join(
+    lines.append("On the test split, the mean over protocols and test sets (CMU 08, CMU 09, Bandai) of each ratio to "
+                 "SLERP: " + "; ".join(
         f"{s:.3g} s: walk-mix {r['walk-mix']:.3f}, blend {r[BLEND]:.3f}, matching alone {r['motion matching']:.3f}"
         for s, r in c.iterrows()) + ".")
-    worse = compare[compare["blend / walk-mix"] > 1]
+    worse = cells[cells["blend / walk-mix"] > 1]
     above = "; ".join(f"{r['test set']} {r.protocol} {r.gap_s:.3g} s {r['blend / walk-mix']:.3f}x (n={int(r.n)}, "
                       f"{int(r.trials)} trial{'' if int(r.trials) == 1 else 's'})" for _, r in worse.iterrows())
-    lines.append(f"The blend is below the walk-mix model in {len(compare) - len(worse)} of {len(compare)} cells of "
-                 f"Table 27" + (f"; above it in {len(worse)}: {above}." if len(worse) else "."))
+    lines.append(f"The blend is below the walk-mix model in {int((cells['blend / walk-mix'] < 1).sum())} of "
+                 f"{len(cells)} of those cells of Table 27" + (f"; above it in {len(worse)}: {above}." if len(worse)
+                                                                 else "."))
     met = int(goal.met.sum())
     lines.append(f"The goals of Table 15, for the blend (Table 28: decided over every seed of the model, by the "
                  f"interval's upper end): {met} of {len(goal)} met.")

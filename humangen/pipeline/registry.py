@@ -238,9 +238,10 @@ _add("fig23_mix_long_gaps", "figure", MIX, "42_walk_mix", "Where the error of a 
      "blend (Table 26) in a colour of its own; one column per gap, one row per protocol.", "Figure 23")
 _add("table_mix_matching_validation", "table", MIX, "42_walk_mix", "Motion matching (humangen.matching) chosen "
      "on the validation trials of Table 24 (its database: the other training trials and their mirror images): per "
-     "gap and number of candidates k, each blend weight's mean joint position error over both protocols (0: the "
-     "walk-mix model alone, 1: matching alone), its ratio to SLERP's on the same n placements (every other "
-     "placement of the test's stride), and the weight chosen per gap for the chosen k.", "Table 26")
+     "gap and number of candidates k, each blend weight's mean joint position error (0: the "
+     "walk-mix model alone, 1: matching alone; the mean of the two protocols' means), its ratio to SLERP's on the "
+     "same n placements (both protocols; twice as dense as the test's, long gaps end to end), and the weight chosen "
+     "per gap for the chosen k.", "Table 26")
 _add("table_mix_matching", "table", MIX, "42_walk_mix", "The walk-mix model blended with motion matching by "
      "Table 26's choice (walk-mix + matching) against the model alone and matching alone, on walk-mix's test split: "
      "each one's ratio to SLERP per protocol, test set and gap, the blend's paired 95% interval (lo, hi) over n "
