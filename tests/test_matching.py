@@ -241,3 +241,14 @@ def test_a_truncated_file_is_refused_naming_it(db, walks, tmp_path):
     cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
     with pytest.raises(ValueError, match="cut.npz: not a readable"):
         M.load(cut, walks[0].skeleton)
+
+
+def test_the_profiles_matching_grid_is_checked():
+    from humangen.pipeline import longgaps
+
+    assert longgaps.match_settings({}) == (longgaps.MATCH_KS, longgaps.BLEND_WEIGHTS)
+    assert longgaps.match_settings({"matching": {"ks": [8], "weights": [0, 0.5]}}) == ((8,), (0.0, 0.5))
+    for bad, message in (({"k": [8]}, "unknown entries"), ({"ks": [0]}, "ks must be"), ({"ks": []}, "ks must be"),
+                         ({"weights": [1.5]}, "weights must lie")):
+        with pytest.raises(ValueError, match=message):
+            longgaps.match_settings({"matching": bad})

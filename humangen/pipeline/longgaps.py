@@ -136,6 +136,20 @@ MATCH_KS = (4, 8)  # candidates averaged
 BLEND_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # 0: the in-betweener alone, 1: matching alone
 
 
+def match_settings(mix: dict) -> tuple[tuple[int, ...], tuple[float, ...]]:
+    """(ks, weights) of the validation grid from a profile's `mix.matching` (`ks`, `weights`; MATCH_KS and
+    BLEND_WEIGHTS where absent): the smoke profile searches a smaller grid."""
+    m = (mix or {}).get("matching") or {}
+    if set(m) - {"ks", "weights"}:
+        raise ValueError(f"mix.matching: unknown entries {sorted(set(m) - {'ks', 'weights'})}; known: ks, weights")
+    ks, weights = tuple(m.get("ks", MATCH_KS)), tuple(float(w) for w in m.get("weights", BLEND_WEIGHTS))
+    if not ks or any(isinstance(k, bool) or not isinstance(k, int) or k < 1 for k in ks):
+        raise ValueError(f"mix.matching.ks must be integers >= 1, got {list(ks)}")
+    if not weights or any(not 0.0 <= w <= 1.0 for w in weights):
+        raise ValueError(f"mix.matching.weights must lie in [0, 1], got {list(weights)}")
+    return ks, weights
+
+
 def match_database(view: Dataset) -> MotionDatabase:
     """The view's training trials (its validation trials excluded) and their mirror images, as matching's database."""
     return MotionDatabase([view.motions[t] for t in view.train_ids], view.spec.forward_axis,

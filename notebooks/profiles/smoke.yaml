@@ -30,6 +30,9 @@ mix:
   # cmu: walk-mix's CMU trials alone, on the same body at the same rate (validation: CMU's 06)
   ablations:
     cmu: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}
+  # motion matching's validation grid (notebook 42; the paper profile's: humangen.pipeline.longgaps MATCH_KS and
+  # BLEND_WEIGHTS): one k, three weights, so CI's two runs of the notebook stay short
+  matching: {ks: [8], weights: [0.0, 0.5, 1.0]}
 # claims (notebook 43): each sweep of the paper profile's, one or two settings, seconds each
 claims:
   model: vae
