@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import functools
 import gzip
-import hashlib
 import json
 import os
 import time
@@ -54,11 +53,9 @@ def _match_code() -> tuple:
 
 
 def _weights(module) -> str:
-    h = hashlib.blake2b(digest_size=10)
-    for k, v in sorted(module.state_dict().items()):
-        h.update(k.encode())
-        h.update(v.detach().cpu().contiguous().numpy().tobytes())
-    return h.hexdigest()
+    from ..matching import model_digest
+
+    return model_digest(module.state_dict())
 
 
 def fill_key(fill) -> dict | None:
