@@ -29,14 +29,15 @@ report: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/python -m humangen.pipeline --profile $(PROFILE) --reproduce
 
-# unit tests, then the stored notebooks under nbval beside a papermill smoke run of the whole pipeline: nbval runs
-# one notebook at a time on one core, so the pipeline takes the other; the model cache's lock lets one of them train
-# a model that the other then loads, and the pipeline writes into its own folder (no shared manifest)
+# the unit tests beside a papermill smoke run of the whole pipeline (which trains every smoke model into the smoke
+# store, mostly on one core, and writes into its own folder), then the stored notebooks under nbval: they load
+# those models and their evaluation rows from the store, so the notebooks' cold work is done once, not twice
 test: $(STAMP)
-	$(BIN)/python -m pytest -q tests
-	$(BIN)/python -m pytest -q --nbval-lax notebooks/ & nbval=$$!; \
-	  $(MAKE) smoke SMOKE_OUT=build/smoke-test; smoke=$$?; wait $$nbval; nb=$$?; \
-	  echo "nbval exit $$nb, smoke pipeline exit $$smoke"; test $$nb -eq 0 && test $$smoke -eq 0
+	$(BIN)/python -m pytest -q tests & unit=$$!; \
+	  $(MAKE) smoke SMOKE_OUT=build/smoke-test; smoke=$$?; wait $$unit; u=$$?; \
+	  $(BIN)/python -m pytest -q --nbval-lax notebooks/; nb=$$?; \
+	  echo "unit tests exit $$u, smoke pipeline exit $$smoke, nbval exit $$nb"; \
+	  test $$u -eq 0 && test $$smoke -eq 0 && test $$nb -eq 0
 
 # the whole pipeline with seconds-long trainings, its book in build/smoke/book/
 SMOKE_OUT ?= build/smoke

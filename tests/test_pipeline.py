@@ -161,12 +161,60 @@ def test_paper_schedule_balances_two_cores_longest_first():
 
 
 def test_steps_that_hold_every_core_run_alone():
-    steps = schedule.plan(profiles.resolve("smoke"), n_train=16184)
+    steps = schedule.plan(profiles.resolve("paper"), n_train=16184)
     plan = schedule.simulate(steps, cores=2)
     for s, lanes, a, b in plan:
         if s.cores == 0 or s.cores >= 2:
             assert lanes == [0, 1]
             assert not [t for t, _, c, d in plan if t is not s and c < b and d > a], s.name
+
+
+def test_notebook_cores_let_the_smoke_notebooks_run_side_by_side():
+    evaluation = ("20_autoencoding", "30_inpainting", "40_evaluation", "41_inbetweening", "42_walk_mix", "43_claims")
+    paper = {s.name: s for s in schedule.plan(profiles.resolve("paper"), 16184)}
+    smoke = {s.name: s for s in schedule.plan(profiles.resolve("smoke"), 16184)}
+    assert all(paper[n].cores == 0 for n in evaluation)  # alone, every core, the libraries' default threads
+    assert all(smoke[n].cores == 1 for n in evaluation)
+    assert runner.step_env(smoke["42_walk_mix"])["OMP_NUM_THREADS"] == "1"
+    plan = schedule.simulate(list(smoke.values()), cores=2)
+    at = {s.name: (a, b) for s, _, a, b in plan}
+    a, b = at["42_walk_mix"]
+    assert [n for n in evaluation if n != "42_walk_mix" and at[n][0] < b and at[n][1] > a]  # one runs beside it
+
+
+@pytest.mark.parametrize("entry, value, message", [
+    ("notebook_cores", -1, "notebook_cores must be an integer >= 0"),
+    ("notebook_cores", True, "notebook_cores must be an integer >= 0"),
+    ("notebook_cores", "2", "notebook_cores must be an integer >= 0"),
+    ("mix.stride_scale", 0, "mix.stride_scale must be a positive number"),
+    ("mix.stride_scale", "8", "mix.stride_scale must be a positive number")])
+def test_notebook_cores_and_the_mix_stride_are_checked(tmp_path, entry, value, message):
+    import yaml
+
+    prof = profiles.load_profile("smoke")
+    *parents, last = entry.split(".")
+    node = prof
+    for k in parents:
+        node = node[k]
+    node[last] = value
+    p = tmp_path / "p.yaml"
+    p.write_text(yaml.safe_dump(prof))
+    with pytest.raises(profiles.ProfileError, match=f"{p}: {message}"):
+        profiles.load_profile(p)
+
+
+def test_notebook_42_places_its_gaps_at_the_mix_stride():
+    from humangen.pipeline.notebook import Run
+
+    def ev(name, **over):
+        prof = profiles.resolve(name, overrides=over)
+        return Run(notebook="42_walk_mix", prof=prof, ds=None, outputs=None).mix_evaluation
+
+    smoke = profiles.resolve("smoke")
+    assert smoke["mix"]["stride_scale"] != smoke["evaluation"]["stride_scale"]
+    assert ev("smoke") == {**smoke["evaluation"], "stride_scale": float(smoke["mix"]["stride_scale"])}
+    assert ev("paper") == profiles.resolve("paper")["evaluation"]  # no mix.stride_scale: the evaluation's
+    assert ev("smoke", mix={"stride_scale": 4})["stride_scale"] == 4.0
 
 
 def test_select_keeps_named_steps_and_drops_needs_on_the_rest():

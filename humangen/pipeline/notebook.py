@@ -45,6 +45,13 @@ class Run:
         """gaps, stride_scale, n_boot of notebooks 40 and 41."""
         return self.prof["evaluation"]
 
+    @property
+    def mix_evaluation(self) -> dict:
+        """Notebook 42's: the evaluation's, with `mix.stride_scale` when the profile sets one (the smoke profile
+        places its walk-mix gaps more sparsely, so CI's run of the notebook stays short)."""
+        stride = (self.prof.get("mix") or {}).get("stride_scale")
+        return {**self.prof["evaluation"], **({"stride_scale": float(stride)} if stride is not None else {})}
+
     def pose_checkpoint(self, name: str) -> dict:
         """Trained on this dataset with the profile's hyperparameters, or loaded when it was."""
         return models.pose_checkpoint(self.ds, name, self.models[name], self.prof["models_dir"], self.seed,

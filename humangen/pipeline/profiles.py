@@ -89,6 +89,11 @@ def check_numbers(prof: dict, where) -> None:
             if k in hp or k in ("steps", "batch_size"):
                 _positive(f"{where}: {name}.{k}", hp.get(k))
         _positive(f"{where}: {name}.lr", hp.get("lr"), float)
+    nb = prof.get("notebook_cores", 0)
+    if isinstance(nb, bool) or not isinstance(nb, int) or nb < 0:
+        raise ProfileError(f"{where}: notebook_cores must be an integer >= 0 (0: every core), got {nb!r}")
+    if (prof.get("mix") or {}).get("stride_scale") is not None:
+        _positive(f"{where}: mix.stride_scale", prof["mix"]["stride_scale"], float)
 
 
 def merge(base: dict, overrides: dict, strict: bool = True) -> dict:

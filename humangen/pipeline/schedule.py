@@ -4,8 +4,9 @@ Steps: one training per model (the three pose models, notebook 41's in-betweener
 its ablations, each its own process) and the notebooks. A notebook that needs a model waits for its training; the
 in-betweeners need no pose model, so they train beside them. Each step holds as many cores as it runs threads: a
 training one (an in-betweener the profile's `threads`), 00_data and 10_train one (they run beside the trainings),
-and the evaluation notebooks 20-42 every core, alone, with the libraries' default threads, as they always ran (so
-their numbers do not change with the schedule).
+and the evaluation notebooks 20-43 every core, alone, with the libraries' default threads, as they always ran (so
+their numbers do not change with the schedule), unless the profile's `notebook_cores` gives each that many cores
+and threads (the smoke profile: 1, so two of its second-long notebooks run side by side).
 
 Whenever cores are free, the ready step with the longest expected path to the end of the run starts (a greedy
 longest-first list schedule); expected seconds come from the profile's sizes and the costs measured below.
@@ -91,21 +92,22 @@ def plan(prof: dict, n_train: int) -> list[Step]:
         cost = PROCESS_S + training_samples(prof, m, n_train) * rate
         steps.append(Step(f"train {m}", "train", m, cores, cost))
     pose = tuple(f"train {m}" for m in prof["models"])
+    nb = int(prof.get("notebook_cores", 0))  # the evaluation notebooks' cores: 0, every core, alone
     steps.append(Step("00_data", "notebook", "00_data", 1, NOTEBOOK_S["00_data"]))
     steps += [Step(f"10_train {m}", "notebook", "10_train", 1, NOTEBOOK_S["10_train"], (f"train {m}",), model=m)
               for m in prof["models"]]
-    steps.append(Step("20_autoencoding", "notebook", "20_autoencoding", 0, NOTEBOOK_S["20_autoencoding"], pose))
-    steps.append(Step("30_inpainting", "notebook", "30_inpainting", 0, NOTEBOOK_S["30_inpainting"], pose))
-    steps.append(Step("40_evaluation", "notebook", "40_evaluation", 0, NOTEBOOK_S["40_evaluation"], pose))
+    steps.append(Step("20_autoencoding", "notebook", "20_autoencoding", nb, NOTEBOOK_S["20_autoencoding"], pose))
+    steps.append(Step("30_inpainting", "notebook", "30_inpainting", nb, NOTEBOOK_S["30_inpainting"], pose))
+    steps.append(Step("40_evaluation", "notebook", "40_evaluation", nb, NOTEBOOK_S["40_evaluation"], pose))
     if "inbetween" in prof:  # 41 reuses 40's baseline rows
-        steps.append(Step("41_inbetweening", "notebook", "41_inbetweening", 0, NOTEBOOK_S["41_inbetweening"],
+        steps.append(Step("41_inbetweening", "notebook", "41_inbetweening", nb, NOTEBOOK_S["41_inbetweening"],
                           ("train inbetween", "40_evaluation",
                            *(f"train {m}" for m in seeds if seed_of(m)[0] == "inbetween"))))
     if sweeps:  # 43 scores the claims' sweeps beside the paper's pose models
-        steps.append(Step("43_claims", "notebook", "43_claims", 0, NOTEBOOK_S["43_claims"],
+        steps.append(Step("43_claims", "notebook", "43_claims", nb, NOTEBOOK_S["43_claims"],
                           (*pose, *(f"train {m}" for m in sweeps))))
     if "mix" in prof and "inbetween" in prof:  # 42 compares the mixed model with the CMU-only one
-        steps.append(Step("42_walk_mix", "notebook", "42_walk_mix", 0, NOTEBOOK_S["42_walk_mix"],
+        steps.append(Step("42_walk_mix", "notebook", "42_walk_mix", nb, NOTEBOOK_S["42_walk_mix"],
                           ("train inbetween", *(f"train {m}" for m in mixes), *(f"train {m}" for m in seeds))))
     return steps
 

@@ -5,6 +5,8 @@ name: paper
 dataset: cmu-walk
 dataset_args: {}
 seed: 0
+# the evaluation notebooks' cores: 0, every core, alone (so their numbers do not depend on the schedule)
+notebook_cores: 0
 # the two headline in-betweeners (inbetween, inbetween_mix) trained again with these seeds: each verdict needs every
 # seed, and the seeds' range stands beside each headline ratio (seed 0 above stays the shipped model). Three seeds in
 # all for each (a list per model is allowed: {inbetween: [1, 2], inbetween_mix: [1]})

@@ -3,6 +3,8 @@ name: quick
 dataset: cmu-walk
 dataset_args: {}
 seed: 0
+# the evaluation notebooks' cores: 0, every core, alone (so their numbers do not depend on the schedule)
+notebook_cores: 0
 # the headline in-betweeners trained again with these seeds (the paper profile says why it has one)
 seeds: [1]
 models:

@@ -3,6 +3,8 @@ name: smoke
 dataset: cmu-walk
 dataset_args: {}
 seed: 0
+# the evaluation notebooks hold one core each, so two run side by side (the paper profile: every core, alone)
+notebook_cores: 1
 # the headline in-betweeners trained again with these seeds (the paper profile: [1, 2])
 seeds: [1]
 models:
@@ -17,13 +19,13 @@ store: build/store/smoke
 gif_seconds: 0.5
 evaluation: {gaps: [2, 8, 32, 128], stride_scale: 16.0, n_boot: 200}
 # calibrate_stride_scale 8: the calibration scores every 8th window the evaluation engine places (seconds, not a minute)
-inbetween: {steps: 30, batch_size: 8, lr: 2.0e-3, max_gap: 16, context: 4, threads: 2, val_subjects: ["06"], arch: {d_model: 32, n_layers: 1, n_heads: 2, d_ff: 64},
+inbetween: {steps: 30, batch_size: 8, lr: 2.0e-3, max_gap: 16, context: 4, threads: 1, val_subjects: ["06"], arch: {d_model: 32, n_layers: 1, n_heads: 2, d_ff: 64},
             calibrate_stride_scale: 8.0}
 mix:
   dataset: walk-mix
   dataset_args: {}
   gaps_s: [0.1, 0.5, 1.0]
-  inbetween: {steps: 30, batch_size: 8, lr: 2.0e-3, max_gap: 30, context: 4, threads: 2,
+  inbetween: {steps: 30, batch_size: 8, lr: 2.0e-3, max_gap: 30, context: 4, threads: 1,
               val_subjects: ["06", "bandai-happy"], arch: {d_model: 32, n_layers: 1, n_heads: 2, d_ff: 64},
               calibrate_stride_scale: 8.0}
   # ablations (Table 16): each this recipe with the entries given replaced, trained and scored the same way.
@@ -33,6 +35,8 @@ mix:
   # motion matching's validation grid (notebook 42; the paper profile's: humangen.pipeline.longgaps MATCH_KS and
   # BLEND_WEIGHTS): one k, three weights, so CI's two runs of the notebook stay short
   matching: {ks: [8], weights: [0.0, 0.5, 1.0]}
+  # notebook 42's gaps placed three times more sparsely than the evaluation's (the paper profile: the evaluation's)
+  stride_scale: 48.0
 # claims (notebook 43): each sweep of the paper profile's, one or two settings, seconds each
 claims:
   model: vae
