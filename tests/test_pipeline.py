@@ -182,13 +182,8 @@ def test_notebook_cores_let_the_smoke_notebooks_run_side_by_side():
     assert [n for n in evaluation if n != "42_walk_mix" and at[n][0] < b and at[n][1] > a]  # one runs beside it
 
 
-@pytest.mark.parametrize("entry, value, message", [
-    ("notebook_cores", -1, "notebook_cores must be an integer >= 0"),
-    ("notebook_cores", True, "notebook_cores must be an integer >= 0"),
-    ("notebook_cores", "2", "notebook_cores must be an integer >= 0"),
-    ("mix.stride_scale", 0, "mix.stride_scale must be a positive number"),
-    ("mix.stride_scale", "8", "mix.stride_scale must be a positive number")])
-def test_notebook_cores_and_the_mix_stride_are_checked(tmp_path, entry, value, message):
+def smoke_with(tmp_path, entry: str, value):
+    """The smoke profile with one entry ("mix.inbetween.batch_size") set to value, written to tmp_path/p.yaml."""
     import yaml
 
     prof = profiles.load_profile("smoke")
@@ -199,6 +194,17 @@ def test_notebook_cores_and_the_mix_stride_are_checked(tmp_path, entry, value, m
     node[last] = value
     p = tmp_path / "p.yaml"
     p.write_text(yaml.safe_dump(prof))
+    return p
+
+
+@pytest.mark.parametrize("entry, value, message", [
+    ("notebook_cores", -1, "notebook_cores must be an integer >= 0"),
+    ("notebook_cores", True, "notebook_cores must be an integer >= 0"),
+    ("notebook_cores", "2", "notebook_cores must be an integer >= 0"),
+    ("mix.stride_scale", 0, "mix.stride_scale must be a positive number"),
+    ("mix.stride_scale", "8", "mix.stride_scale must be a positive number")])
+def test_notebook_cores_and_the_mix_stride_are_checked(tmp_path, entry, value, message):
+    p = smoke_with(tmp_path, entry, value)
     with pytest.raises(profiles.ProfileError, match=f"{p}: {message}"):
         profiles.load_profile(p)
 
@@ -483,15 +489,5 @@ def test_a_broken_profile_is_one_line_naming_the_file(tmp_path, text, msg):
 @pytest.mark.parametrize("path, value", [("models.ae_large.batch_size", 0), ("models.vae.lr", -1.0),
                                          ("inbetween.steps", 0), ("mix.inbetween.batch_size", "8")])
 def test_profile_sizes_must_be_positive(tmp_path, path, value):
-    import yaml
-
-    prof = profiles.load_profile("smoke")
-    node = prof
-    *parents, last = path.split(".")
-    for k in parents:
-        node = node[k]
-    node[last] = value
-    p = tmp_path / "p.yaml"
-    p.write_text(yaml.safe_dump(prof))
     with pytest.raises(profiles.ProfileError, match=f"{path} must be a positive"):
-        profiles.load_profile(p)
+        profiles.load_profile(smoke_with(tmp_path, path, value))
