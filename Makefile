@@ -31,11 +31,12 @@ reproduce: $(STAMP)
 
 # the unit tests beside a papermill smoke run of the whole pipeline (which trains every smoke model into the smoke
 # store, mostly on one core, and writes into its own folder), then the stored notebooks under nbval: they load
-# those models and their evaluation rows from the store, so the notebooks' cold work is done once, not twice
+# those models and their evaluation rows from the store, so the notebooks' cold work is done once, not twice (two
+# notebooks at a time, each whole in one pytest-xdist worker)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests & unit=$$!; \
 	  $(MAKE) smoke SMOKE_OUT=build/smoke-test; smoke=$$?; wait $$unit; u=$$?; \
-	  $(BIN)/python -m pytest -q --nbval-lax notebooks/; nb=$$?; \
+	  $(BIN)/python -m pytest -q -n 2 --dist loadfile --nbval-lax notebooks/; nb=$$?; \
 	  echo "unit tests exit $$u, smoke pipeline exit $$smoke, nbval exit $$nb"; \
 	  test $$u -eq 0 && test $$smoke -eq 0 && test $$nb -eq 0
 
