@@ -29,14 +29,18 @@ report: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/python -m humangen.pipeline --profile $(PROFILE) --reproduce
 
-# the unit tests beside a papermill smoke run of the whole pipeline (which trains every smoke model into the smoke
-# store, mostly on one core, and writes into its own folder), then the stored notebooks under nbval: they load
-# those models and their evaluation rows from the store, so the notebooks' cold work is done once, not twice (two
-# notebooks at a time, each whole in one pytest-xdist worker)
+# the unit tests (their output in build/unit-tests.log, shown when they end) beside a papermill smoke run of the whole
+# pipeline (which trains every smoke model into the smoke store, mostly on one core, and writes into its own folder),
+# then the stored notebooks under nbval: they load those models and their evaluation rows from the store, so the
+# notebooks' cold work is done once, not twice; a notebook per pytest-xdist worker, one thread each, as the smoke
+# profile's notebook_cores
 test: $(STAMP)
-	$(BIN)/python -m pytest -q tests & unit=$$!; \
-	  $(MAKE) smoke SMOKE_OUT=build/smoke-test; smoke=$$?; wait $$unit; u=$$?; \
-	  $(BIN)/python -m pytest -q -n 2 --dist loadfile --nbval-lax notebooks/; nb=$$?; \
+	@mkdir -p build
+	$(BIN)/python -m pytest -q tests > build/unit-tests.log 2>&1 & unit=$$!; \
+	  trap 'kill $$unit 2>/dev/null' INT TERM; \
+	  $(MAKE) smoke SMOKE_OUT=build/smoke-test; smoke=$$?; wait $$unit; u=$$?; cat build/unit-tests.log; \
+	  OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 \
+	    $(BIN)/python -m pytest -q -n 2 --dist loadfile --nbval-lax notebooks/; nb=$$?; \
 	  echo "unit tests exit $$u, smoke pipeline exit $$smoke, nbval exit $$nb"; \
 	  test $$u -eq 0 && test $$smoke -eq 0 && test $$nb -eq 0
 

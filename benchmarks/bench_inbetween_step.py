@@ -10,8 +10,8 @@ On the paper recipe (cmu-walk, batch 32, max gap 128, context 10, one thread), i
 2. whole optimiser steps (windows, network, losses, backward, AdamW) with each of the two, the ratio printed;
 3. torch.profiler's top operators of the steps, and the share of a step each part takes;
 4. the ceiling on a faster step that computes the same numbers: the steps' matrix products (their floating-point
-   operations as torch.profiler counts them) against this core's own single-precision matrix product rate on one
-   large product, and what a step would take if they ran at that rate and everything else took no time.
+   operations as torch.profiler counts them, in a pass of their own) against this core's best single-precision rate
+   on a square product, and what a step would take if they ran at that rate and everything else took no time.
 """
 from __future__ import annotations
 
@@ -125,7 +125,7 @@ def main(argv=None) -> int:
     model.load_state_dict(state)
     opt = torch.optim.AdamW(model.net.parameters(), lr=1e-3)
     parts = {"windows": 0.0, "forward": 0.0, "losses": 0.0, "backward": 0.0, "optimiser": 0.0}
-    with profile(activities=[ProfilerActivity.CPU], with_flops=True) as prof:
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
         for d in draws[:args.steps]:
             t0 = time.perf_counter()
             b = ib._batch(d, cfg)
@@ -146,13 +146,30 @@ def main(argv=None) -> int:
     ops = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)[:8]
     op_total = sum(e.self_cpu_time_total for e in prof.key_averages())
 
-    # 4. the matrix products' share and rate against this core's peak (one 512^3 product, best of 10)
-    gemm = [e for e in prof.key_averages() if e.key in MATMULS and e.flops]
-    g_flops = sum(e.flops for e in gemm) / args.steps
+    # 4. the matrix products: their FLOPs counted in a pass of their own (counting slows the operators), their time
+    # from the timing profile above; the rate to compare with is the best of a few square products on this core
+    model.load_state_dict(state)
+    opt = torch.optim.AdamW(model.net.parameters(), lr=1e-3)
+    with profile(activities=[ProfilerActivity.CPU], with_flops=True) as fprof:
+        for d in draws[:args.steps]:
+            b = ib._batch(d, cfg)
+            loss = ib.losses(model, b, cfg, raw=model(b))["total"]
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+    # attention's math path is made of bmm (counted); a fused kernel (flash, efficient) would hide its FLOPs
+    fused = [e.key for e in fprof.key_averages() if "flash" in e.key or "efficient" in e.key]
+    assert not fused, f"a fused attention kernel ran, whose FLOPs the profiler does not count: {fused}"
+    g_flops = sum(e.flops for e in fprof.key_averages() if e.key in MATMULS) / args.steps
+    gemm = [e for e in prof.key_averages() if e.key in MATMULS]
     g_s = sum(e.self_cpu_time_total for e in gemm) / 1e6 / args.steps
-    a, b = torch.randn(512, 512), torch.randn(512, 512)
-    peak = 2 * 512 ** 3 / best_of(lambda: torch.mm(a, b), 10)
-    floor_s = g_flops / peak  # every matrix product at peak, the rest of the step free
+    rates = {}
+    for n in (256, 512, 1024):
+        x, y = torch.randn(n, n), torch.randn(n, n)
+        rates[n] = 2 * n ** 3 / best_of(lambda: torch.mm(x, y), 10)
+    n_peak = max(rates, key=rates.get)
+    peak = rates[n_peak]
+    floor_s = g_flops / peak  # every matrix product at that rate, the rest of the step free
 
     load = os.getloadavg()[0]
     lines = [f"In-betweener training step, paper recipe (batch 32, max gap 128, context 10), one thread, "
@@ -166,12 +183,12 @@ def main(argv=None) -> int:
              "- where a step's time goes: " + ", ".join(f"{k} {v / total:.0%}" for k, v in parts.items()) + ";",
              "- its top operators (torch.profiler, share of all operator time): "
              + ", ".join(f"`{e.key}` {e.self_cpu_time_total / op_total:.0%}" for e in ops) + ";",
-             f"- the matrix products ({', '.join(sorted({e.key for e in gemm}))}): {g_flops / 1e9:.2f} GFLOP a "
-             f"step at {g_flops / g_s / 1e9:.1f} GFLOP/s, against this core's {peak / 1e9:.1f} GFLOP/s on one "
-             f"512x512 product; at that rate with everything else free a step would take {floor_s * 1e3:.0f} ms, "
-             f"**{s_new / floor_s:.1f}x** less than the {s_new * 1e3:.0f} ms of a whole step above: the most any "
-             "path computing the same products in float32 on this core could gain (the products themselves take "
-             f"{g_s / s_new:.0%} of a step at the profiler's count)."]
+             f"- the matrix products ({', '.join(sorted(e.key for e in gemm))}): {g_flops / 1e9:.2f} GFLOP a "
+             f"step at {g_flops / g_s / 1e9:.1f} GFLOP/s under the profiler, {g_s / (total / args.steps):.0%} "
+             f"of a profiled step; this core's best on one square product here is {peak / 1e9:.1f} GFLOP/s "
+             f"({n_peak}x{n_peak}, of 256, 512, 1024); at that rate with everything else free a step would take "
+             f"{floor_s * 1e3:.0f} ms, **{s_new / floor_s:.1f}x** less than the {s_new * 1e3:.0f} ms of a whole "
+             "step above: about the most a path computing the same products in float32 on this core could gain."]
     text = "\n".join(lines)
     print(text)
     if not args.no_readme:

@@ -209,6 +209,23 @@ def test_notebook_cores_and_the_mix_stride_are_checked(tmp_path, entry, value, m
         profiles.load_profile(p)
 
 
+@pytest.mark.parametrize("overrides, message", [
+    ({"mix": {"stride_scale": 0}}, "mix.stride_scale must be a positive number"),
+    ({"mix": {"stride_scale": float("inf")}}, "mix.stride_scale must be a positive number"),
+    ({"notebook_cores": -2}, "notebook_cores must be an integer >= 0"),
+    ({"inbetween": {"steps": 0}}, "inbetween.steps must be a positive integer")])
+def test_a_notebooks_overrides_are_checked_as_the_file_is(overrides, message):
+    with pytest.raises(profiles.ProfileError, match=f"profile smoke with its overrides: {message}"):
+        profiles.resolve("smoke", overrides=overrides)
+
+
+def test_a_step_never_gets_more_threads_than_the_machine_has():
+    import os
+
+    step = schedule.Step("40_evaluation", "notebook", "40_evaluation", 64, 1.0)
+    assert runner.step_env(step)["OMP_NUM_THREADS"] == str(min(64, os.cpu_count()))
+
+
 def test_notebook_42_places_its_gaps_at_the_mix_stride():
     from humangen.pipeline.notebook import Run
 

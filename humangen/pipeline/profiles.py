@@ -7,6 +7,7 @@ notebooks see the same hyperparameters.
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 
 import yaml
@@ -56,7 +57,7 @@ def load_profile(name_or_path: str | Path) -> dict:
 
 def _positive(where: str, v, kind=int) -> None:
     ok = not isinstance(v, bool) and isinstance(v, (int, float) if kind is float else int)
-    if not ok or not v > 0 or (kind is float and v != v):
+    if not ok or not v > 0 or (kind is float and not math.isfinite(v)):
         raise ProfileError(f"{where} must be a positive {'number' if kind is float else 'integer'}, got {v!r}")
 
 
@@ -122,6 +123,8 @@ def resolve(profile: str | Path | dict, *, dataset: str | None = None, dataset_a
     if out_dir is not None:
         prof["out_dir"] = str(out_dir)
     prof = merge(prof, overrides or {})
+    if overrides:  # a notebook's overrides are held to the same checks as the file
+        check_numbers(prof, f"profile {prof['name']} with its overrides")
     ev = prof["evaluation"]
     prof["evaluation"] = {"gaps": list(ev.get("gaps", prof["steps"])), "stride_scale": float(ev["stride_scale"]),
                           "n_boot": int(ev["n_boot"])}

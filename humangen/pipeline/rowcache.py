@@ -107,7 +107,7 @@ class RowCache:
 
     def get(self, m: dict, tries: int = 3) -> pd.DataFrame | None:
         """The stored rows of this material (verified), or None; StoreError for a pair that does not verify (read
-        again first: two processes of one run, nbval's and the pipeline's in CI, may be replacing the pair)."""
+        again first: two processes, two of a run's notebooks or two nbval workers, may be replacing the pair)."""
         data, rec = self._paths(m)
         for attempt in range(tries):
             if not rec.exists():

@@ -40,8 +40,8 @@ def step_env(step: schedule.Step) -> dict:
     papermill's kernels inherit it."""
     env = {k: v for k, v in os.environ.items() if k not in THREAD_VARS}
     env["HUMANGEN_PROGRESS"] = "0"
-    if step.cores:
-        env.update({k: str(step.cores) for k in THREAD_VARS})
+    if step.cores:  # as the scheduler, never more than the machine has
+        env.update({k: str(min(step.cores, os.cpu_count() or 1)) for k in THREAD_VARS})
     return env
 
 

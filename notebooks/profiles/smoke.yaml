@@ -35,7 +35,7 @@ mix:
   # motion matching's validation grid (notebook 42; the paper profile's: humangen.pipeline.longgaps MATCH_KS and
   # BLEND_WEIGHTS): one k, three weights, so CI's two runs of the notebook stay short
   matching: {ks: [8], weights: [0.0, 0.5, 1.0]}
-  # notebook 42's gaps placed three times more sparsely than the evaluation's (the paper profile: the evaluation's)
+  # notebook 42's gaps placed more sparsely than the evaluation's (the paper profile: the evaluation's)
   stride_scale: 48.0
 # claims (notebook 43): each sweep of the paper profile's, one or two settings, seconds each
 claims:
