@@ -6,7 +6,7 @@ in-betweeners need no pose model, so they train beside them. Each step holds as 
 training one (an in-betweener the profile's `threads`), 00_data and 10_train one (they run beside the trainings),
 and the evaluation notebooks 20-43 every core, alone, with the libraries' default threads, as they always ran (so
 their numbers do not change with the schedule), unless the profile's `notebook_cores` gives each that many cores
-and threads (the smoke profile: 1, so two of its second-long notebooks run side by side).
+and threads (the smoke profile: 1, so two of its short, mostly single-threaded notebooks run side by side).
 
 Whenever cores are free, the ready step with the longest expected path to the end of the run starts (a greedy
 longest-first list schedule); expected seconds come from the profile's sizes and the costs measured below.
