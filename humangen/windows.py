@@ -242,7 +242,9 @@ def build_windows(items: list[WindowItem], *, joint_idx, parents, context: int, 
         extra = p.ndim - 3
         o = origin.reshape(len(items), 1, *([1] * extra), 3)
         y = yt.reshape(len(items), 1, *([1] * extra), 3, 3)
-        return ((p - o)[..., None, :] @ y)[..., 0, :]
+        d = p - o
+        # the row vector times the matrix written out: numpy's matmul on 1x3 @ 3x3 batches is ten times slower
+        return d[..., 0, None] * y[..., 0, :] + d[..., 1, None] * y[..., 1, :] + d[..., 2, None] * y[..., 2, :]
 
     lrot[:, :, 0] = yaw[:, None] @ lrot[:, :, 0]
     root = canon_pos(w["root"])

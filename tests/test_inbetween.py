@@ -346,3 +346,77 @@ def test_a_faster_file_never_lends_its_missing_frames_to_the_model(small, traine
         fill(m, [(9, 19), (19, 30)])  # the first gap's end keyframe would be frame 20, inside the second gap
     with pytest.raises(ValueError, match="past the motion's last frame"):
         fill(m, [(m.n_frames - 31, m.n_frames - 1)])
+
+
+def _reference_forward(net, x, pad):
+    """The network as nn.TransformerEncoder computes it from the same parameters (the path before the written-out
+    forward)."""
+    return net.head(net.norm(net.encoder(net.embed(x), src_key_padding_mask=pad)))
+
+
+def _padded_input(seed=0):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(5, 17, 50, generator=g)
+    pad = torch.zeros(5, 17, dtype=torch.bool)
+    pad[1, 12:] = True
+    pad[3, 5:] = True
+    return x, pad
+
+
+def test_network_forward_equals_the_transformer_encoder():
+    from humangen.models.inbetween import InbetweenNet
+
+    torch.manual_seed(0)
+    net = InbetweenNet(n_in=50, n_out=20, dropout=0.1).double()
+    torch.nn.init.normal_(net.head.weight)  # zero at init: the outputs would be equal trivially
+    x, pad = _padded_input()
+    x = x.double()
+    net.eval()
+    with torch.no_grad():
+        ours, ref = net(x, pad), _reference_forward(net, x, pad)
+    assert (ours - ref)[~pad].abs().max() < 1e-10
+    # gradients with dropout off (train mode): the same to float64 rounding
+    net.train()
+    net.dropout = 0.0
+    for layer in net.encoder.layers:
+        layer.dropout.p = layer.dropout1.p = layer.dropout2.p = 0.0
+        layer.self_attn.dropout = 0.0
+    w = torch.randn(5, 17, 20, dtype=torch.float64) * (~pad)[..., None]
+    params = list(net.parameters())
+    ga = torch.autograd.grad((net(x, pad) * w).sum(), params)
+    gb = torch.autograd.grad((_reference_forward(net, x, pad) * w).sum(), params)
+    for a, b in zip(ga, gb):
+        assert torch.allclose(a, b, rtol=1e-9, atol=1e-9)
+
+
+def test_dropout_masks_rate_scale_and_determinism():
+    from humangen.models.inbetween import _Masks
+
+    torch.manual_seed(3)
+    m = _Masks(0.1, torch.device("cpu"))
+    x = torch.ones(400, 1000)
+    y = m(x)
+    dropped = (y == 0).float().mean().item()
+    assert abs(dropped - 0.1) < 0.003  # 400k draws: 0.1 +- 0.0005 (1 sigma)
+    kept = y[y != 0]
+    assert torch.allclose(kept, torch.full_like(kept, 1 / (1 - round(0.1 * 65536) / 65536)))
+    assert abs(y.mean().item() - 1.0) < 0.005  # inverted dropout keeps the mean
+    # the masks follow torch's global RNG: the same seed gives the same masks, another seed others
+    torch.manual_seed(3)
+    assert torch.equal(_Masks(0.1, torch.device("cpu"))(x), y)
+    torch.manual_seed(4)
+    assert not torch.equal(_Masks(0.1, torch.device("cpu"))(x), y)
+
+
+def test_dropout_acts_in_training_only():
+    from humangen.models.inbetween import InbetweenNet
+
+    torch.manual_seed(0)
+    net = InbetweenNet(n_in=50, n_out=20, dropout=0.1)
+    torch.nn.init.normal_(net.head.weight)
+    x, pad = _padded_input(1)
+    net.train()
+    a, b = net(x, pad), net(x, pad)
+    assert not torch.equal(a, b)
+    net.eval()
+    assert torch.equal(net(x, pad), net(x, pad))

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from .. import rotations as rot
 from ..skeleton import forward_kinematics_torch
@@ -38,7 +39,9 @@ class InbetweenNet(nn.Module):
         self.embed = nn.Linear(n_in, d_model)
         layer = nn.TransformerEncoderLayer(d_model, n_heads, d_ff, dropout=dropout, activation="gelu",
                                            batch_first=True, norm_first=True)
+        # its layers hold the parameters; forward computes them itself (see there)
         self.encoder = nn.TransformerEncoder(layer, n_layers, enable_nested_tensor=False)
+        self.dropout = float(dropout)
         self.norm = nn.LayerNorm(d_model)
         self.head = nn.Linear(d_model, n_out)
         # zero output: an untrained model is exactly the interpolation baseline
@@ -46,9 +49,61 @@ class InbetweenNet(nn.Module):
         nn.init.zeros_(self.head.bias)
 
     def forward(self, x: torch.Tensor, pad: torch.Tensor) -> torch.Tensor:
+        """x (B, T, n_in), pad (B, T) True at padding -> (B, T, n_out).
+
+        The encoder's layers computed from their parameters (nn.TransformerEncoderLayer's, so its initialisation,
+        names and checkpoints are kept): the same operations as its pre-norm path, in one pass per layer with the
+        attention written out, and dropout's masks drawn by `_Masks` (its CPU path is several times cheaper than
+        torch's bernoulli_, which was most of a forward pass: benchmarks/bench_inbetween_step.py)."""
         h = self.embed(x)  # (B, T, D)
-        h = self.encoder(h, src_key_padding_mask=pad)
+        b, t, d = h.shape
+        # additive key mask (B, 1, 1, T): padded keys get -inf before the softmax
+        bias = torch.zeros(pad.shape, dtype=h.dtype, device=h.device).masked_fill_(pad, float("-inf"))
+        bias = bias[:, None, None, :]
+        masks = _Masks(self.dropout, h.device) if self.training and self.dropout > 0 else None
+        for layer in self.encoder.layers:
+            att = layer.self_attn
+            nh = att.num_heads
+            dh = d // nh
+            y = F.layer_norm(h, (d,), layer.norm1.weight, layer.norm1.bias, layer.norm1.eps)
+            qkv = F.linear(y, att.in_proj_weight, att.in_proj_bias).view(b, t, 3, nh, dh).permute(2, 0, 3, 1, 4)
+            q, k, v = qkv.unbind(0)  # (B, H, T, dh); one stack in the backward, not three zero-filled copies
+            w = torch.softmax((q * dh ** -0.5) @ k.transpose(-1, -2) + bias, dim=-1)  # (B, H, T, T)
+            if masks is not None:
+                w = masks(w)
+            a = (w @ v).transpose(1, 2).reshape(b, t, d)
+            a = F.linear(a, att.out_proj.weight, att.out_proj.bias)
+            h = h + (masks(a) if masks is not None else a)
+            y = F.layer_norm(h, (d,), layer.norm2.weight, layer.norm2.bias, layer.norm2.eps)
+            y = F.gelu(F.linear(y, layer.linear1.weight, layer.linear1.bias))
+            if masks is not None:
+                y = masks(y)
+            y = F.linear(y, layer.linear2.weight, layer.linear2.bias)
+            h = h + (masks(y) if masks is not None else y)
         return self.head(self.norm(h))  # (B, T, n_out)
+
+
+class _Masks:
+    """Inverted-dropout masks for one forward pass, drawn from a numpy PCG64 stream seeded by one draw from torch's
+    global RNG: runs stay deterministic and resumable (the scaffold checkpoints that RNG), and on the CPU a mask
+    costs about a fifth of torch's dropout. An element is dropped when a uniform 16-bit integer falls below
+    round(p * 2^16) - 2^15, so the rate is p to within 2^-17; kept ones are scaled by 1 / (1 - that rate). Other
+    devices use torch's dropout (their generators are fast)."""
+
+    def __init__(self, p: float, device: torch.device):
+        self.p = float(p)
+        cut = int(round(self.p * 65536))
+        self.cut = cut - 32768  # on the int16 values
+        self.scale = np.float32(65536.0 / (65536 - cut))
+        self.cpu = torch.device(device).type == "cpu"
+        self.rng = np.random.default_rng(int(torch.randint(0, 2 ** 62, (1,)).item())) if self.cpu else None
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.cpu:
+            return F.dropout(x, self.p, True)
+        keep = (self.rng.integers(-32768, 32768, x.shape, dtype=np.int16) >= self.cut).astype(np.float32)
+        keep *= self.scale
+        return x * torch.from_numpy(keep).to(x.dtype)
 
 
 class Inbetweener(nn.Module):
