@@ -1,4 +1,4 @@
-"""Where an in-betweener training step spends its time, and what batching the windows' SLERP saves.
+"""Where an in-betweener training step spends its time, and what the faster paths save.
 
     .venv/bin/python benchmarks/bench_inbetween_step.py            # prints; rewrites the README's speed block
     .venv/bin/python benchmarks/bench_inbetween_step.py --no-readme
@@ -7,7 +7,12 @@ On the paper recipe (cmu-walk, batch 32, max gap 128, context 10, one thread), i
 1. building a batch of windows (humangen.windows.build_windows) as the code does it, one SLERP conversion for the
    whole batch (windows._gap_slerps), against the way it was done before, rot.slerp once per window (the
    reference below): the batches must be bit-equal, the ratio is printed;
-2. whole optimiser steps (windows, network, losses, backward, AdamW) with each of the two, the ratio printed;
+2. whole optimiser steps (windows, network, losses, backward, AdamW) as the code runs them against the path they
+   replaced (the reference below: nn.TransformerEncoder's own forward with torch's dropout, and AdamW's per-tensor
+   loop instead of its fused kernel; the windows built as today in both), the ratio printed; the same for the
+   network's forward and backward alone; a dropout mask and an AdamW update each way alone; and, with dropout off,
+   the two paths' loss and gradients on one batch (asserted equal to float32 rounding: the same function, so a
+   retrained model moves through dropout's masks, other random draws, and rounding);
 3. torch.profiler's top operators of the steps, and the share of a step each part takes;
 4. the ceiling on a faster step that computes the same numbers: the steps' matrix products (their floating-point
    operations as torch.profiler counts them, in a pass of their own) against this core's best single-precision rate
@@ -46,6 +51,19 @@ def per_window_slerps(items, sel, c):
         ig = (fr >= c) & (fr < c + g)
         out.append(rot.slerp(it.lrot[c - 1], it.lrot[c + g], (fr[ig] - (c - 1)) / (g + 1)) if ig.any() else None)
     return out
+
+
+def reference_forward(net, x, pad):
+    """The network as nn.TransformerEncoder computes it from the same parameters (the path before the written-out
+    forward; its dropout is torch's)."""
+    return net.head(net.norm(net.encoder(net.embed(x), src_key_padding_mask=pad)))
+
+
+def set_dropout(net, p: float):
+    net.dropout = p
+    for layer in net.encoder.layers:
+        layer.dropout.p = layer.dropout1.p = layer.dropout2.p = p
+        layer.self_attn.dropout = p
 
 
 def setup(seed: int = 0):
@@ -98,16 +116,23 @@ def main(argv=None) -> int:
         for k in a.target:
             assert np.array_equal(a.target[k], b.target[k]), f"target {k} differs"
 
-    # 2. whole steps, both ways (the same batches, the same starting weights)
+    # 2. whole steps, the code's path against the one it replaced (the same batches, the same starting weights)
     state = {k: v.clone() for k, v in model.state_dict().items()}
+    net = model.net
 
-    def steps(slerps):
-        windows._gap_slerps = slerps
+    def reference(on: bool):  # the network's forward as nn.TransformerEncoder computes it, or the code's
+        if on:
+            net.forward = lambda x, pad: reference_forward(net, x, pad)
+        else:
+            net.__dict__.pop("forward", None)
+
+    def steps(ref: bool):
         model.load_state_dict(state)
         model.train()
-        opt = torch.optim.AdamW(model.net.parameters(), lr=1e-3)
+        torch.manual_seed(0)
 
         def run():
+            opt = torch.optim.AdamW(model.net.parameters(), lr=1e-3, fused=not ref)
             for d in draws[:args.steps]:
                 b = ib._batch(d, cfg)
                 loss = ib.losses(model, b, cfg, raw=model(b))["total"]
@@ -115,15 +140,70 @@ def main(argv=None) -> int:
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(model.net.parameters(), 1.0)
                 opt.step()
-        return best_of(run, args.repeats) / args.steps
+        reference(ref)
+        try:
+            return best_of(run, args.repeats) / args.steps
+        finally:
+            reference(False)
 
-    s_ref, s_new = steps(per_window_slerps), steps(batched)
+    s_ref, s_new = steps(True), steps(False)
+    model.load_state_dict(state)
+    batches = [ib._batch(d, cfg) for d in draws[:args.steps]]
+
+    def net_pass(ref: bool):  # forward and backward of the network alone (gradients accumulate: same for both)
+        model.train()
+
+        def run():
+            for b in batches:
+                model(b).square().sum().backward()
+        reference(ref)
+        try:
+            return best_of(run, args.repeats) / len(batches)
+        finally:
+            reference(False)
+
+    n_ref, n_new = net_pass(True), net_pass(False)
+    # the two parts that changed most, alone: a dropout mask on the FF activation's shape, AdamW's update
+    from humangen.models.inbetween import _Masks
+
+    act = torch.randn(32, 43, 2 * ib.ARCH["d_model"])
+    d_torch = best_of(lambda: [torch.nn.functional.dropout(act, 0.1, True) for _ in range(20)], args.repeats) / 20
+    d_ours = best_of(lambda: [_Masks(0.1, act.device)(act) for _ in range(20)], args.repeats) / 20
+    params = list(model.net.parameters())
+    for q in params:
+        q.grad = torch.randn_like(q)
+    o_loop, o_fused = (best_of(lambda o=torch.optim.AdamW(params, lr=1e-3, fused=f): [o.step() for _ in range(20)],
+                               args.repeats) / 20 for f in (False, True))
+    # dropout off, one batch from the same weights: the two paths' outputs and gradients (the same function, so
+    # they differ by float32 rounding only; a retrained model moves through dropout's masks and the rounding of the
+    # forward and of the fused update)
+    model.load_state_dict(state)
+    torch.nn.init.normal_(net.head.weight, std=0.02)  # zero at init: the gradients below the head would be zero
+    p_drop = net.dropout
+    set_dropout(net, 0.0)
+    b = batches[0]
+    outs = {}
+    for ref in (True, False):
+        reference(ref)
+        try:
+            model.zero_grad(set_to_none=True)
+            loss = ib.losses(model, b, cfg, raw=model(b))["total"]
+            loss.backward()
+            outs[ref] = (loss.item(), [q.grad.clone() for q in params])
+        finally:
+            reference(False)
+    set_dropout(net, p_drop)
+    model.load_state_dict(state)
+    loss_rel = abs(outs[True][0] - outs[False][0]) / abs(outs[True][0])
+    grad_rel = max((a - c).abs().max().item() for a, c in zip(outs[True][1], outs[False][1])) \
+        / max(a.abs().max().item() for a in outs[True][1])
+    assert loss_rel < 1e-5 and grad_rel < 1e-4, f"the two paths differ beyond float32 rounding: {loss_rel}, {grad_rel}"
 
     # 3. the profile of the steps as the code runs them
     from torch.profiler import ProfilerActivity, profile
 
     model.load_state_dict(state)
-    opt = torch.optim.AdamW(model.net.parameters(), lr=1e-3)
+    opt = torch.optim.AdamW(model.net.parameters(), lr=1e-3, fused=True)
     parts = {"windows": 0.0, "forward": 0.0, "losses": 0.0, "backward": 0.0, "optimiser": 0.0}
     with profile(activities=[ProfilerActivity.CPU]) as prof:
         for d in draws[:args.steps]:
@@ -149,7 +229,7 @@ def main(argv=None) -> int:
     # 4. the matrix products: their FLOPs counted in a pass of their own (counting slows the operators), their time
     # from the timing profile above; the rate to compare with is the best of a few square products on this core
     model.load_state_dict(state)
-    opt = torch.optim.AdamW(model.net.parameters(), lr=1e-3)
+    opt = torch.optim.AdamW(model.net.parameters(), lr=1e-3, fused=True)
     with profile(activities=[ProfilerActivity.CPU], with_flops=True) as fprof:
         for d in draws[:args.steps]:
             b = ib._batch(d, cfg)
@@ -178,8 +258,18 @@ def main(argv=None) -> int:
              f"- building the windows of a batch: {t_ref / args.batches * 1e3:.1f} ms with one SLERP per window, "
              f"{t_new / args.batches * 1e3:.1f} ms with one per batch: **{t_ref / t_new:.2f}x**, bit-equal "
              f"({args.batches} batches, best of {args.repeats});",
-             f"- a whole optimiser step: {s_ref * 1e3:.0f} ms against {s_new * 1e3:.0f} ms: "
-             f"**{s_ref / s_new:.2f}x** ({args.steps} steps, best of {args.repeats});",
+             f"- a whole optimiser step: {s_ref * 1e3:.0f} ms on the path it replaced (nn.TransformerEncoder's "
+             f"forward with torch's dropout, per-tensor AdamW), {s_new * 1e3:.0f} ms as the code runs it: "
+             f"**{s_ref / s_new:.2f}x** ({args.steps} steps, best of {args.repeats}); the network's forward and "
+             f"backward alone {n_ref * 1e3:.0f} ms against {n_new * 1e3:.0f} ms: **{n_ref / n_new:.2f}x**;",
+             f"- the two parts that changed, alone: a dropout mask on a 32 x 43 x 256 activation "
+             f"{d_torch * 1e3:.2f} ms with torch's dropout, {d_ours * 1e3:.2f} ms drawn from numpy "
+             f"(**{d_torch / d_ours:.1f}x**); an AdamW update {o_loop * 1e3:.2f} ms per tensor, "
+             f"{o_fused * 1e3:.2f} ms fused (**{o_loop / o_fused:.1f}x**);",
+             f"- with dropout off, on one batch from the same weights, the two paths' loss differs by "
+             f"{loss_rel:.1e} of itself and their gradients by at most {grad_rel:.1e} of the largest: the same "
+             "function to float32 rounding, so a retrained model moves through dropout's masks (other random "
+             "draws) and rounding;",
              "- where a step's time goes: " + ", ".join(f"{k} {v / total:.0%}" for k, v in parts.items()) + ";",
              "- its top operators (torch.profiler, share of all operator time): "
              + ", ".join(f"`{e.key}` {e.self_cpu_time_total / op_total:.0%}" for e in ops) + ";",

@@ -420,3 +420,24 @@ def test_dropout_acts_in_training_only():
     assert not torch.equal(a, b)
     net.eval()
     assert torch.equal(net(x, pad), net(x, pad))
+
+
+def test_dropout_sits_where_the_transformer_layer_puts_it(monkeypatch):
+    """Four masks per layer, in nn.TransformerEncoderLayer's order: the attention weights (B, H, T, T), after the
+    attention (B, T, D), after the GELU (B, T, d_ff), after the feed-forward (B, T, D)."""
+    from humangen.models import inbetween as mi
+
+    shapes = []
+
+    def record(self, x):
+        shapes.append(tuple(x.shape))
+        return x
+
+    monkeypatch.setattr(mi._Masks, "__call__", record)
+    torch.manual_seed(0)
+    net = mi.InbetweenNet(n_in=50, n_out=20, d_model=16, n_layers=2, n_heads=4, d_ff=24, dropout=0.1)
+    x, pad = _padded_input(2)
+    net.train()
+    net(x, pad)
+    b, t = x.shape[:2]
+    assert shapes == [(b, 4, t, t), (b, t, 16), (b, t, 24), (b, t, 16)] * 2

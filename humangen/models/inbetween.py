@@ -49,12 +49,15 @@ class InbetweenNet(nn.Module):
         nn.init.zeros_(self.head.bias)
 
     def forward(self, x: torch.Tensor, pad: torch.Tensor) -> torch.Tensor:
-        """x (B, T, n_in), pad (B, T) True at padding -> (B, T, n_out).
+        """x (B, T, n_in), pad (B, T) bool, True at padding -> (B, T, n_out).
 
         The encoder's layers computed from their parameters (nn.TransformerEncoderLayer's, so its initialisation,
-        names and checkpoints are kept): the same operations as its pre-norm path, in one pass per layer with the
-        attention written out, and dropout's masks drawn by `_Masks` (its CPU path is several times cheaper than
-        torch's bernoulli_, which was most of a forward pass: benchmarks/bench_inbetween_step.py)."""
+        names and checkpoints are kept): the operations of its pre-norm GELU path as __init__ builds it, with the
+        attention written out, and dropout's masks drawn by `_Masks` at the layer's four places (attention weights,
+        after attention, after the GELU, after the feed-forward) at rate `self.dropout` (the layers' own dropout
+        modules are not read). torch's dropout was the largest item of a forward pass on the CPU
+        (benchmarks/bench_inbetween_step.py measures both). Every window has real tokens: a row padded throughout
+        would give NaN (its softmax over no key)."""
         h = self.embed(x)  # (B, T, D)
         b, t, d = h.shape
         # additive key mask (B, 1, 1, T): padded keys get -inf before the softmax
@@ -86,9 +89,10 @@ class InbetweenNet(nn.Module):
 class _Masks:
     """Inverted-dropout masks for one forward pass, drawn from a numpy PCG64 stream seeded by one draw from torch's
     global RNG: runs stay deterministic and resumable (the scaffold checkpoints that RNG), and on the CPU a mask
-    costs about a fifth of torch's dropout. An element is dropped when a uniform 16-bit integer falls below
-    round(p * 2^16) - 2^15, so the rate is p to within 2^-17; kept ones are scaled by 1 / (1 - that rate). Other
-    devices use torch's dropout (their generators are fast)."""
+    costs several times less than torch's dropout (benchmarks/bench_inbetween_step.py measures both). An element is
+    dropped when a uniform 16-bit integer falls below round(p * 2^16) - 2^15, so the rate is p to within 2^-17 for
+    0 <= p < 1 - 2^-17 (below 2^-17 nothing is dropped); kept ones are scaled by 1 / (1 - that rate), in float32.
+    Other devices use torch's dropout (their generators are fast; that path has not been measured)."""
 
     def __init__(self, p: float, device: torch.device):
         self.p = float(p)

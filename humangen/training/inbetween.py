@@ -535,7 +535,9 @@ def train_inbetween(ds, *, out_dir, steps: int, batch_size: int, lr: float, seed
         cfg["calibrate_stride_scale"] = float(calibrate_stride_scale)
         ck = run.resume(cfg, RUN_KEYS, steps, resume)
         model = _init_model(cfg, ck, sampler, seed).to(run.device)
-        # fused: one kernel for every parameter (a sixth of the per-tensor loop's time on the CPU)
+        # fused: one kernel for every parameter, several times faster than the per-tensor loop on the CPU
+        # (benchmarks/bench_inbetween_step.py); a checkpoint saved by an unfused optimiser resumes unfused (its
+        # param groups are restored), which the store's digest rules out for stored models
         opt = torch.optim.AdamW(model.net.parameters(), lr=lr, betas=tuple(hp["betas"]),
                                 weight_decay=hp["weight_decay"], fused=True)
         cols = ["step", "loss", "pos_cm", "rot", "skate", "g_lo", "g_hi", "lr", "step_s"]
