@@ -148,8 +148,11 @@ def test_paper_schedule_balances_two_cores_longest_first():
     steps = schedule.plan(profiles.resolve("paper"), n_train=16184)
     plan = schedule.simulate(steps, cores=2)
     first = {s.name: (lanes, start) for s, lanes, start, _ in plan}
-    two = sorted((s for s in steps if s.kind == "train"), key=lambda s: -s.cost_s)[:2]
-    assert all(first[s.name][1] == 0 for s in two)  # the two longest start at once, on different cores
+    # the two trainings with the longest expected path to the end of the run (their cost plus their dependants':
+    # the scheduler's priority, not the cost alone) start at once, on different cores
+    rank = schedule.priorities(steps)
+    two = sorted((s for s in steps if s.kind == "train"), key=lambda s: -rank[s.name])[:2]
+    assert all(first[s.name][1] == 0 for s in two)
     assert first[two[0].name][0] != first[two[1].name][0]
     trainings = [(s, lanes, a, b) for s, lanes, a, b in plan if s.kind == "train"]
     busy = [sum(b - a for s, lanes, a, b in trainings if lanes == [c]) for c in (0, 1)]
