@@ -230,11 +230,13 @@ def cmd_inpaint(args) -> int:
             db, k, table, info = load(match_path, body)
             want, have = info["meta"].get("model"), model_digest(trained["model"])
             if want and want != have:  # its weights per gap were chosen on validation for another model
-                raise ValueError(f"{_shown(match_path)}: its blend weights were chosen for another model (weights "
-                                 f"{want}), not {_shown(ckpt)} ({have}); rerun notebook 42 (`make report`) or pass "
-                                 "--match none")
-            fill = BlendFill(fill, MatchFill(db, k=k), table)
-            blended = f", blended with motion matching ({_shown(match_path)}, k={k})"
+                raise ValueError(f"{_shown(match_path)}: its blend and root weights were chosen for another model "
+                                 f"(weights {want}), not {_shown(ckpt)} ({have}); rerun notebook 42 (`make report`) or "
+                                 "pass --match none")
+            fill = BlendFill(fill, MatchFill(db, k=k), table, root_table=info["root_table"])
+            straight = [f"{g:g} s: {w:g}" for g, w in info["root_table"] if w > 0]
+            blended = f", blended with motion matching ({_shown(match_path)}, k={k}" + (
+                f"; root toward the keyframes' straight line at {', '.join(straight)})" if straight else ")")
         try:
             extended = _at_edge(motion, gaps, rate)
             if on_shared and motion.skeleton.signature() != body.signature():

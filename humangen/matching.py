@@ -14,9 +14,11 @@ pose, the root's displacement and turn over the gap picks one whose step count a
   and moved onto keyframe a, its rotations corrected by a rotation that SLERPs from (keyframe a x candidate start
   inverse) to (keyframe b x candidate end inverse), its root path by the end's offset, linearly; the k
   candidates' rotations are averaged (chordal mean, nearest rotation), their roots too. The cost weights were set
-  once by hand, before any validation score was seen; only k and the blend weights are chosen on validation.
+  once by hand, before any validation score was seen; only k and the blend and root weights are chosen on
+  validation.
 - BlendFill: per gap, SLERP from the first fill's rotations to the second's by a weight interpolated in log gap
-  length from a table chosen on validation (0: the first fill alone), roots lerped.
+  length from a table chosen on validation (0: the first fill alone), roots lerped; then, by a second table chosen
+  on validation after the first, the root's horizontal path lerped toward the keyframes' straight line.
 
 Nothing here trains; the database is data. `save`/`load` keep a database with its chosen k and blend table in one
 .npz (no pickle), which `humangen inpaint` uses beside its default model.
@@ -31,7 +33,7 @@ import numpy as np
 
 from . import rotations as rot
 from .atomic import atomic_path
-from .fills import check_gaps
+from .fills import check_gaps, gap_frames
 from .motion import Motion, mirror_motion
 from .skeleton import Skeleton, forward_kinematics, lateral_axis, mirror_permutation
 
@@ -265,44 +267,79 @@ class MatchFill:
                                         + tt[1:-1, None, None] * motion.joint_trans[b])
 
 
+def _check_table(table, what: str) -> list[tuple[float, float]]:
+    """[(gap seconds, weight)] sorted by gap; anything else (not pairs, a gap not finite and > 0, a weight outside
+    [0, 1], one gap twice) is an error naming the table."""
+    try:
+        table = sorted((float(g), float(w)) for g, w in table)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must hold (gap seconds, weight) pairs, got {table!r}") from None
+    gaps = [g for g, _ in table]
+    if any(not (np.isfinite(g) and g > 0) or not 0.0 <= w <= 1.0 for g, w in table) or len(set(gaps)) < len(gaps):
+        raise ValueError(f"{what} must hold (gap seconds > 0, weight in [0, 1]) pairs, one per gap, got {table!r}")
+    return table
+
+
+def _interp_log(table, gap_s: float) -> float:
+    g, w = zip(*table)
+    return float(np.interp(np.log(gap_s), np.log(g), w))
+
+
 class BlendFill:
     """Per gap, `second`'s rotations SLERPed onto `first`'s by a weight from `table` ([(gap seconds, weight)], a gap's
     seconds being its missing frames over the frame rate as in the evaluation's gap_s,
     interpolated in log gap length, clamped at its ends; 0 = first alone, 1 = second alone), roots lerped. Both
-    fills see the same motion; the result keeps every known frame."""
+    fills see the same motion; the result keeps every known frame.
 
-    def __init__(self, first, second, table, name: str | None = None):
-        table = sorted((float(g), float(w)) for g, w in table)
-        if not table or any(g <= 0 or not 0.0 <= w <= 1.0 for g, w in table):
-            raise ValueError(f"blend table must hold (gap seconds > 0, weight in [0, 1]) pairs, got {table!r}")
+    root_table ([(gap seconds, weight)] the same way; empty: none): with root="lerp", the blended root's horizontal
+    path is then lerped toward the straight line between the keyframes by that weight; its height (the bob of the
+    steps the fills take) stays. Why (issue 19): Table 24 measures how much of a long gap's error is the root's
+    horizontal path; the weight per gap is chosen on validation (pipeline.longgaps.root_choice).
+    """
+
+    def __init__(self, first, second, table, name: str | None = None, root_table=()):
+        table = _check_table(table, "blend table")
+        if not table:
+            raise ValueError("blend table must hold at least one (gap seconds, weight) pair")
         self.first, self.second, self.table = first, second, table
+        self.root_table = _check_table(root_table, "root table")
         self.name = name or "blend"
         if hasattr(first, "context"):
             self.context = first.context
 
     def weight(self, gap_s: float) -> float:
-        g, w = zip(*self.table)
-        return float(np.interp(np.log(gap_s), np.log(g), w))
+        return _interp_log(self.table, gap_s)
+
+    def root_weight(self, gap_s: float) -> float:
+        return _interp_log(self.root_table, gap_s) if self.root_table else 0.0
 
     def __call__(self, motion: Motion, gaps, root: str = "lerp") -> Motion:
         check_gaps(motion.n_frames, gaps)
-        ws = [self.weight(max(b - a - 1, 1) / motion.fps) for a, b in gaps]  # missing frames, as gap_s counts
+        secs = [max(b - a - 1, 1) / motion.fps for a, b in gaps]  # missing frames, as gap_s counts
+        ws = [self.weight(s) for s in secs]
+        rs = [self.root_weight(s) if root == "lerp" else 0.0 for s in secs]  # root="true": the reference's
         one = self.first(motion, gaps, root)
-        if not any(w > 0 for w in ws):
+        if not any(w > 0 for w in ws) and not any(r > 0 for r in rs):
             return one
-        two = self.second(motion, gaps, root)
+        two = self.second(motion, gaps, root) if any(w > 0 for w in ws) else None
         out = one.copy()
         j = motion.skeleton.n_joints
-        for (a, b), w in zip(gaps, ws):
-            if w <= 0 or b - a < 2:
+        for (a, b), w, r in zip(gaps, ws, rs):
+            if b - a < 2:
                 continue
             f = slice(a + 1, b)
             n = b - a - 1
-            out.lrot[f] = rot.slerp_pairs(one.lrot[f].reshape(-1, 3, 3), two.lrot[f].reshape(-1, 3, 3),
-                                          np.full(n * j, w)).reshape(n, j, 3, 3)
-            out.root_pos[f] = (1 - w) * one.root_pos[f] + w * two.root_pos[f]
-            if out.joint_trans is not None:
-                out.joint_trans[f] = (1 - w) * one.joint_trans[f] + w * two.joint_trans[f]
+            if w > 0:
+                out.lrot[f] = rot.slerp_pairs(one.lrot[f].reshape(-1, 3, 3), two.lrot[f].reshape(-1, 3, 3),
+                                              np.full(n * j, w)).reshape(n, j, 3, 3)
+                out.root_pos[f] = (1 - w) * one.root_pos[f] + w * two.root_pos[f]
+                if out.joint_trans is not None:
+                    out.joint_trans[f] = (1 - w) * one.joint_trans[f] + w * two.joint_trans[f]
+            if r > 0:
+                idx, ka, kb, t = gap_frames([(a, b)])
+                straight = (1 - t[:, None]) * motion.root_pos[ka] + t[:, None] * motion.root_pos[kb]  # (n, 3)
+                h = [k for k in range(3) if k != motion.up_axis]
+                out.root_pos[np.ix_(idx, h)] = (1 - r) * out.root_pos[np.ix_(idx, h)] + r * straight[:, h]
         return out
 
 
@@ -335,13 +372,14 @@ def model_digest(state_dict) -> str:
     return h.hexdigest()
 
 
-def save(path, db: MotionDatabase, k: int, table, meta: dict | None = None) -> Path:
-    """Write db (its motions as stored, mirror images rebuilt on load), k, the blend table and `meta` (under its own
-    key: e.g. the model the table was chosen for) to one .npz, atomically."""
+def save(path, db: MotionDatabase, k: int, table, meta: dict | None = None, root_table=()) -> Path:
+    """Write db (its motions as stored, mirror images rebuilt on load), k, the blend table, the root table (see
+    BlendFill) and `meta` (under its own key: e.g. the model the tables were chosen for) to one .npz, atomically."""
     per = 2 if db.mirror else 1
     keep = db.clip % per == 0
     info = {"format": FORMAT, "skeleton": db.skeleton.signature(), "fps": db.fps, "up": db.up, "fwd": db.fwd,
             "mirror": db.mirror, "names": db.names, "k": int(k), "table": [list(map(float, r)) for r in table],
+            "root_table": [list(map(float, r)) for r in root_table],
             "frames": int(keep.sum()), "meta": dict(meta or {})}
     path = Path(path)
     with atomic_path(path) as tmp:
@@ -354,7 +392,8 @@ def save(path, db: MotionDatabase, k: int, table, meta: dict | None = None) -> P
 
 def load(path, skeleton: Skeleton) -> tuple[MotionDatabase, int, list, dict]:
     """(database, k, blend table, info) from save's file; skeleton: the body it was built on (its signature is
-    checked). A missing, damaged or inconsistent file is an error naming it and what is wrong."""
+    checked); info["root_table"]: BlendFill's root table (empty in a file written before it existed). A missing,
+    damaged or inconsistent file is an error naming it and what is wrong."""
     import zipfile
     import zlib
 
@@ -397,6 +436,10 @@ def load(path, skeleton: Skeleton) -> tuple[MotionDatabase, int, list, dict]:
         BlendFill(None, None, table)  # its checks
     except (TypeError, ValueError) as e:
         raise bad(f"blend table {info['table']!r} ({e})") from None
+    try:
+        info["root_table"] = _check_table(info.get("root_table", []), "root table")
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
     originals = [(quat[clip == i], root[clip == i]) for i in range(len(names))]
     db = MotionDatabase.from_arrays(skeleton, float(info["fps"]), int(info["up"]), int(info["fwd"]), originals,
                                     bool(info["mirror"]), names)

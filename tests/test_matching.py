@@ -1,7 +1,9 @@
 """Motion matching (humangen.matching): the database, the fill, the blend, the file, and the row cache's keys."""
+import json
 from dataclasses import replace
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from humangen import evaluation as E
@@ -75,6 +77,73 @@ def test_blend_weights_zero_and_one_are_the_two_fills_and_interpolate_in_log_gap
         M.BlendFill(fill_slerp, match, [(1.0, 1.5)])
 
 
+def test_root_table_pulls_the_roots_horizontal_path_toward_the_keyframes_straight_line(db, walks):
+    m = walks[0]
+    gaps = [(10, 35), (40, 42), (48, 80)]  # a one-frame gap between two long ones
+    seen = E.visible_all(m, [E.Window("t", a, b, 3) for a, b in gaps])
+    match = M.MatchFill(db, k=2)
+    up = m.up_axis
+    h = [k for k in range(3) if k != up]
+    plain = M.BlendFill(fill_slerp, match, [(1.0, 0.5)])(seen, gaps)
+    full = M.BlendFill(fill_slerp, match, [(1.0, 0.5)], root_table=[(1.0, 1.0)])(seen, gaps)
+    half = M.BlendFill(fill_slerp, match, [(1.0, 0.5)], root_table=[(1.0, 0.5)])(seen, gaps)
+    for a, b in gaps:
+        gap = np.arange(a + 1, b)
+        t = ((gap - a) / (b - a))[:, None]
+        straight = (1 - t) * m.root_pos[a] + t * m.root_pos[b]
+        np.testing.assert_allclose(full.root_pos[gap][:, h], straight[:, h], atol=1e-12)
+        np.testing.assert_allclose(half.root_pos[gap][:, h], 0.5 * (plain.root_pos[gap][:, h] + straight[:, h]),
+                                   atol=1e-12)
+        np.testing.assert_array_equal(full.root_pos[gap][:, up], plain.root_pos[gap][:, up])  # the steps' bob stays
+        if b - a > 2:
+            assert np.abs(plain.root_pos[gap][:, h] - straight[:, h]).max() > 1e-3  # matching's path is not straight
+    np.testing.assert_array_equal(full.lrot, plain.lrot)  # rotations untouched
+    known = np.ones(m.n_frames, bool)
+    for a, b in gaps:
+        known[a + 1:b] = False
+    np.testing.assert_array_equal(full.root_pos[known], seen.root_pos[known])  # every other frame is the input's
+
+    # blend weight 0, root weight > 0: the first fill's rotations, its root pulled; the second fill never runs
+    calls = []
+
+    def second(motion, gaps, root="lerp"):
+        calls.append(1)
+        return fill_slerp(motion, gaps, root=root)
+
+    alone = match(seen, gaps)
+    pulled = M.BlendFill(match, second, [(1.0, 0.0)], root_table=[(1.0, 1.0)])(seen, gaps)
+    assert not calls
+    np.testing.assert_array_equal(pulled.lrot, alone.lrot)
+    np.testing.assert_allclose(pulled.root_pos[11:35][:, h], fill_slerp(seen, gaps, root="lerp").root_pos[11:35][:, h],
+                               atol=1e-12)
+    # root="true" (the report's protocol): the reference's root stays
+    true = M.BlendFill(fill_slerp, match, [(1.0, 0.0)], root_table=[(1.0, 1.0)])(m, gaps, root="true")
+    np.testing.assert_array_equal(true.root_pos, m.root_pos)
+    r = M.BlendFill(fill_slerp, match, [(1.0, 0.0)], root_table=[(0.5, 0.0), (2.0, 1.0)])
+    assert r.root_weight(0.25) == 0.0 and r.root_weight(4.0) == 1.0 and r.root_weight(1.0) == pytest.approx(0.5)
+    assert M.BlendFill(fill_slerp, match, [(1.0, 0.0)]).root_weight(4.0) == 0.0
+    for bad in ([(1.0, -0.5)], [(float("nan"), 0.5)], [(float("inf"), 0.5)], [(1.0, 0.5), (1.0, 0.0)], [(1.0,)], [3]):
+        with pytest.raises(ValueError, match="root table"):
+            M.BlendFill(fill_slerp, match, [(1.0, 0.5)], root_table=bad)
+    with pytest.raises(ValueError, match="blend table"):
+        M.BlendFill(fill_slerp, match, [])
+
+
+def test_root_choice_takes_each_gaps_lowest_error_on_validation_rows():
+    from humangen.pipeline import longgaps as L
+
+    # per (gap, protocol): SLERP 10 cm; the blend 6 cm at 1 s and 9 cm at 4 s; the straight root 7 and 8 cm
+    cm = {"SLERP": (10, 10), L.root_name(0.0): (6, 9), L.root_name(0.5): (6.5, 8.5), L.root_name(1.0): (7, 8)}
+    rows = pd.DataFrame([{"method": m, "gap": g, "gap_s": g / 30, "protocol": p, "pos_cm": v[i] + d}
+                         for m, v in cm.items() for i, g in enumerate((30, 120)) for p in ("keyframes", "context")
+                         for d in (-0.5, 0.5)])
+    table, chosen = L.root_choice(rows)
+    assert chosen == [(1.0, 0.0), (4.0, 1.0)]
+    got = table[table.chosen].set_index("gap")
+    assert got.loc[120, "ratio"] == pytest.approx(0.8) and got.loc[120, "/ blend"] == pytest.approx(8 / 9)
+    assert (table.groupby("gap").chosen.sum() == 1).all() and set(table["n"]) == {4}
+
+
 def test_memo_computes_once_per_motion_object(walks):
     calls = []
 
@@ -96,8 +165,10 @@ def test_file_round_trip_gives_the_same_database(db, tmp_path, walks):
     path = M.save(tmp_path / "db.npz", db, 8, [(1.0, 0.5), (4.0, 0.75)])
     back, k, table, info = M.load(path, walks[0].skeleton)
     assert back.digest() == db.digest() and k == 8 and table == [(1.0, 0.5), (4.0, 0.75)]
-    assert info["names"] == db.names
+    assert info["names"] == db.names and info["root_table"] == []  # none given
     assert not list(tmp_path.glob("*.tmp"))
+    path = M.save(tmp_path / "db.npz", db, 8, [(1.0, 0.5)], root_table=[(2.0, 0.0), (4.0, 1.0)])
+    assert M.load(path, walks[0].skeleton)[3]["root_table"] == [(2.0, 0.0), (4.0, 1.0)]
 
 
 def test_bad_files_and_inputs_are_named_errors(db, tmp_path, walks, cmu):
@@ -136,6 +207,8 @@ def test_row_cache_keys_follow_what_matching_computes_with(db, walks, cmu):
     a = M.BlendFill(fill_slerp, one, [(1.0, 0.5)])
     b = M.BlendFill(fill_slerp, one, [(1.0, 0.25)])
     assert rowcache.fill_key(a) != rowcache.fill_key(b) and rowcache.fill_key(a)["blend"][0] == {"function": "fill_slerp"}
+    c = M.BlendFill(fill_slerp, one, [(1.0, 0.5)], root_table=[(4.0, 1.0)])
+    assert rowcache.fill_key(c) != rowcache.fill_key(a) and "humangen/matching.py" in rowcache.fill_key(a)["code"]
     assert rowcache.fill_key(M.BlendFill(lambda m, g, root="lerp": m, one, [(1.0, 0.5)])) is None  # unknown fill
     assert "humangen/matching.py" in rowcache.fill_key(one)["code"]
 
@@ -226,6 +299,7 @@ def _rewrite(path, out, **change):
 
 @pytest.mark.parametrize("change, message", [
     ({"fps": 0}, "fps 0"), ({"k": 0}, "k 0"), ({"table": [[1.0, 2.0]]}, "blend table"), ({"frames": None}, "lacks"),
+    ({"root_table": [[4.0, 2.0]]}, "root table"), ({"root_table": [[4.0]]}, "root table"),
     ({"names": ["a"]}, "names for clips"), ({"up": 5}, "up axis 5"), ({"quat": np.zeros((3, 4), np.float32)}, "arrays"),
 ])
 def test_an_inconsistent_file_is_refused_naming_it(db, walks, tmp_path, change, message):
@@ -233,6 +307,14 @@ def test_an_inconsistent_file_is_refused_naming_it(db, walks, tmp_path, change, 
     bad = _rewrite(good, tmp_path / "bad.npz", **change)
     with pytest.raises(ValueError, match=f"bad.npz.*{message}"):
         M.load(bad, walks[0].skeleton)
+
+
+def test_a_file_written_before_root_tables_loads_with_none(db, walks, tmp_path):
+    good = M.save(tmp_path / "good.npz", db, 4, [(1.0, 0.5)], root_table=[(4.0, 1.0)])
+    old = _rewrite(good, tmp_path / "old.npz", root_table=None)
+    with np.load(old) as z:
+        assert "root_table" not in json.loads(bytes(z["info"]).decode())
+    assert M.load(old, walks[0].skeleton)[3]["root_table"] == []
 
 
 def test_a_truncated_file_is_refused_naming_it(db, walks, tmp_path):

@@ -132,6 +132,7 @@ def choice(summary: pd.DataFrame, gap: int, default: str) -> str:
 
 # --- motion matching (humangen.matching): chosen on the validation trials ------------------------------------------
 
+BLEND = "walk-mix + matching"
 MATCH_KS = (4, 8)  # candidates averaged
 BLEND_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # 0: the in-betweener alone, 1: matching alone
 
@@ -178,15 +179,18 @@ def match_grid(inbetween: dict, db: MotionDatabase, name: str, ks=MATCH_KS, weig
     return out
 
 
+def _mean_cm(d: pd.DataFrame) -> pd.Series:
+    """(gap,) mean joint position error: the mean of each protocol's mean (both weigh alike, though keyframes places
+    more gaps)."""
+    return d.groupby(["gap", "protocol"])["pos_cm"].mean().groupby("gap").mean()
+
+
 def blend_choice(rows: pd.DataFrame, name: str, ks=MATCH_KS, weights=BLEND_WEIGHTS):
     """From match_grid's evaluation rows on the validation trials: per gap the weight with the lowest mean joint
-    position error (the mean of each protocol's mean: both weigh alike, though keyframes places more gaps) for each
-    k, and the k whose chosen weights give the lowest mean ratio to SLERP over the gaps. Returns (table, k, blend
-    table [(gap s, weight)]): the table has per gap and k every weight's mean error and ratio, n placements (both
-    protocols) and which weight was chosen."""
-    def mean_cm(d):  # (gap,) the protocols' means, averaged
-        return d.groupby(["gap", "protocol"])["pos_cm"].mean().groupby("gap").mean()
-
+    position error (_mean_cm) for each k, and the k whose chosen weights give the lowest mean ratio to SLERP over
+    the gaps. Returns (table, k, blend table [(gap s, weight)]): the table has per gap and k every weight's mean
+    error and ratio, n placements (both protocols) and which weight was chosen."""
+    mean_cm = _mean_cm
     slerp = mean_cm(rows[rows.method == "SLERP"])
     secs = rows.groupby("gap")["gap_s"].first()
     n = rows[rows.method == "SLERP"].groupby("gap").size()
@@ -207,19 +211,61 @@ def blend_choice(rows: pd.DataFrame, name: str, ks=MATCH_KS, weights=BLEND_WEIGH
     return t, k, [(float(s), float(w)) for s, w in zip(chosen.gap_s, chosen.weight)]
 
 
-def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool = True) -> dict:
+# the root path's weight toward the keyframes' straight line, chosen per gap after k and the blend table (a second
+# stage: the grid then costs one blend's fills, shared through Memo, not k x weights x root weights of them)
+ROOT_WEIGHTS = (0.0, 0.5, 1.0)
+
+
+def root_name(r: float) -> str:
+    return BLEND if r == 0 else f"{BLEND}, root {r:g} straight"
+
+
+def root_grid(inbetween: dict, match: MatchFill, table, weights=ROOT_WEIGHTS) -> dict:
+    """protocol -> {method: fill}: SLERP and the blend (inbetween[protocol] with matching by `table`) with its root
+    path lerped toward the keyframes' straight line by each weight (root_name; 0: the blend as it is)."""
+    out = {}
+    for p, f in inbetween.items():
+        first, second = Memo(f), Memo(match)
+        out[p] = {"SLERP": fill_slerp}
+        for r in weights:
+            out[p][root_name(r)] = BlendFill(first, second, table, root_table=[(1.0, r)] if r else ())
+    return out
+
+
+def root_choice(rows: pd.DataFrame, weights=ROOT_WEIGHTS):
+    """From root_grid's evaluation rows on the validation trials: per gap the root weight with the lowest mean joint
+    position error (_mean_cm). Returns (table, root table [(gap s, weight)]): per gap every weight's mean error, its
+    ratio to SLERP and to the blend as it is, n placements (both protocols), and which was chosen. Between the
+    gaps scored, BlendFill interpolates the weight in log gap length, as it does the blend table's."""
+    slerp, plain = _mean_cm(rows[rows.method == "SLERP"]), _mean_cm(rows[rows.method == BLEND])
+    secs = rows.groupby("gap")["gap_s"].first()
+    n = rows[rows.method == "SLERP"].groupby("gap").size()
+    parts = []
+    for r in weights:
+        e = _mean_cm(rows[rows.method == root_name(r)])
+        parts.append(pd.DataFrame({"gap": e.index, "gap_s": secs[e.index].values, "root weight": r,
+                                   "n": n[e.index].values, "SLERP cm": slerp[e.index].values, "cm": e.values,
+                                   "ratio": (e / slerp[e.index]).values,
+                                   "/ blend": (e / plain[e.index]).values}))
+    t = pd.concat(parts, ignore_index=True)
+    t["chosen"] = False
+    t.loc[t.groupby("gap")["cm"].idxmin(), "chosen"] = True
+    chosen = t[t.chosen].sort_values("gap")
+    return t, [(float(s), float(r)) for s, r in zip(chosen.gap_s, chosen["root weight"])]
+
+
+def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool = True, root_table=()) -> dict:
     """protocol -> {method: fill} for the test split: SLERP, the in-betweener (inbetween[protocol]) blended with
-    matching by the table chosen on validation ("walk-mix + matching"), and matching alone ("motion matching")."""
+    matching by the tables chosen on validation ("walk-mix + matching": the blend table, then the root table), and
+    matching alone ("motion matching")."""
     out = {}
     for p, f in inbetween.items():
         second = Memo(match)
-        out[p] = {"SLERP": fill_slerp, "walk-mix + matching": BlendFill(f, second, table)}
+        out[p] = {"SLERP": fill_slerp, BLEND: BlendFill(f, second, table, root_table=root_table)}
         if with_matching:
             out[p]["motion matching"] = second
     return out
 
-
-BLEND = "walk-mix + matching"
 
 
 def matching_comparison(walkmix: pd.DataFrame, per_seed: dict) -> pd.DataFrame:
@@ -242,14 +288,20 @@ def matching_comparison(walkmix: pd.DataFrame, per_seed: dict) -> pd.DataFrame:
     return out.reset_index()
 
 
-def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFrame, k: int) -> str:
-    """A paragraph from Tables 26-28: what was chosen on validation, and what the test split says."""
+def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFrame, k: int,
+                     root_val: pd.DataFrame | None = None) -> str:
+    """A paragraph from Tables 26a-28: what was chosen on validation, and what the test split says."""
     chosen = val[val.chosen].sort_values("gap")
     picks = ", ".join(f"{r.gap_s:.3g} s: {r.weight:g}" for r in chosen.itertuples())
     cells = compare[compare["test set"] != "CMU"].dropna(subset=["blend / walk-mix"])  # CMU pools CMU 08 and 09
     c = cells.groupby("gap_s")[["walk-mix", BLEND, "motion matching", "blend / walk-mix"]].mean()
     lines = [f"Chosen on the validation trials: k = {k} candidates, blend weight per gap {picks} "
              f"(0: the in-betweener alone, 1: matching alone)."]
+    if root_val is not None:
+        rc = root_val[root_val.chosen].sort_values("gap")
+        lines.append("Then the root path's weight toward the keyframes' straight line per gap " + ", ".join(
+            f"{r['gap_s']:.3g} s: {r['root weight']:g} ({r['/ blend']:.3f}x the blend's own error)"
+            for _, r in rc.iterrows()) + ".")
     lines.append("On the test split, the mean over protocols and test sets (CMU 08, CMU 09, Bandai) of each ratio to "
                  "SLERP: " + "; ".join(
         f"{s:.3g} s: walk-mix {r['walk-mix']:.3f}, blend {r[BLEND]:.3f}, matching alone {r['motion matching']:.3f}"

@@ -69,7 +69,9 @@ def fill_key(fill) -> dict | None:
         return {**fill.key(), "code": dict(_match_code())}
     if isinstance(fill, M.BlendFill):
         parts = [fill_key(fill.first), fill_key(fill.second)]
-        return None if None in parts else {"blend": parts, "table": [list(r) for r in fill.table]}
+        return None if None in parts else {"blend": parts, "table": [list(r) for r in fill.table],
+                                           "root_table": [list(r) for r in fill.root_table],
+                                           "code": dict(_match_code())}
     if fill in (F.fill_slerp, F.fill_hold, F.fill_lerp):
         return {"function": fill.__name__}
     if isinstance(fill, F.RetargetedFill):
