@@ -334,3 +334,22 @@ def test_the_profiles_matching_grid_is_checked():
                          ({"weights": [1.5]}, "weights must lie")):
         with pytest.raises(ValueError, match=message):
             longgaps.match_settings({"matching": bad})
+
+
+def test_matching_summary_says_which_gaps_pull_the_root_and_by_how_much():
+    from humangen.pipeline import longgaps as L
+
+    compare = pd.DataFrame({"protocol": ["keyframes"] * 2, "test set": ["Bandai"] * 2, "gap": [30, 120],
+                            "gap_s": [1.0, 4.0], "n": [10, 5], "trials": [3, 2], "walk-mix": [0.5, 0.9],
+                            L.BLEND: [0.45, 0.8], "motion matching": [0.6, 0.85], "blend / walk-mix": [0.9, 0.8 / 0.9]})
+    goal = pd.DataFrame({"met": [True, False]})
+    val = pd.DataFrame({"gap": [30, 120], "gap_s": [1.0, 4.0], "weight": [0.5, 0.75], "chosen": [True, True]})
+    root = pd.DataFrame({"gap": [30, 30, 120, 120], "gap_s": [1.0, 1.0, 4.0, 4.0], "root weight": [0.0, 1.0] * 2,
+                         "/ blend": [1.0, 1.1, 1.0, 0.924], "chosen": [True, False, False, True]})
+    text = L.matching_summary(compare, goal, val, 8, root)
+    assert "straight line by 1 at 4 s (0.924x the blend's own validation error); at the other 1 gap it stays as it is." \
+        in text
+    assert "1 of 2 met" in text
+    none = root.assign(chosen=[True, False, True, False])
+    assert "its root path stays as it is" in L.matching_summary(compare, goal, val, 8, none)
+    assert "straight line" not in L.matching_summary(compare, goal, val, 8)

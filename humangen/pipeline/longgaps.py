@@ -299,9 +299,16 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
              f"(0: the in-betweener alone, 1: matching alone)."]
     if root_val is not None:
         rc = root_val[root_val.chosen].sort_values("gap")
-        lines.append("Then the root path's weight toward the keyframes' straight line per gap " + ", ".join(
-            f"{r['gap_s']:.3g} s: {r['root weight']:g} ({r['/ blend']:.3f}x the blend's own error)"
-            for _, r in rc.iterrows()) + ".")
+        pulled = rc[rc["root weight"] > 0]
+        if pulled.empty:
+            lines.append("No weight toward the keyframes' straight line lowered the blend's validation error at any "
+                         "gap, so its root path stays as it is.")
+        else:
+            rest = len(rc) - len(pulled)
+            lines.append("Then the blend's horizontal root path is pulled toward the keyframes' straight line by " +
+                         ", ".join(f"{r['root weight']:g} at {r['gap_s']:.3g} s ({r['/ blend']:.3f}x the blend's own "
+                                   f"validation error)" for _, r in pulled.iterrows()) +
+                         (f"; at the other {rest} gap{'' if rest == 1 else 's'} it stays as it is" if rest else "") + ".")
     lines.append("On the test split, the mean over protocols and test sets (CMU 08, CMU 09, Bandai) of each ratio to "
                  "SLERP: " + "; ".join(
         f"{s:.3g} s: walk-mix {r['walk-mix']:.3f}, blend {r[BLEND]:.3f}, matching alone {r['motion matching']:.3f}"
