@@ -159,15 +159,19 @@ class MatchFill:
         """The k best (start, candidate length in database frames) for a gap of `length` database frames."""
         db = self.db
         costs, starts, lens = [], [], []
+        # the pose and velocity terms depend on one frame each: computed once over the database (F,), then read at
+        # every candidate length's starts and ends (the same numbers as per length, a fifth of the work)
+        pose_a, pose_b = ((db.rel - qa) ** 2).mean(1), ((db.rel - qb) ** 2).mean(1)
+        vel = W_VEL * ((db.vel - va) ** 2).mean(1) if va is not None else None
         # each candidate length once: short gaps round several warps to one length, which would repeat candidates
         for lc in sorted({max(2, int(round(length * w))) for w in self.warps}):
             s = db.starts(lc)
             if not s.size:
                 continue
             e = s + lc
-            c = ((db.rel[s] - qa) ** 2).mean(1) + ((db.rel[e] - qb) ** 2).mean(1)
-            if va is not None:
-                c += W_VEL * ((db.vel[s] - va) ** 2).mean(1)
+            c = pose_a[s] + pose_b[e]
+            if vel is not None:
+                c += vel[s]
             d = np.einsum("sij,sj->si", db.H[s], db.root[e] - db.root[s]) * db.skeleton.unit_cm
             d[:, rot.CANONICAL_UP] = 0.0
             c += ((d - disp) ** 2).sum(1) / max(length, 1.0)
