@@ -82,6 +82,7 @@ bench: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/bench_denormal.py
 	$(BIN)/python benchmarks/bench_inbetween_step.py
 	$(BIN)/python benchmarks/bench_rowcache.py
+	$(BIN)/python benchmarks/bench_matching.py
 
 clean:
 	rm -rf build
