@@ -222,7 +222,7 @@ def cmd_inpaint(args) -> int:
         on_shared = fill.config["skeleton"] == body.signature()
         match_path, blended = _match_path(args), ""
         if match_path is not None:
-            from .matching import BlendFill, MatchFill, load, model_digest
+            from .matching import BlendFill, MatchFill, SplitFill, load, model_digest
 
             if not on_shared:
                 raise ValueError(f"--match: the database is on the shared body, the model {ckpt} is not (pass "
@@ -234,9 +234,13 @@ def cmd_inpaint(args) -> int:
                                  f"(weights {want}), not {_shown(ckpt)} ({have}); rerun notebook 42 (`make report`) or "
                                  "pass --match none")
             fill = BlendFill(fill, MatchFill(db, k=k), table, root_table=info["root_table"])
+            if info["split_table"]:
+                fill = SplitFill(fill, info["split_table"])
             straight = [f"{g:g} s: {w:g}" for g, w in info["root_table"] if w > 0]
+            cut = [f"{g:g} s: {p}" for g, p in info["split_table"] if p > 1]
             blended = f", blended with motion matching ({_shown(match_path)}, k={k}" + (
-                f"; root toward the keyframes' straight line at {', '.join(straight)})" if straight else ")")
+                f"; root toward the keyframes' straight line at {', '.join(straight)}" if straight else "") + (
+                f"; long gaps cut into pieces, coarse to fine, at {', '.join(cut)}" if cut else "") + ")"
         try:
             extended = _at_edge(motion, gaps, rate)
             if on_shared and motion.skeleton.signature() != body.signature():

@@ -14,13 +14,15 @@ pose, the root's displacement and turn over the gap picks one whose step count a
   and moved onto keyframe a, its rotations corrected by a rotation that SLERPs from (keyframe a x candidate start
   inverse) to (keyframe b x candidate end inverse), its root path by the end's offset, linearly; the k
   candidates' rotations are averaged (chordal mean, nearest rotation), their roots too. The cost weights were set
-  once by hand, before any validation score was seen; only k and the blend and root weights are chosen on
-  validation.
+  once by hand, before any validation score was seen; only k, the blend and root weights and the pieces are
+  chosen on validation.
 - BlendFill: per gap, SLERP from the first fill's rotations to the second's by a weight interpolated in log gap
   length from a table chosen on validation (0: the first fill alone), roots lerped; then, by a second table chosen
   on validation after the first, the root's horizontal path lerped toward the keyframes' straight line.
+- SplitFill: coarse to fine, a third stage chosen on validation: a fill's frames at evenly spaced points inside a
+  long gap become keyframes, and the same fill fills the shorter pieces between them.
 
-Nothing here trains; the database is data. `save`/`load` keep a database with its chosen k and blend table in one
+Nothing here trains; the database is data. `save`/`load` keep a database with its chosen k and tables in one
 .npz (no pickle), which `humangen inpaint` uses beside its default model.
 """
 from __future__ import annotations
@@ -347,21 +349,77 @@ class BlendFill:
         return out
 
 
+def _check_pieces(table, what: str = "split table") -> list[tuple[float, int]]:
+    """[(gap seconds, pieces)] sorted by gap; pieces an integer >= 1 (anything else is an error naming the table)."""
+    try:
+        pairs = [(float(g), p) for g, p in table]
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must hold (gap seconds, pieces) pairs, got {table!r}") from None
+    gaps = [g for g, _ in pairs]
+    if any(not (np.isfinite(g) and g > 0) or isinstance(p, bool) or not float(p).is_integer() or p < 1
+           for g, p in pairs) or len(set(gaps)) < len(gaps):
+        raise ValueError(f"{what} must hold (gap seconds > 0, pieces an integer >= 1) pairs, one per gap, got "
+                         f"{table!r}")
+    return sorted((g, int(p)) for g, p in pairs)
+
+
+class SplitFill:
+    """Coarse to fine: `fill` fills every gap; then, for a gap the table splits into p > 1 pieces, fill's frames at
+    p - 1 evenly spaced points inside it are taken as keyframes and `fill` fills the p shorter gaps between them
+    (each with what it does at that shorter length). Why (issue 19): the blend places whole steps over a long gap
+    but averages them; the in-betweener is at its best on gaps a fraction as long, once both ends of one are known.
+
+    table: [(gap seconds, pieces)], chosen on validation (pipeline.longgaps.split_choice); a gap shorter than its
+    first entry is not split, between entries the pieces are interpolated in log gap length and rounded, past the
+    last they stay the last's; a gap is never cut into more pieces than it has frames to stand on.
+    """
+
+    def __init__(self, fill, table, name: str | None = None):
+        self.fill, self.table = fill, _check_pieces(table)
+        self.name = name or getattr(fill, "name", "split")
+        if hasattr(fill, "context"):
+            self.context = fill.context
+
+    def pieces(self, gap_s: float) -> int:
+        if not self.table or gap_s < self.table[0][0] * (1 - 1e-9):
+            return 1
+        return max(1, int(round(_interp_log(self.table, gap_s))))
+
+    def __call__(self, motion: Motion, gaps, root: str = "lerp") -> Motion:
+        check_gaps(motion.n_frames, gaps)
+        one = self.fill(motion, gaps, root)
+        sub, split = [], False
+        for a, b in gaps:
+            p = min(self.pieces(max(b - a - 1, 1) / motion.fps), max(b - a - 1, 1))  # missing frames, as gap_s
+            cuts = sorted({a + int(round(i * (b - a) / p)) for i in range(p + 1)})
+            sub += list(zip(cuts[:-1], cuts[1:]))
+            split |= len(cuts) > 2
+        if not split:
+            return one
+        # `one` holds the coarse frames at the cuts; every other frame of the gaps is filled again
+        return self.fill(one, sub, root)
+
+
 class Memo:
-    """A fill that remembers its last answer: the evaluation hands every method the same motion object, so blends
-    of one fill at several weights compute it once."""
+    """A fill that remembers its last few answers: the evaluation hands every method the same motion object, so
+    blends of one fill at several weights compute it once (a SplitFill asks for a second motion in between)."""
+
+    KEEP = 4
 
     def __init__(self, fill):
         self.inner = fill
-        self._last = None
+        self._last: list = []  # [(motion, key, answer)], newest last
         if hasattr(fill, "context"):
             self.context = fill.context
 
     def __call__(self, motion: Motion, gaps, root: str = "lerp") -> Motion:
         key = (tuple(map(tuple, gaps)), root)
-        if self._last is None or self._last[0] is not motion or self._last[1] != key:
-            self._last = (motion, key, self.inner(motion, gaps, root))  # holds the motion: its id stays its own
-        return self._last[2].copy()
+        for m, k, answer in self._last:
+            if m is motion and k == key:
+                return answer.copy()
+        answer = self.inner(motion, gaps, root)
+        self._last = [*self._last[1 - self.KEEP:], (motion, key, answer)]  # holds the motion: its id stays its own
+        return answer.copy()
 
 
 # --- one file: the database, its k and the blend table -----------------------------------------------------------
@@ -376,14 +434,16 @@ def model_digest(state_dict) -> str:
     return h.hexdigest()
 
 
-def save(path, db: MotionDatabase, k: int, table, meta: dict | None = None, root_table=()) -> Path:
+def save(path, db: MotionDatabase, k: int, table, meta: dict | None = None, root_table=(), split_table=()) -> Path:
     """Write db (its motions as stored, mirror images rebuilt on load), k, the blend table, the root table (see
-    BlendFill) and `meta` (under its own key: e.g. the model the tables were chosen for) to one .npz, atomically."""
+    BlendFill), the split table (see SplitFill) and `meta` (under its own key: e.g. the model the tables were chosen
+    for) to one .npz, atomically."""
     per = 2 if db.mirror else 1
     keep = db.clip % per == 0
     info = {"format": FORMAT, "skeleton": db.skeleton.signature(), "fps": db.fps, "up": db.up, "fwd": db.fwd,
             "mirror": db.mirror, "names": db.names, "k": int(k), "table": [list(map(float, r)) for r in table],
             "root_table": [list(map(float, r)) for r in root_table],
+            "split_table": [[float(g), int(p)] for g, p in _check_pieces(split_table)],
             "frames": int(keep.sum()), "meta": dict(meta or {})}
     path = Path(path)
     with atomic_path(path) as tmp:
@@ -396,7 +456,8 @@ def save(path, db: MotionDatabase, k: int, table, meta: dict | None = None, root
 
 def load(path, skeleton: Skeleton) -> tuple[MotionDatabase, int, list, dict]:
     """(database, k, blend table, info) from save's file; skeleton: the body it was built on (its signature is
-    checked); info["root_table"]: BlendFill's root table (empty in a file written before it existed). A missing,
+    checked); info["root_table"]: BlendFill's root table, info["split_table"]: SplitFill's table (each empty in a
+    file written before it existed). A missing,
     damaged or inconsistent file is an error naming it and what is wrong."""
     import zipfile
     import zlib
@@ -442,6 +503,7 @@ def load(path, skeleton: Skeleton) -> tuple[MotionDatabase, int, list, dict]:
         raise bad(f"blend table {info['table']!r} ({e})") from None
     try:
         info["root_table"] = _check_table(info.get("root_table", []), "root table")
+        info["split_table"] = _check_pieces(info.get("split_table", []))
     except ValueError as e:
         raise ValueError(f"{path}: {e}") from None
     originals = [(quat[clip == i], root[clip == i]) for i in range(len(names))]

@@ -353,3 +353,112 @@ def test_matching_summary_says_which_gaps_pull_the_root_and_by_how_much():
     none = root.assign(chosen=[True, False, True, False])
     assert "its root path stays as it is" in L.matching_summary(compare, goal, val, 8, none)
     assert "straight line" not in L.matching_summary(compare, goal, val, 8)
+
+
+# --- coarse to fine (SplitFill) -------------------------------------------------------------------------------------
+
+
+def test_split_fill_fills_the_pieces_between_the_coarse_fills_frames(db, walks):
+    m = walks[0]
+    gaps = [(10, 51), (60, 62), (70, 79)]  # 40 missing frames (1.33 s at 30 fps), one, and 8 (0.27 s)
+    seen = E.visible_all(m, [E.Window("t", a, b, 3) for a, b in gaps])
+    calls = []
+    match = M.MatchFill(db, k=2)
+
+    def fill(motion, gaps, root="lerp"):
+        calls.append(list(gaps))
+        return match(motion, gaps, root)
+
+    split = M.SplitFill(fill, [(1.0, 4)])  # 4 at a second and longer
+    out = split(seen, gaps)
+    coarse = match(seen, gaps)
+    # the long gap cut at 20, 30, 41 (a + i (b - a) / 4, rounded); the one-frame gap and the 0.27 s gap whole
+    assert calls == [gaps, [(10, 20), (20, 30), (30, 41), (41, 51), (60, 62), (70, 79)]]
+    for f in (20, 30, 41):
+        np.testing.assert_array_equal(out.lrot[f], coarse.lrot[f])
+        np.testing.assert_array_equal(out.root_pos[f], coarse.root_pos[f])
+    np.testing.assert_array_equal(out.lrot[71:79], coarse.lrot[71:79])  # not cut: the coarse fill as it was
+    assert np.abs(out.lrot[11:20] - coarse.lrot[11:20]).max() > 1e-6  # the pieces filled again
+    known = np.ones(m.n_frames, bool)
+    for a, b in gaps:
+        known[a + 1:b] = False
+    np.testing.assert_array_equal(out.lrot[known], seen.lrot[known])  # every other frame is the input's
+    assert np.isfinite(out.lrot[~known]).all()
+    # SLERP cut at SLERP's own frames is SLERP: the pieces lie on the same geodesic, the root on the same line
+    s = M.SplitFill(fill_slerp, [(0.1, 4)])(seen, gaps, root="lerp")
+    ref = fill_slerp(seen, gaps, root="lerp")
+    np.testing.assert_allclose(s.lrot[~known], ref.lrot[~known], atol=1e-9)
+    np.testing.assert_allclose(s.root_pos[~known], ref.root_pos[~known], atol=1e-9)
+
+
+def test_split_fill_pieces_per_gap_and_its_table_checks():
+    f = M.SplitFill(fill_slerp, [(1.0, 2), (4.0, 8)])
+    assert f.pieces(0.5) == 1  # shorter than any gap scored: whole
+    assert f.pieces(1.0) == 2 and f.pieces(2.0) == 5 and f.pieces(4.0) == 8 and f.pieces(10.0) == 8
+    assert M.SplitFill(fill_slerp, []).pieces(4.0) == 1
+    for bad in ([(1.0, 0)], [(1.0, 1.5)], [(1.0, True)], [(float("nan"), 2)], [(1.0, 2), (1.0, 4)], [(1.0,)], [3]):
+        with pytest.raises(ValueError, match="split table"):
+            M.SplitFill(fill_slerp, bad)
+
+
+def test_split_choice_takes_each_gaps_lowest_error_on_validation_rows():
+    from humangen.pipeline import longgaps as L
+
+    # per (gap, protocol): the blend 6 cm at 1 s and 9 cm at 4 s; 2 pieces 6.5 and 8.5, 4 pieces 7 and 8
+    cm = {"SLERP": (10, 10), L.split_name(1): (6, 9), L.split_name(2): (6.5, 8.5), L.split_name(4): (7, 8)}
+    rows = pd.DataFrame([{"method": m, "gap": g, "gap_s": g / 30, "protocol": p, "pos_cm": v[i] + d}
+                         for m, v in cm.items() for i, g in enumerate((30, 120)) for p in ("keyframes", "context")
+                         for d in (-0.5, 0.5)])
+    table, chosen = L.split_choice(rows, (2, 4))
+    assert chosen == [(1.0, 1), (4.0, 4)] and all(isinstance(p, int) for _, p in chosen)
+    got = table[table.chosen].set_index("gap")
+    assert got.loc[120, "/ blend"] == pytest.approx(8 / 9) and got.loc[120, "ratio"] == pytest.approx(0.8)
+    assert set(table.pieces) == {1, 2, 4} and (table.groupby("gap").chosen.sum() == 1).all()
+    assert L.split_settings({}) == L.SPLIT_PIECES and L.split_settings({"matching": {"pieces": [4, 2]}}) == (1, 2, 4)
+    for bad in ([0], [], [2.5], [True]):
+        with pytest.raises(ValueError, match="pieces must be"):
+            L.split_settings({"matching": {"pieces": bad}})
+
+
+def test_split_grid_and_the_test_splits_blend_use_the_tables(db):
+    from humangen.pipeline import longgaps as L
+
+    match = M.MatchFill(db, k=2)
+    grid = L.split_grid({"keyframes": fill_slerp}, match, [(1.0, 0.5)], [(4.0, 1.0)], pieces=(2, 4))
+    fills = grid["keyframes"]
+    assert list(fills) == ["SLERP", L.BLEND, L.split_name(2), L.split_name(4)]
+    assert fills[L.split_name(4)].pieces(1.0) == 4 and fills[L.split_name(4)].fill.root_table == [(4.0, 1.0)]
+    test = L.blend_methods({"keyframes": fill_slerp}, match, [(1.0, 0.5)], root_table=[(4.0, 1.0)],
+                           split_table=[(1.0, 1), (4.0, 4)])["keyframes"]
+    assert isinstance(test[L.BLEND], M.SplitFill) and test[L.BLEND].table == [(1.0, 1), (4.0, 4)]
+    plain = L.blend_methods({"keyframes": fill_slerp}, match, [(1.0, 0.5)])["keyframes"]
+    assert isinstance(plain[L.BLEND], M.BlendFill)
+
+
+def test_split_tables_are_saved_keyed_and_summarised(db, walks, tmp_path):
+    from humangen.pipeline import longgaps as L
+
+    path = M.save(tmp_path / "db.npz", db, 8, [(1.0, 0.5)], split_table=[(1.0, 1), (4.0, 4)])
+    assert M.load(path, walks[0].skeleton)[3]["split_table"] == [(1.0, 1), (4.0, 4)]
+    old = _rewrite(path, tmp_path / "old.npz", split_table=None)
+    assert M.load(old, walks[0].skeleton)[3]["split_table"] == []  # a file from before: no gap cut
+    bad = _rewrite(path, tmp_path / "bad.npz", split_table=[[4.0, 0]])
+    with pytest.raises(ValueError, match="bad.npz.*split table"):
+        M.load(bad, walks[0].skeleton)
+    blend = M.BlendFill(fill_slerp, M.MatchFill(db, k=2), [(1.0, 0.5)])
+    a, b = M.SplitFill(blend, [(1.0, 4)]), M.SplitFill(blend, [(1.0, 2)])
+    assert rowcache.fill_key(a) != rowcache.fill_key(b) and rowcache.fill_key(a)["split"] == rowcache.fill_key(blend)
+    assert rowcache.fill_key(M.SplitFill(lambda m, g, root="lerp": m, [(1.0, 2)])) is None  # unknown inner fill
+
+    compare = pd.DataFrame({"protocol": ["keyframes"] * 2, "test set": ["Bandai"] * 2, "gap": [30, 120],
+                            "gap_s": [1.0, 4.0], "n": [10, 5], "trials": [3, 2], "walk-mix": [0.5, 0.9],
+                            L.BLEND: [0.45, 0.8], "motion matching": [0.6, 0.85], "blend / walk-mix": [0.9, 0.8 / 0.9]})
+    goal = pd.DataFrame({"met": [True, False]})
+    val = pd.DataFrame({"gap": [30, 120], "gap_s": [1.0, 4.0], "weight": [0.5, 0.75], "chosen": [True, True]})
+    split = pd.DataFrame({"gap": [30, 30, 120, 120], "gap_s": [1.0, 1.0, 4.0, 4.0], "pieces": [1, 4] * 2, "n": 10,
+                          "/ blend": [1.0, 1.1, 1.0, 0.85], "chosen": [True, False, False, True]})
+    text = L.matching_summary(compare, goal, val, 8, None, split)
+    assert "4 pieces at 4 s (0.850x the blend's own validation error, n=10); 1 of the 2 long gaps scored stay whole" \
+        in text
+    whole = split.assign(chosen=[True, False, True, False])
+    assert "every gap stays whole" in L.matching_summary(compare, goal, val, 8, None, whole)

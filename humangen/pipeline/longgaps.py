@@ -12,7 +12,7 @@ import pandas as pd
 from .. import evaluation as E
 from ..datasets import Dataset
 from ..fills import fill_slerp
-from ..matching import BlendFill, MatchFill, Memo, MotionDatabase
+from ..matching import BlendFill, MatchFill, Memo, MotionDatabase, SplitFill
 
 
 def validation_view(ds: Dataset, val_ids) -> Dataset:
@@ -137,12 +137,21 @@ MATCH_KS = (4, 8)  # candidates averaged
 BLEND_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # 0: the in-betweener alone, 1: matching alone
 
 
+SETTINGS = ("ks", "weights", "pieces")
+
+
+def _matching_entries(mix: dict) -> dict:
+    m = (mix or {}).get("matching") or {}
+    if set(m) - set(SETTINGS):
+        raise ValueError(f"mix.matching: unknown entries {sorted(set(m) - set(SETTINGS))}; known: "
+                         f"{', '.join(SETTINGS)}")
+    return m
+
+
 def match_settings(mix: dict) -> tuple[tuple[int, ...], tuple[float, ...]]:
     """(ks, weights) of the validation grid from a profile's `mix.matching` (`ks`, `weights`; MATCH_KS and
     BLEND_WEIGHTS where absent): the smoke profile searches a smaller grid."""
-    m = (mix or {}).get("matching") or {}
-    if set(m) - {"ks", "weights"}:
-        raise ValueError(f"mix.matching: unknown entries {sorted(set(m) - {'ks', 'weights'})}; known: ks, weights")
+    m = _matching_entries(mix)
     ks, weights = tuple(m.get("ks", MATCH_KS)), tuple(float(w) for w in m.get("weights", BLEND_WEIGHTS))
     if not ks or any(isinstance(k, bool) or not isinstance(k, int) or k < 1 for k in ks):
         raise ValueError(f"mix.matching.ks must be integers >= 1, got {list(ks)}")
@@ -190,15 +199,14 @@ def blend_choice(rows: pd.DataFrame, name: str, ks=MATCH_KS, weights=BLEND_WEIGH
     position error (_mean_cm) for each k, and the k whose chosen weights give the lowest mean ratio to SLERP over
     the gaps. Returns (table, k, blend table [(gap s, weight)]): the table has per gap and k every weight's mean
     error and ratio, n placements (both protocols) and which weight was chosen."""
-    mean_cm = _mean_cm
-    slerp = mean_cm(rows[rows.method == "SLERP"])
+    slerp = _mean_cm(rows[rows.method == "SLERP"])
     secs = rows.groupby("gap")["gap_s"].first()
     n = rows[rows.method == "SLERP"].groupby("gap").size()
     parts = []
     for k in ks:
         for w in weights:
             m = name if w == 0 else blend_name(k, w)
-            e = mean_cm(rows[rows.method == m])
+            e = _mean_cm(rows[rows.method == m])
             parts.append(pd.DataFrame({"gap": e.index, "gap_s": secs[e.index].values, "k": k, "weight": w,
                                        "n": n[e.index].values, "SLERP cm": slerp[e.index].values,
                                        "cm": e.values, "ratio": (e / slerp[e.index]).values}))
@@ -232,18 +240,17 @@ def root_grid(inbetween: dict, match: MatchFill, table, weights=ROOT_WEIGHTS) ->
     return out
 
 
-def root_choice(rows: pd.DataFrame, weights=ROOT_WEIGHTS):
-    """From root_grid's evaluation rows on the validation trials: per gap the root weight with the lowest mean joint
-    position error (_mean_cm). Returns (table, root table [(gap s, weight)]): per gap every weight's mean error, its
-    ratio to SLERP and to the blend as it is, n placements (both protocols), and which was chosen. Between the
-    gaps scored, BlendFill interpolates the weight in log gap length, as it does the blend table's."""
+def _per_gap_choice(rows: pd.DataFrame, values, name_of, column: str) -> tuple[pd.DataFrame, list]:
+    """Per gap the value (named name_of(value) in the rows) with the lowest mean joint position error (_mean_cm):
+    (table of every value's mean error, ratio to SLERP and to the blend as it is, n placements (both protocols),
+    which was chosen; [(gap s, chosen value)])."""
     slerp, plain = _mean_cm(rows[rows.method == "SLERP"]), _mean_cm(rows[rows.method == BLEND])
     secs = rows.groupby("gap")["gap_s"].first()
     n = rows[rows.method == "SLERP"].groupby("gap").size()
     parts = []
-    for r in weights:
-        e = _mean_cm(rows[rows.method == root_name(r)])
-        parts.append(pd.DataFrame({"gap": e.index, "gap_s": secs[e.index].values, "root weight": r,
+    for v in values:
+        e = _mean_cm(rows[rows.method == name_of(v)])
+        parts.append(pd.DataFrame({"gap": e.index, "gap_s": secs[e.index].values, column: v,
                                    "n": n[e.index].values, "SLERP cm": slerp[e.index].values, "cm": e.values,
                                    "ratio": (e / slerp[e.index]).values,
                                    "/ blend": (e / plain[e.index]).values}))
@@ -251,21 +258,69 @@ def root_choice(rows: pd.DataFrame, weights=ROOT_WEIGHTS):
     t["chosen"] = False
     t.loc[t.groupby("gap")["cm"].idxmin(), "chosen"] = True
     chosen = t[t.chosen].sort_values("gap")
-    return t, [(float(s), float(r)) for s, r in zip(chosen.gap_s, chosen["root weight"])]
+    return t, [(float(s), v) for s, v in zip(chosen.gap_s, chosen[column])]
 
 
-def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool = True, root_table=()) -> dict:
+def root_choice(rows: pd.DataFrame, weights=ROOT_WEIGHTS):
+    """From root_grid's evaluation rows on the validation trials: per gap the root weight with the lowest mean joint
+    position error (_mean_cm). Returns (table, root table [(gap s, weight)]): per gap every weight's mean error, its
+    ratio to SLERP and to the blend as it is, n placements (both protocols), and which was chosen. Between the
+    gaps scored, BlendFill interpolates the weight in log gap length, as it does the blend table's."""
+    t, chosen = _per_gap_choice(rows, weights, root_name, "root weight")
+    return t, [(s, float(r)) for s, r in chosen]
+
+
+# coarse to fine, a third stage after the blend and root tables, on the same validation placements: how many
+# pieces a long gap (a second and longer) is cut into (1: not cut); a profile's mix.matching.pieces replaces it
+SPLIT_PIECES = (1, 2, 4, 8)
+
+
+def split_settings(mix: dict) -> tuple[int, ...]:
+    """The pieces of the split stage's validation grid (the profile's `mix.matching.pieces`, else SPLIT_PIECES);
+    1 (not cut) is always among them."""
+    pieces = tuple(_matching_entries(mix).get("pieces", SPLIT_PIECES))
+    if not pieces or any(isinstance(p, bool) or not isinstance(p, int) or p < 1 for p in pieces):
+        raise ValueError(f"mix.matching.pieces must be integers >= 1, got {list(pieces)}")
+    return tuple(sorted({1, *pieces}))
+
+
+def split_name(p: int) -> str:
+    return BLEND if p == 1 else f"{BLEND}, {p} pieces"
+
+
+def split_grid(inbetween: dict, match: MatchFill, table, root_table=(), pieces=SPLIT_PIECES) -> dict:
+    """protocol -> {method: fill}: SLERP and the blend (by both tables) with every long gap cut into each number of
+    pieces (split_name; 1: the blend as it is)."""
+    out = {}
+    for p, f in inbetween.items():
+        blend = BlendFill(Memo(f), Memo(match), table, root_table=root_table)
+        out[p] = {"SLERP": fill_slerp}
+        for n in sorted({1, *pieces}):
+            out[p][split_name(n)] = Memo(blend) if n == 1 else SplitFill(blend, [(1e-3, n)])
+    return out
+
+
+def split_choice(rows: pd.DataFrame, pieces=SPLIT_PIECES):
+    """From split_grid's evaluation rows (long gaps only) on the validation trials: per gap the pieces with the
+    lowest mean joint position error (_mean_cm). Returns (table as root_choice's, split table [(gap s, pieces)]):
+    SplitFill leaves a gap shorter than the table's first (a gap not scored here) whole."""
+    t, chosen = _per_gap_choice(rows, sorted({1, *pieces}), split_name, "pieces")
+    return t, [(s, int(n)) for s, n in chosen]
+
+
+def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool = True, root_table=(),
+                  split_table=()) -> dict:
     """protocol -> {method: fill} for the test split: SLERP, the in-betweener (inbetween[protocol]) blended with
-    matching by the tables chosen on validation ("walk-mix + matching": the blend table, then the root table), and
-    matching alone ("motion matching")."""
+    matching by the tables chosen on validation ("walk-mix + matching": the blend table, then the root table, its
+    long gaps then cut by the split table), and matching alone ("motion matching")."""
     out = {}
     for p, f in inbetween.items():
         second = Memo(match)
-        out[p] = {"SLERP": fill_slerp, BLEND: BlendFill(f, second, table, root_table=root_table)}
+        blend = BlendFill(f, second, table, root_table=root_table)
+        out[p] = {"SLERP": fill_slerp, BLEND: SplitFill(blend, split_table) if split_table else blend}
         if with_matching:
             out[p]["motion matching"] = second
     return out
-
 
 
 def matching_comparison(walkmix: pd.DataFrame, per_seed: dict) -> pd.DataFrame:
@@ -289,7 +344,7 @@ def matching_comparison(walkmix: pd.DataFrame, per_seed: dict) -> pd.DataFrame:
 
 
 def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFrame, k: int,
-                     root_val: pd.DataFrame | None = None) -> str:
+                     root_val: pd.DataFrame | None = None, split_val: pd.DataFrame | None = None) -> str:
     """A paragraph from Tables 26a-28: what was chosen on validation, and what the test split says."""
     chosen = val[val.chosen].sort_values("gap")
     picks = ", ".join(f"{r.gap_s:.3g} s: {r.weight:g}" for r in chosen.itertuples())
@@ -309,6 +364,20 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
                          ", ".join(f"{r['root weight']:g} at {r['gap_s']:.3g} s ({r['/ blend']:.3f}x the blend's own "
                                    f"validation error)" for _, r in pulled.iterrows()) +
                          (f"; at the other {rest} gap{'' if rest == 1 else 's'} it stays as it is" if rest else "") + ".")
+    if split_val is not None:
+        sc = split_val[split_val.chosen].sort_values("gap")
+        cut = sc[sc.pieces > 1]
+        if cut.empty:
+            lines.append("Cutting a long gap into pieces (coarse to fine) lowered the blend's validation error at no "
+                         "gap, so every gap stays whole.")
+        else:
+            rest = len(sc) - len(cut)
+            lines.append("Then, coarse to fine, the blend's frames at evenly spaced points become keyframes and the "
+                         "blend fills the pieces between them: " +
+                         ", ".join(f"{int(r.pieces)} pieces at {r.gap_s:.3g} s ({r['/ blend']:.3f}x the blend's own "
+                                   f"validation error, n={int(r.n)})" for _, r in cut.iterrows()) +
+                         (f"; {rest} of the {len(sc)} long gaps scored stay whole" if rest else "") +
+                         "; gaps shorter than the shortest scored stay whole.")
     lines.append("On the test split, the mean over protocols and test sets (CMU 08, CMU 09, Bandai) of each ratio to "
                  "SLERP: " + "; ".join(
         f"{s:.3g} s: walk-mix {r['walk-mix']:.3f}, blend {r[BLEND]:.3f}, matching alone {r['motion matching']:.3f}"

@@ -231,11 +231,11 @@ _add("table_mix_long_gaps", "table", MIX, "42_walk_mix", "Why long gaps fail, on
      "horizontal error in the gap (cm), the root's share of the error, and the footfalls in the gap (contacts "
      "begun: a foot joint below {threshold:g} cm over the reference's floor) against the reference's, their mean "
      "absolute difference and the share of placements with the same count; motion matching alone and its blend "
-     "with the walk-mix model (Tables 26a and 26b) are the last two methods.", "Table 24")
+     "with the walk-mix model (Tables 26a-26c) are the last two methods.", "Table 24")
 _add("fig23_mix_long_gaps", "figure", MIX, "42_walk_mix", "Where the error of a gap lies, on the {model} model's "
      "validation trials: mean joint position error (solid) and the root's horizontal error (dashed) against the "
      "position in the gap, SLERP grey, the model green and each ablation of Table 16, motion matching and its "
-     "blend (Tables 26a and 26b) in a colour of its own; one column per gap, one row per protocol.", "Figure 23")
+     "blend (Tables 26a-26c) in a colour of its own; one column per gap, one row per protocol.", "Figure 23")
 _add("table_mix_matching_validation", "table", MIX, "42_walk_mix", "Motion matching (humangen.matching) chosen "
      "on the validation trials of Table 24 (its database: the other training trials and their mirror images): per "
      "gap and number of candidates k, each blend weight's mean joint position error (0: the "
@@ -247,8 +247,14 @@ _add("table_mix_root_validation", "table", MIX, "42_walk_mix", "The blend's root
      "toward the keyframes' straight line (0: the blend as Table 26a chose it, 1: the straight line; its height "
      "stays), its mean joint position error (the mean of the two protocols' means), its ratio to SLERP's and to "
      "the blend's own on the same n placements, and the weight chosen per gap.", "Table 26b")
+_add("table_mix_split_validation", "table", MIX, "42_walk_mix", "Coarse to fine, chosen after Tables 26a and 26b "
+     "on the same validation placements, gaps of a second and longer only: per gap, each number of pieces the gap "
+     "is cut into (the blend's frames at evenly spaced points inside it taken as keyframes, the blend filling the "
+     "pieces between them; 1: the gap whole), its mean joint position error (the mean of the two protocols' "
+     "means), its ratio to SLERP's and to the blend's own on the same n placements, and the pieces chosen per "
+     "gap.", "Table 26c")
 _add("table_mix_matching", "table", MIX, "42_walk_mix", "The walk-mix model blended with motion matching by "
-     "the choice of Tables 26a and 26b (walk-mix + matching) against the model alone and matching alone, on "
+     "the choice of Tables 26a-26c (walk-mix + matching) against the model alone and matching alone, on "
      "walk-mix's test split: "
      "each one's ratio to SLERP per protocol, test set and gap, the blend's paired 95% interval (lo, hi) over n "
      "placements and trials, its range over the {seeds} training seeds of the walk-mix model (each blended the "
@@ -261,8 +267,8 @@ _add("eval_windows_mix", "rows", MIX, "42_walk_mix", "Every gap placement's metr
 _add("inbetween_mix", "model", MIX, "42_walk_mix", "The in-betweener trained on every walking dataset: "
      "`humangen inpaint`'s default model (weights and config, no optimiser state).", role="mix_model")
 _add("inbetween_mix_match", "database", MIX, "42_walk_mix", "Motion matching's database (the walk-mix model's "
-     "training trials, float32 quaternions and roots), with Table 26a's k and blend weights and Table 26b's root "
-     "weights: `humangen inpaint` blends its default model with it.", role="mix_matching")
+     "training trials, float32 quaternions and roots), with Table 26a's k and blend weights, Table 26b's root "
+     "weights and Table 26c's pieces: `humangen inpaint` blends its default model with it.", role="mix_matching")
 
 
 # --- 43_claims --------------------------------------------------------------------------------------------------
