@@ -230,12 +230,12 @@ def cmd_inpaint(args) -> int:
             db, k, table, info = load(match_path, body)
             want, have = info["meta"].get("model"), model_digest(trained["model"])
             if want and want != have:  # its weights per gap were chosen on validation for another model
-                raise ValueError(f"{_shown(match_path)}: its blend and root weights were chosen for another model "
-                                 f"(weights {want}), not {_shown(ckpt)} ({have}); rerun notebook 42 (`make report`) or "
-                                 "pass --match none")
+                raise ValueError(f"{_shown(match_path)}: its blend and root weights and pieces were chosen for "
+                                 f"another model (weights {want}), not {_shown(ckpt)} ({have}); rerun notebook 42 "
+                                 "(`make report`) or pass --match none")
             fill = BlendFill(fill, MatchFill(db, k=k), table, root_table=info["root_table"])
-            if info["split_table"]:
-                fill = SplitFill(fill, info["split_table"])
+            if any(p > 1 for _, p in info["split_table"]):
+                fill = SplitFill(fill, info["split_table"], fps=rate)  # the cuts on the model's frames
             straight = [f"{g:g} s: {w:g}" for g, w in info["root_table"] if w > 0]
             cut = [f"{g:g} s: {p}" for g, p in info["split_table"] if p > 1]
             blended = f", blended with motion matching ({_shown(match_path)}, k={k}" + (

@@ -351,16 +351,28 @@ class BlendFill:
 
 def _check_pieces(table, what: str = "split table") -> list[tuple[float, int]]:
     """[(gap seconds, pieces)] sorted by gap; pieces an integer >= 1 (anything else is an error naming the table)."""
+    def bad():
+        return ValueError(f"{what} must hold (gap seconds > 0, pieces an integer >= 1) pairs, one per gap, got "
+                          f"{table!r}")
+
     try:
-        pairs = [(float(g), p) for g, p in table]
+        pairs = [(g, p) for g, p in table]
     except (TypeError, ValueError):
-        raise ValueError(f"{what} must hold (gap seconds, pieces) pairs, got {table!r}") from None
-    gaps = [g for g, _ in pairs]
-    if any(not (np.isfinite(g) and g > 0) or isinstance(p, bool) or not float(p).is_integer() or p < 1
-           for g, p in pairs) or len(set(gaps)) < len(gaps):
-        raise ValueError(f"{what} must hold (gap seconds > 0, pieces an integer >= 1) pairs, one per gap, got "
-                         f"{table!r}")
-    return sorted((g, int(p)) for g, p in pairs)
+        raise bad() from None
+    out = []
+    for g, p in pairs:
+        if isinstance(g, (bool, str)) or isinstance(p, (bool, str)):
+            raise bad()
+        try:
+            g, p = float(g), float(p)
+        except (TypeError, ValueError):
+            raise bad() from None
+        if not (np.isfinite(g) and g > 0 and p.is_integer() and p >= 1):
+            raise bad()
+        out.append((g, int(p)))
+    if len({g for g, _ in out}) < len(out):
+        raise bad()
+    return sorted(out)
 
 
 class SplitFill:
@@ -370,12 +382,18 @@ class SplitFill:
     but averages them; the in-betweener is at its best on gaps a fraction as long, once both ends of one are known.
 
     table: [(gap seconds, pieces)], chosen on validation (pipeline.longgaps.split_choice); a gap shorter than its
-    first entry is not split, between entries the pieces are interpolated in log gap length and rounded, past the
-    last they stay the last's; a gap is never cut into more pieces than it has frames to stand on.
+    first entry is not split, any other takes the pieces of the entry nearest in log gap length; a gap is never cut
+    into pieces with no frame of their own to fill. fps: the frame rate `fill` works at (an in-betweener resamples
+    a motion to its model's): each cut snaps to the nearest frame that lies on a frame of that rate too (several
+    may snap to one; none inside the gap: it stays whole); None: the motion's own.
     """
 
-    def __init__(self, fill, table, name: str | None = None):
+    def __init__(self, fill, table, name: str | None = None, fps: float | None = None):
         self.fill, self.table = fill, _check_pieces(table)
+        if fps is not None and not (isinstance(fps, (int, float)) and not isinstance(fps, bool)
+                                    and np.isfinite(fps) and fps > 0):
+            raise ValueError(f"SplitFill: fps must be a positive number or None, got {fps!r}")
+        self.fps = None if fps is None else float(fps)
         self.name = name or getattr(fill, "name", "split")
         if hasattr(fill, "context"):
             self.context = fill.context
@@ -383,32 +401,48 @@ class SplitFill:
     def pieces(self, gap_s: float) -> int:
         if not self.table or gap_s < self.table[0][0] * (1 - 1e-9):
             return 1
-        return max(1, int(round(_interp_log(self.table, gap_s))))
+        g = np.log([g for g, _ in self.table])
+        return self.table[int(np.argmin(np.abs(g - np.log(gap_s))))][1]
+
+    def cuts(self, a: int, b: int, fps: float) -> list[int]:
+        """Gap (a, b)'s ends and cut frames, in order (only a and b: not cut)."""
+        n = b - a - 1  # missing frames, as gap_s counts them
+        p = min(self.pieces(max(n, 1) / fps), (n + 1) // 2)  # each piece keeps a frame of its own to fill
+        if p < 2:
+            return [a, b]
+        inner = np.arange(a + 2, b - 1)  # a cut leaves a frame to fill on either side
+        if self.fps is not None and not np.isclose(self.fps, fps):
+            on = inner * (self.fps / fps)
+            inner = inner[np.abs(on - np.round(on)) < 1e-6]  # a frame of the fill's rate as well
+        want = a + np.arange(1, p) * ((b - a) / p)
+        if not inner.size:
+            return [a, b]
+        return [a, *sorted({int(inner[np.argmin(np.abs(inner - w))]) for w in want}), b]
 
     def __call__(self, motion: Motion, gaps, root: str = "lerp") -> Motion:
         check_gaps(motion.n_frames, gaps)
         one = self.fill(motion, gaps, root)
-        sub, split = [], False
+        sub = []
         for a, b in gaps:
-            p = min(self.pieces(max(b - a - 1, 1) / motion.fps), max(b - a - 1, 1))  # missing frames, as gap_s
-            cuts = sorted({a + int(round(i * (b - a) / p)) for i in range(p + 1)})
-            sub += list(zip(cuts[:-1], cuts[1:]))
-            split |= len(cuts) > 2
-        if not split:
+            c = self.cuts(a, b, motion.fps)
+            sub += list(zip(c[:-1], c[1:]))
+        if len(sub) == len(gaps):
             return one
-        # `one` holds the coarse frames at the cuts; every other frame of the gaps is filled again
+        # one call over every gap's pieces, so each piece's fill still sees the other gaps' frames as unknown; `one`
+        # holds the coarse frames at the cuts
         return self.fill(one, sub, root)
 
 
 class Memo:
-    """A fill that remembers its last few answers: the evaluation hands every method the same motion object, so
-    blends of one fill at several weights compute it once (a SplitFill asks for a second motion in between)."""
+    """A fill that remembers its last KEEP answers: the evaluation hands every method the same motion object, so
+    blends of one fill at several weights compute it once. KEEP 4: longgaps.split_grid's three SplitFills each ask
+    for one more motion (their cut one) between the calls on the original."""
 
     KEEP = 4
 
     def __init__(self, fill):
         self.inner = fill
-        self._last: list = []  # [(motion, key, answer)], newest last
+        self._last: list = []  # [(motion, key, answer)], oldest first
         if hasattr(fill, "context"):
             self.context = fill.context
 
@@ -418,7 +452,7 @@ class Memo:
             if m is motion and k == key:
                 return answer.copy()
         answer = self.inner(motion, gaps, root)
-        self._last = [*self._last[1 - self.KEEP:], (motion, key, answer)]  # holds the motion: its id stays its own
+        self._last = (self._last + [(motion, key, answer)])[-self.KEEP:]  # holds the motion: its id stays its own
         return answer.copy()
 
 

@@ -322,6 +322,30 @@ def test_the_default_model_is_blended_with_motion_matching_unless_told_not_to(tm
     assert err[None] < hold and err["none"] < hold
 
 
+def test_a_split_table_cuts_a_gap_of_a_file_at_another_rate_on_the_models_frames(tmp_path, capsys):
+    """08_03 is at 120 fps, the default model at 30: the second pass resamples every piece, so each cut must lie on a
+    model frame (else its keyframe would be built from frames of the piece before it)."""
+    if not (cli.DEFAULT_MODEL.exists() and cli.DEFAULT_MATCH.exists()):
+        pytest.skip(f"{cli.DEFAULT_MATCH} is written by the paper profile's notebook 42")
+    from humangen import matching
+    from humangen.retarget import shared_body
+
+    db, k, table, info = matching.load(cli.DEFAULT_MATCH, shared_body())
+    cut = matching.save(tmp_path / "cut.npz", db, k, table, info["meta"], info["root_table"], [(0.5, 4)])
+    whole = matching.save(tmp_path / "whole.npz", db, k, table, info["meta"], info["root_table"], [(0.5, 1)])
+    outs = {}
+    for name, path in (("cut", cut), ("whole", whole)):
+        out = tmp_path / f"{name}.bvh"
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:220", "--match", str(path), "-o", str(out)]) == 0
+        said = capsys.readouterr().out
+        assert ("long gaps cut into pieces, coarse to fine, at 0.5 s: 4" in said) == (name == "cut"), said
+        outs[name] = read_bvh(out)
+    a, b = outs["cut"], outs["whole"]
+    np.testing.assert_array_equal(a.lrot[:100], b.lrot[:100])  # known frames stay
+    np.testing.assert_array_equal(a.lrot[220:], b.lrot[220:])
+    assert np.isfinite(a.lrot).all() and np.abs(a.lrot[100:220] - b.lrot[100:220]).max() > 1e-4  # refilled
+
+
 def test_match_errors_are_clear(tmp_path, capsys):
     out = tmp_path / "o.bvh"
     assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--match", str(tmp_path / "absent.npz"),

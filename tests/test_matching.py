@@ -159,6 +159,18 @@ def test_memo_computes_once_per_motion_object(walks):
     assert len(calls) == 1 and np.isfinite(again.lrot).all() and not (again.lrot == 0).all()
     memo(m.copy(), [(3, 9)])
     assert len(calls) == 2
+    # the last KEEP answers: the first motion's is still there after others, and the oldest goes first
+    others = [m.copy() for _ in range(M.Memo.KEEP)]
+    memo(others[0], [(3, 9)])
+    memo(m, [(3, 9)])
+    assert len(calls) == 3
+    for o in others[1:]:
+        memo(o, [(3, 9)])
+    assert len(calls) == 3 + M.Memo.KEEP - 1
+    memo(m, [(3, 9)])  # pushed out by the three newer ones and others[0]'s
+    assert len(calls) == 3 + M.Memo.KEEP
+    memo(m, [(3, 9)], root="true")  # another root: another answer
+    assert len(calls) == 4 + M.Memo.KEEP
 
 
 def test_file_round_trip_gives_the_same_database(db, tmp_path, walks):
@@ -394,11 +406,27 @@ def test_split_fill_fills_the_pieces_between_the_coarse_fills_frames(db, walks):
 def test_split_fill_pieces_per_gap_and_its_table_checks():
     f = M.SplitFill(fill_slerp, [(1.0, 2), (4.0, 8)])
     assert f.pieces(0.5) == 1  # shorter than any gap scored: whole
-    assert f.pieces(1.0) == 2 and f.pieces(2.0) == 5 and f.pieces(4.0) == 8 and f.pieces(10.0) == 8
+    # the entry nearest in log gap length: a count that was scored, never one in between
+    assert f.pieces(1.0) == 2 and f.pieces(1.9) == 2 and f.pieces(2.1) == 8 and f.pieces(10.0) == 8
     assert M.SplitFill(fill_slerp, []).pieces(4.0) == 1
-    for bad in ([(1.0, 0)], [(1.0, 1.5)], [(1.0, True)], [(float("nan"), 2)], [(1.0, 2), (1.0, 4)], [(1.0,)], [3]):
+    # cuts: evenly spaced, each piece keeps a frame of its own to fill; at another rate than the fill's, on its frames
+    g = M.SplitFill(fill_slerp, [(0.01, 4)])
+    assert g.cuts(10, 51, 30.0) == [10, 20, 30, 41, 51]
+    assert g.cuts(0, 4, 30.0) == [0, 2, 4] and g.cuts(0, 3, 30.0) == [0, 3]  # 3 missing frames: 2 pieces; 2: whole
+    assert M.SplitFill(fill_slerp, [(0.01, 8)]).cuts(0, 9, 30.0) == [0, 2, 4, 7, 9]  # 8 missing frames: 4 pieces
+    h = M.SplitFill(fill_slerp, [(0.01, 4)], fps=30.0)
+    assert h.cuts(99, 220, 120.0) == [99, 128, 160, 188, 220] and all(c % 4 == 0 for c in h.cuts(99, 220, 120.0)[1:-1])
+    assert h.cuts(99, 220, 30.0) == g.cuts(99, 220, 30.0)  # at the fill's own rate: any frame
+    odd = M.SplitFill(fill_slerp, [(0.01, 4)], fps=29.0)
+    assert odd.cuts(0, 29, 30.0) == [0, 29]  # no frame inside shared with 29 fps: whole
+    assert odd.cuts(0, 40, 30.0) == [0, 30, 40]  # one (frame 30 = 29 at 29 fps): every cut snaps to it
+    for bad in ([(1.0, 0)], [(1.0, 1.5)], [(1.0, True)], [(float("nan"), 2)], [(1.0, 2), (1.0, 4)], [(1.0,)], [3],
+                [(1.0, "2")], [(1.0, None)], "x", [("1", 2)], [(True, 2)], None):
         with pytest.raises(ValueError, match="split table"):
             M.SplitFill(fill_slerp, bad)
+    for bad in (0, -30.0, float("nan"), True, "30"):
+        with pytest.raises(ValueError, match="fps must be"):
+            M.SplitFill(fill_slerp, [(1.0, 2)], fps=bad)
 
 
 def test_split_choice_takes_each_gaps_lowest_error_on_validation_rows():
@@ -433,6 +461,8 @@ def test_split_grid_and_the_test_splits_blend_use_the_tables(db):
     assert isinstance(test[L.BLEND], M.SplitFill) and test[L.BLEND].table == [(1.0, 1), (4.0, 4)]
     plain = L.blend_methods({"keyframes": fill_slerp}, match, [(1.0, 0.5)])["keyframes"]
     assert isinstance(plain[L.BLEND], M.BlendFill)
+    whole = L.blend_methods({"keyframes": fill_slerp}, match, [(1.0, 0.5)], split_table=[(1.0, 1)])["keyframes"]
+    assert isinstance(whole[L.BLEND], M.BlendFill)  # cuts nothing: the blend as it is, its rows reused
 
 
 def test_split_tables_are_saved_keyed_and_summarised(db, walks, tmp_path):
@@ -458,7 +488,7 @@ def test_split_tables_are_saved_keyed_and_summarised(db, walks, tmp_path):
     split = pd.DataFrame({"gap": [30, 30, 120, 120], "gap_s": [1.0, 1.0, 4.0, 4.0], "pieces": [1, 4] * 2, "n": 10,
                           "/ blend": [1.0, 1.1, 1.0, 0.85], "chosen": [True, False, False, True]})
     text = L.matching_summary(compare, goal, val, 8, None, split)
-    assert "4 pieces at 4 s (0.850x the blend's own validation error, n=10); 1 of the 2 long gaps scored stay whole" \
+    assert "4 pieces at 4 s (0.850x the blend's own validation error, n=10); 1 of the 2 long gaps scored stays whole" \
         in text
     whole = split.assign(chosen=[True, False, True, False])
     assert "every gap stays whole" in L.matching_summary(compare, goal, val, 8, None, whole)

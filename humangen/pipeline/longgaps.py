@@ -152,6 +152,9 @@ def match_settings(mix: dict) -> tuple[tuple[int, ...], tuple[float, ...]]:
     """(ks, weights) of the validation grid from a profile's `mix.matching` (`ks`, `weights`; MATCH_KS and
     BLEND_WEIGHTS where absent): the smoke profile searches a smaller grid."""
     m = _matching_entries(mix)
+    for key in ("ks", "weights"):
+        if key in m and not isinstance(m[key], (list, tuple)):
+            raise ValueError(f"mix.matching.{key} must be a list, got {m[key]!r}")
     ks, weights = tuple(m.get("ks", MATCH_KS)), tuple(float(w) for w in m.get("weights", BLEND_WEIGHTS))
     if not ks or any(isinstance(k, bool) or not isinstance(k, int) or k < 1 for k in ks):
         raise ValueError(f"mix.matching.ks must be integers >= 1, got {list(ks)}")
@@ -278,7 +281,10 @@ SPLIT_PIECES = (1, 2, 4, 8)
 def split_settings(mix: dict) -> tuple[int, ...]:
     """The pieces of the split stage's validation grid (the profile's `mix.matching.pieces`, else SPLIT_PIECES);
     1 (not cut) is always among them."""
-    pieces = tuple(_matching_entries(mix).get("pieces", SPLIT_PIECES))
+    pieces = _matching_entries(mix).get("pieces", SPLIT_PIECES)
+    if not isinstance(pieces, (list, tuple)):
+        raise ValueError(f"mix.matching.pieces must be a list of integers >= 1, got {pieces!r}")
+    pieces = tuple(pieces)
     if not pieces or any(isinstance(p, bool) or not isinstance(p, int) or p < 1 for p in pieces):
         raise ValueError(f"mix.matching.pieces must be integers >= 1, got {list(pieces)}")
     return tuple(sorted({1, *pieces}))
@@ -317,7 +323,8 @@ def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool 
     for p, f in inbetween.items():
         second = Memo(match)
         blend = BlendFill(f, second, table, root_table=root_table)
-        out[p] = {"SLERP": fill_slerp, BLEND: SplitFill(blend, split_table) if split_table else blend}
+        cut = any(n > 1 for _, n in split_table)  # a table that cuts nothing: the blend's own rows, reused
+        out[p] = {"SLERP": fill_slerp, BLEND: SplitFill(blend, split_table) if cut else blend}
         if with_matching:
             out[p]["motion matching"] = second
     return out
@@ -376,7 +383,8 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
                          "blend fills the pieces between them: " +
                          ", ".join(f"{int(r.pieces)} pieces at {r.gap_s:.3g} s ({r['/ blend']:.3f}x the blend's own "
                                    f"validation error, n={int(r.n)})" for _, r in cut.iterrows()) +
-                         (f"; {rest} of the {len(sc)} long gaps scored stay whole" if rest else "") +
+                         (f"; {rest} of the {len(sc)} long gaps scored {'stays' if rest == 1 else 'stay'} whole"
+                          if rest else "") +
                          "; gaps shorter than the shortest scored stay whole.")
     lines.append("On the test split, the mean over protocols and test sets (CMU 08, CMU 09, Bandai) of each ratio to "
                  "SLERP: " + "; ".join(

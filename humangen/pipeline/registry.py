@@ -248,7 +248,7 @@ _add("table_mix_root_validation", "table", MIX, "42_walk_mix", "The blend's root
      "stays), its mean joint position error (the mean of the two protocols' means), its ratio to SLERP's and to "
      "the blend's own on the same n placements, and the weight chosen per gap.", "Table 26b")
 _add("table_mix_split_validation", "table", MIX, "42_walk_mix", "Coarse to fine, chosen after Tables 26a and 26b "
-     "on the same validation placements, gaps of a second and longer only: per gap, each number of pieces the gap "
+     "on the same validation placements, the long gaps of Table 24 only: per gap, each number of pieces the gap "
      "is cut into (the blend's frames at evenly spaced points inside it taken as keyframes, the blend filling the "
      "pieces between them; 1: the gap whole), its mean joint position error (the mean of the two protocols' "
      "means), its ratio to SLERP's and to the blend's own on the same n placements, and the pieces chosen per "

@@ -75,7 +75,7 @@ def fill_key(fill) -> dict | None:
     if isinstance(fill, M.SplitFill):
         inner = fill_key(fill.fill)
         return None if inner is None else {"split": inner, "table": [list(r) for r in fill.table],
-                                           "code": dict(_match_code())}
+                                           "fps": fill.fps, "code": dict(_match_code())}
     if fill in (F.fill_slerp, F.fill_hold, F.fill_lerp):
         return {"function": fill.__name__}
     if isinstance(fill, F.RetargetedFill):
