@@ -511,3 +511,25 @@ def test_a_broken_profile_is_one_line_naming_the_file(tmp_path, text, msg):
 def test_profile_sizes_must_be_positive(tmp_path, path, value):
     with pytest.raises(profiles.ProfileError, match=f"{path} must be a positive"):
         profiles.load_profile(smoke_with(tmp_path, path, value))
+
+
+def test_a_models_copy_and_rows_written_twice_are_the_same_bytes(tmp_path):
+    """make report rewrites them on every run: the same contents must be the same file, so git sees no change."""
+    import time
+
+    import torch
+
+    from humangen import checkpoints
+    from humangen.pipeline.artifacts import Outputs
+
+    ck = {"config": {"fps": 30.0}, "model": {"w": torch.arange(6.0).reshape(2, 3)}, "optimizer": {"x": 1}}
+    out = Outputs(tmp_path, "42_walk_mix")
+    rows = pd.DataFrame({"method": ["SLERP"] * 3, "pos_cm": [1.0, 2.5, 3.25]})
+    first = [out.save_model(ck, "mix_model", "inbetween").read_bytes(), out.save_rows(rows, "mix_rows").read_bytes()]
+    time.sleep(1.1)  # a gzip header with a time in it would differ now
+    again = [out.save_model(ck, "mix_model", "inbetween").read_bytes(), out.save_rows(rows, "mix_rows").read_bytes()]
+    assert first == again
+    back = checkpoints.load(out.path("mix_model"), "inbetween")  # still checkpoints.save's format, optimiser dropped
+    assert back["format"] == checkpoints.FORMATS["inbetween"] and "optimizer" not in back
+    assert torch.equal(back["model"]["w"], ck["model"]["w"])
+    pd.testing.assert_frame_equal(pd.read_csv(out.path("mix_rows")), rows)

@@ -6,6 +6,7 @@ what a key may be, its caption and its number come from `registry`.
 from __future__ import annotations
 
 import fcntl
+import gzip
 import json
 import os
 from pathlib import Path
@@ -98,20 +99,34 @@ class Outputs:
         """Per-window evaluation rows as gzipped CSV (kept for anyone recomputing the summaries), recorded."""
         a = self.artifact(role, **values)
         path = self.dir / a.file
+        # no time and no (temporary, random) file name in the gzip header: the same rows, the same bytes
+        data = gzip.compress(rows.to_csv(index=False, float_format="%.6g").encode(), mtime=0)
         with atomic_path(path) as tmp:
-            rows.to_csv(tmp, index=False, compression="gzip", float_format="%.6g")
+            Path(tmp).write_bytes(data)
         self._record(a, values)
         return path
 
     def save_model(self, ck: dict, role: str, kind: str, **values) -> Path:
-        """A small copy of a checkpoint (no optimiser state, RNG or history), recorded."""
+        """A small copy of a checkpoint (no optimiser state, RNG or history), recorded; in checkpoints.save's format,
+        but serialised in memory first: torch names the archive inside after the file it writes, and the temporary
+        file's name is random, so the same model would be other bytes on every run."""
+        import io
+
+        import torch
+
         from .. import checkpoints
 
         a = self.artifact(role, **values)
         small = {k: v for k, v in ck.items() if k not in ("optimizer", "rng", "history", "format", "torch")}
-        checkpoints.save(self.dir / a.file, kind, small)
+        small = {"format": checkpoints.FORMATS[kind], "torch": str(torch.__version__), **small}
+        checkpoints.plain(small.get("config", {}), f"{a.file}: config")
+        buf = io.BytesIO()
+        torch.save(small, buf)
+        path = self.dir / a.file
+        with atomic_path(path) as tmp:
+            Path(tmp).write_bytes(buf.getvalue())
         self._record(a, values)
-        return self.dir / a.file
+        return path
 
     def save_with(self, role: str, write, **values) -> Path:
         """An artefact that `write(path)` writes (atomically itself), recorded."""
