@@ -2,9 +2,11 @@
 the ratio and checks the two fills are equal bit for bit.
 
 The replaced path (`PerLength` below) computed the start-pose, end-pose and start-velocity costs of every candidate
-once per candidate length (five warps: five times per gap); the code computes each over the database once per gap
-and reads it at every length's starts and ends. Notebook 42 runs this search on every placement of every blend it
-scores, one thread: most of its cold time.
+once per candidate length (five warps: five times per gap), the turn's yaw from all nine entries of each candidate's
+heading-to-heading rotation, and sorted every candidate's cost to take the k lowest. The code computes each pose
+cost over the database once per gap and reads it at every length's starts and ends, the yaw from the four entries
+it reads, and the k lowest from a partition (ties kept in order, as the stable sort keeps them). Notebook 42 runs
+this search on every placement of every blend it scores, one thread: most of its cold time.
 
 The database and k are the shipped ones (reports/models/inbetween_mix_match.npz, written by notebook 42); the gaps
 are placed on its validation trials (the file records them), 8, 30, 60 and 120 frames, each with one and with ten
@@ -35,7 +37,7 @@ SHIPPED = paths.ROOT / "reports" / "models" / "inbetween_mix_match.npz"
 
 
 class PerLength(M.MatchFill):
-    """MatchFill with the candidates' costs computed per candidate length, as before this change."""
+    """MatchFill with the candidates' costs computed per candidate length and fully sorted, as before."""
 
     def candidates(self, qa, qb, va, disp, turn, length):
         db = self.db
@@ -99,7 +101,8 @@ def main() -> None:
                for x, y in zip(outs_new, outs_old))
     print(f"motion matching, k={k}, database {db.n_frames} frames, {len(cases)} gaps ({', '.join(map(str, GAPS))} "
           f"frames) on {len(info['meta']['validation'])} validation trials, best of {a.repeats}:")
-    print(f"  costs per candidate length {t_old:.2f} s, once per gap {t_new:.2f} s: {t_old / t_new:.2f}x; "
+    print(f"  the path before (costs per candidate length, full sort) {t_old:.2f} s, the code {t_new:.2f} s: "
+          f"{t_old / t_new:.2f}x; "
           f"fills bit-equal: {same}")
     if not same:
         sys.exit("the two searches gave different fills")

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -174,10 +175,15 @@ class MatchFill:
             c = pose_a[s] + pose_b[e]
             if vel is not None:
                 c += vel[s]
-            d = np.einsum("sij,sj->si", db.H[s], db.root[e] - db.root[s]) * db.skeleton.unit_cm
+            hs, he = db.H[s], db.H[e]
+            d = np.einsum("sij,sj->si", hs, db.root[e] - db.root[s]) * db.skeleton.unit_cm
             d[:, rot.CANONICAL_UP] = 0.0
             c += ((d - disp) ** 2).sum(1) / max(length, 1.0)
-            dy = _yaw(np.einsum("sij,skj->sik", db.H[e], db.H[s])) - turn
+
+            def dot(i, k):  # entry (i, k) of H[e] H[s]^T: _yaw reads four of the nine, each the same three-term sum
+                return np.einsum("sj,sj->s", he[:, i], hs[:, k])
+
+            dy = np.arctan2(dot(0, 2) - dot(2, 0), dot(0, 0) + dot(2, 2)) - turn
             c += W_TURN * np.angle(np.exp(1j * dy)) ** 2 + W_WARP * np.log(lc / length) ** 2
             costs.append(c)
             starts.append(s)
@@ -186,7 +192,9 @@ class MatchFill:
             raise ValueError(f"motion matching: no database clip holds {int(round(length * min(self.warps)))} frames "
                              f"(the gap at the database's {db.fps:g} fps)")
         c, s, lc = np.concatenate(costs), np.concatenate(starts), np.concatenate(lens)
-        best = np.argsort(c, kind="stable")[:self.k]
+        # the k lowest, ties by position: a stable sort of all the costs, read from the few at or below the k-th
+        idx = np.flatnonzero(c <= np.partition(c, self.k - 1)[self.k - 1]) if c.size > self.k else np.arange(c.size)
+        best = idx[np.argsort(c[idx], kind="stable")][:self.k]
         return [(int(s[i]), int(lc[i])) for i in best]
 
     def _segment(self, s: int, lc: int, n: int):
@@ -479,12 +487,18 @@ def save(path, db: MotionDatabase, k: int, table, meta: dict | None = None, root
             "root_table": [list(map(float, r)) for r in root_table],
             "split_table": [[float(g), int(p)] for g, p in _check_pieces(split_table)],
             "frames": int(keep.sum()), "meta": dict(meta or {})}
+    arrays = {"quat": db.quat[keep], "root": db.root[keep].astype(np.float32), "clip": db.clip[keep] // per,
+              "info": np.frombuffer(json.dumps(info, default=str).encode(), dtype=np.uint8)}
     path = Path(path)
     with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, quat=db.quat[keep], root=db.root[keep].astype(np.float32),
-                                clip=db.clip[keep] // per,
-                                info=np.frombuffer(json.dumps(info, default=str).encode(), dtype=np.uint8))
+        # np.savez_compressed's layout (np.load reads it), with a fixed time on each member: its own stamps the
+        # clock, so the same database would be other bytes on every run
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for name, arr in arrays.items():
+                member = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                member.compress_type = zipfile.ZIP_DEFLATED
+                with zf.open(member, "w", force_zip64=True) as fh:
+                    np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
     return path
 
 
@@ -493,7 +507,6 @@ def load(path, skeleton: Skeleton) -> tuple[MotionDatabase, int, list, dict]:
     checked); info["root_table"]: BlendFill's root table, info["split_table"]: SplitFill's table (each empty in a
     file written before it existed). A missing,
     damaged or inconsistent file is an error naming it and what is wrong."""
-    import zipfile
     import zlib
 
     path = Path(path)

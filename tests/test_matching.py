@@ -181,6 +181,11 @@ def test_file_round_trip_gives_the_same_database(db, tmp_path, walks):
     assert not list(tmp_path.glob("*.tmp"))
     path = M.save(tmp_path / "db.npz", db, 8, [(1.0, 0.5)], root_table=[(2.0, 0.0), (4.0, 1.0)])
     assert M.load(path, walks[0].skeleton)[3]["root_table"] == [(2.0, 0.0), (4.0, 1.0)]
+    import time
+
+    first = path.read_bytes()
+    time.sleep(2.1)  # zip members stamped with the clock (two-second resolution) would differ now
+    assert M.save(path, db, 8, [(1.0, 0.5)], root_table=[(2.0, 0.0), (4.0, 1.0)]).read_bytes() == first
 
 
 def test_bad_files_and_inputs_are_named_errors(db, tmp_path, walks, cmu):
