@@ -491,8 +491,8 @@ def save(path, db: MotionDatabase, k: int, table, meta: dict | None = None, root
               "info": np.frombuffer(json.dumps(info, default=str).encode(), dtype=np.uint8)}
     path = Path(path)
     with atomic_path(path) as tmp:
-        # np.savez_compressed's layout (np.load reads it), with a fixed time on each member: its own stamps the
-        # clock, so the same database would be other bytes on every run
+        # np.savez_compressed's layout (np.load reads it), each member with a fixed time written out, so the same
+        # database is the same bytes without relying on how numpy's writer dates its members
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
             for name, arr in arrays.items():
                 member = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))

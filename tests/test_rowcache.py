@@ -58,3 +58,15 @@ def test_another_input_is_another_entry_and_a_damaged_one_an_error(ds, tmp_path)
     f.write_bytes(f.read_bytes()[:-8] + b"damaged!")
     with pytest.raises(modelstore.StoreError, match="do not verify"):
         rowcache.evaluate(ds, {"SLERP": fill_slerp}, GAPS, "keyframes", 8.0, store=tmp_path)
+
+
+def test_whole_seconds_come_back_as_the_floats_they_were(ds, tmp_path):
+    """A gap of exactly one second: its gap_s is 1.0 in every row, which the CSV writes as 1; read back it must stay
+    a float, or a table of it prints otherwise than a computed one."""
+    fps = ds.motions[ds.test_ids[0]].fps
+    gap = int(fps)
+    fresh = E.evaluate(ds, {"hold": fill_hold}, [gap], protocol="keyframes", stride_scale=4.0)
+    assert (fresh.gap_s == 1.0).all() and fresh.gap_s.dtype == float
+    rowcache.evaluate(ds, {"hold": fill_hold}, [gap], "keyframes", 4.0, store=tmp_path)
+    again = rowcache.evaluate(ds, {"hold": fill_hold}, [gap], "keyframes", 4.0, store=tmp_path)
+    pd.testing.assert_frame_equal(again, fresh, check_exact=True)

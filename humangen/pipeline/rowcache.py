@@ -126,7 +126,10 @@ class RowCache:
         else:
             raise modelstore.StoreError(f"{data}: stored evaluation rows that do not verify against {rec.name}: "
                                         "delete both and the next run scores the method again")
-        rows = pd.read_csv(data, dtype=STR_COLUMNS, keep_default_na=False, na_values=[""])
+        # seconds and metrics as the evaluation makes them, floats, even where every value is whole (gaps of 1, 2
+        # and 4 s): read as integers, a table of them would print otherwise than a computed one
+        floats = {c: float for c in ("gap_s", *E.METRICS)}
+        rows = pd.read_csv(data, dtype={**STR_COLUMNS, **floats}, keep_default_na=False, na_values=[""])
         rows["subject"] = rows["subject"].fillna("")
         os.utime(rec)  # read by this run: prune() keeps it
         return rows
