@@ -487,18 +487,12 @@ def save(path, db: MotionDatabase, k: int, table, meta: dict | None = None, root
             "root_table": [list(map(float, r)) for r in root_table],
             "split_table": [[float(g), int(p)] for g, p in _check_pieces(split_table)],
             "frames": int(keep.sum()), "meta": dict(meta or {})}
-    arrays = {"quat": db.quat[keep], "root": db.root[keep].astype(np.float32), "clip": db.clip[keep] // per,
-              "info": np.frombuffer(json.dumps(info, default=str).encode(), dtype=np.uint8)}
     path = Path(path)
     with atomic_path(path) as tmp:
-        # np.savez_compressed's layout (np.load reads it), each member with a fixed time written out, so the same
-        # database is the same bytes without relying on how numpy's writer dates its members
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-            for name, arr in arrays.items():
-                member = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-                member.compress_type = zipfile.ZIP_DEFLATED
-                with zf.open(member, "w", force_zip64=True) as fh:
-                    np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
+        with open(tmp, "wb") as fh:  # numpy dates every member 1980: the same database, the same bytes (tested)
+            np.savez_compressed(fh, quat=db.quat[keep], root=db.root[keep].astype(np.float32),
+                                clip=db.clip[keep] // per,
+                                info=np.frombuffer(json.dumps(info, default=str).encode(), dtype=np.uint8))
     return path
 
 
