@@ -1,5 +1,6 @@
 """The claims' experiments (pipeline.claims) and the long-gap diagnosis (pipeline.longgaps) on the shipped data."""
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 
@@ -77,6 +78,32 @@ def test_footfalls_count_contacts_begun():
     h = np.array([[5.0], [1.0], [1.0], [4.0], [0.5], [6.0]])  # down at frames 1 and 4
     assert longgaps._footfalls(h, 2.5) == 2
     assert longgaps._footfalls(np.full((5, 2), 0.1), 2.5) == 0  # always down: no new contact
+
+
+def _recipe_summary(means: dict) -> pd.DataFrame:
+    """A long_gap_tables summary: method -> its joint error at (gap 30, 60) x both protocols, 3 placements each."""
+    rows = [{"method": m, "gap": g, "protocol": p, "placements": 3, "joint error cm": e + (g == 60)}
+            for m, e in {"SLERP": 20.0, **means}.items() for g in (30, 60) for p in ("keyframes", "context")]
+    return pd.DataFrame(rows)
+
+
+def test_an_ablation_replaces_the_default_only_below_every_seed_of_its_recipe():
+    seeds = {longgaps.seed_name("walk-mix", s): e for s, e in enumerate([9.0, 9.4, 9.2])}
+    summ = _recipe_summary({**seeds, "low": 8.9, "inside": 9.1, "high": 9.5})
+    t = longgaps.recipe_table(summ, "walk-mix", [0, 1, 2]).set_index("model")
+    assert list(t.index) == [*seeds, "low", "inside", "high"]  # SLERP is no recipe
+    assert t.loc["low", "mean cm"] == pytest.approx(9.4) and t.loc["low", "placements"] == 12
+    assert t.loc["walk-mix, seed 1", "60 context"] == pytest.approx(10.4)
+    assert t.loc["low", "verdict"].startswith("below every seed")
+    assert t.loc["inside", "verdict"].startswith("within")  # below seed 0's alone is training randomness
+    assert t.loc["high", "verdict"].startswith("above")
+    assert t["default's seed"].tolist() == [True] * 3 + [False] * 3
+    text = longgaps.recipe_summary(t.reset_index(), "walk-mix")
+    assert "9.500 to 9.900 cm" in text and "So low should replace" in text
+    kept = longgaps.recipe_summary(t.drop(index="low").reset_index(), "walk-mix")
+    assert kept.endswith("So walk-mix's recipe stays the default.")
+    with pytest.raises(ValueError, match="no rows for"):
+        longgaps.recipe_table(summ, "walk-mix", [0, 3])
 
 
 # --- c24: the VQ-VAE ---------------------------------------------------------------------------------------------

@@ -130,6 +130,61 @@ def choice(summary: pd.DataFrame, gap: int, default: str) -> str:
             f"{slerp}. {lead}.")
 
 
+def seed_name(default: str, seed: int) -> str:
+    """The method name of one training seed of the default recipe in recipe_table's summary."""
+    return f"{default}, seed {seed}"
+
+
+def recipe_table(summary: pd.DataFrame, default: str, seeds) -> pd.DataFrame:
+    """The rule a recipe becomes the default by, on the validation trials: from long_gap_tables' summary of every
+    seed of the default recipe (methods named seed_name(default, s)) and each ablation, one row per model: its
+    mean joint position error per gap and protocol, their mean (every gap and protocol weighted alike), the
+    placements behind it, and for an ablation its verdict against the seeds' range. An ablation may replace the
+    default only when its mean lies below every seed's: a lead inside the range that training randomness alone
+    spans is no effect (each ablation is one training, seed 0)."""
+    d = summary[summary.method != "SLERP"]
+    wide = d.pivot_table(index="method", columns=["gap", "protocol"], values="joint error cm", sort=False)
+    wide.columns = [f"{g} {p}" for g, p in wide.columns]
+    n = d.groupby("method", sort=False)["placements"].sum()
+    names = [seed_name(default, s) for s in seeds]
+    missing = [m for m in names if m not in wide.index]
+    if missing:
+        raise ValueError(f"recipe_table: the summary has no rows for {missing}")
+    mean = wide.mean(axis=1)
+    lo, hi = mean[names].min(), mean[names].max()
+    rows = []
+    for m in wide.index:
+        seed = m in names
+        if seed:
+            verdict = "the default's recipe"
+        elif mean[m] < lo:
+            verdict = f"below every seed of {default}: becomes the default"
+        elif mean[m] > hi:
+            verdict = f"above every seed of {default}"
+        else:
+            verdict = f"within {default}'s seeds: no effect"
+        rows.append({"model": m, "default's seed": seed, **wide.loc[m].to_dict(), "mean cm": mean[m],
+                     "placements": int(n[m]), "verdict": verdict})
+    return pd.DataFrame(rows)
+
+
+def recipe_summary(table: pd.DataFrame, default: str) -> str:
+    """One paragraph from recipe_table: the seeds' range and each ablation's verdict."""
+    seeds = table[table["default's seed"]]
+    lo, hi = seeds["mean cm"].min(), seeds["mean cm"].max()
+    abl = table[~table["default's seed"]]
+    parts = [f"{r.model} {r['mean cm']:.3f} cm ({r.verdict})" for _, r in abl.iterrows()]
+    n = int(seeds.placements.iloc[0])
+    head = (f"On the validation trials, over the long gaps and both protocols ({n} placements), the {len(seeds)} "
+            f"seeds of {default}'s recipe score {lo:.3f} to {hi:.3f} cm")
+    if not parts:
+        return head + "; no ablation to compare."
+    won = abl[abl.verdict.str.startswith("below")]
+    tail = (f" So {', '.join(won.model)} should replace the recipe of {default}." if len(won) else
+            f" So {default}'s recipe stays the default.")
+    return head + "; " + "; ".join(parts) + "." + tail
+
+
 # --- motion matching (humangen.matching): chosen on the validation trials ------------------------------------------
 
 BLEND = "walk-mix + matching"

@@ -42,8 +42,8 @@ CALIBRATIONS = (("", "per gap", "cal", "trained", True),
                 (", gated", "on/off per gap", "gate", "gated", True),
                 (", uncalibrated", "none", "raw", "trained", False))
 # the profile's mix.ablations -> the model's name in notebook 42's tables
-ABLATION_LABELS = {"cmu": "CMU only, 30 fps", "small": "walk-mix, small network", "tokens64": "walk-mix, 64 tokens",
-                   "steps12k": "walk-mix, 12,000 steps"}
+ABLATION_LABELS = {"cmu": "CMU only, 30 fps", "small": "walk-mix, small network",
+                   "tokens64": "walk-mix, 64 tokens, 6,000 steps", "steps6k": "walk-mix, 6,000 steps"}
 
 
 def ablation_label(ablation: str) -> str:

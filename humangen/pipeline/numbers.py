@@ -194,7 +194,7 @@ MIX_MODELS = {"walk-mix": "mix", "CMU only": "cmu"}  # notebook 42's model names
 # Table 16's rows: model and calibration names -> the numbers' name parts (abl_<model>_<calibration>_<set>_<protocol>)
 # (the profile's ablation cmu is "cmu30" here: "cmu" is notebook 41's CMU-only model)
 ABLATION_MODELS = {**MIX_MODELS, ablation_label("small"): "small", ablation_label("cmu"): "cmu30",
-                   ablation_label("tokens64"): "tokens64", ablation_label("steps12k"): "steps12k"}
+                   ablation_label("tokens64"): "tokens64", ablation_label("steps6k"): "steps6k"}
 ABLATION_CALIBRATIONS = {label: short for _, label, short, *_ in CALIBRATIONS}
 MIX_TEST_SETS = {"CMU": "cmu", "CMU 08": "cmu08", "CMU 09": "cmu09", "Bandai": "bandai"}
 
@@ -237,7 +237,25 @@ def mix_specs() -> list[Number]:
                 out.append(Number(f"abl_{ms}_{cs}_{tag}_{p}", ablation, {"model": model, "calibration": cal},
                                   f"{p}, {ts}", ".3f",
                                   f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= {MIX_ABLATION_FROM_S:g} s"))
-    return out + matching_specs()
+    return out + recipe_specs() + matching_specs()
+
+
+def recipe_specs() -> list[Number]:
+    """Notebook 42's Table 24b: each seed's and each walk-mix ablation's mean validation error over the long gaps,
+    and the ablations' verdicts (which recipe is the default)."""
+    from .longgaps import seed_name
+
+    recipe = _file("table_mix_recipe_validation")
+    out = [Number(f"recipe_seed{s}_cm", recipe, {"model": seed_name("walk-mix", s)}, "mean cm", ".2f",
+                  f"walk-mix seed {s}: mean validation error over the long gaps (cm)") for s in (0, 1, 2)]
+    for model, short in ABLATION_MODELS.items():
+        if model in MIX_MODELS:
+            continue
+        out += [Number(f"recipe_{short}_cm", recipe, {"model": model}, "mean cm", ".2f",
+                       f"{model}: mean validation error over the long gaps (cm)"),
+                Number(f"recipe_{short}_verdict", recipe, {"model": model}, "verdict", "text",
+                       f"{model}: against walk-mix's seeds on validation")]
+    return out
 
 
 def matching_specs() -> list[Number]:

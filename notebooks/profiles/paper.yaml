@@ -25,24 +25,26 @@ evaluation: {stride_scale: 2.0, n_boot: 1000}
 # threads: intra-op threads of the in-betweener's training (it holds that many cores of the schedule)
 inbetween: {steps: 6000, batch_size: 32, lr: 1.0e-3, max_gap: 128, context: 10, threads: 1, val_subjects: ["06"]}
 # mix: notebook 42, every walking dataset (walk-mix: CMU + Bandai Namco on one body at 30 fps). The in-betweener's
-# recipe is the one above (steps, batch, lr, model size), so mixing is what differs; max_gap 120 frames = 4 s at
+# recipe is the one above (batch, lr, model size) with twice its optimiser steps (below); max_gap 120 frames = 4 s at
 # 30 fps, the longest gap reported. Gaps are chosen in seconds; val_subjects: a CMU subject and a Bandai style.
 mix:
   dataset: walk-mix
   dataset_args: {}
   gaps_s: [0.1, 0.25, 0.5, 1.0, 2.0, 4.0]
-  inbetween: {steps: 6000, batch_size: 32, lr: 1.0e-3, max_gap: 120, context: 10, threads: 1,
+  inbetween: {steps: 12000, batch_size: 32, lr: 1.0e-3, max_gap: 120, context: 10, threads: 1,
               val_subjects: ["06", "bandai-happy"]}
   # ablations (Table 16): each this recipe with the entries given replaced, trained and scored the same way, e.g.
   #   cmu: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}   (walk-mix's CMU trials alone)
   #   small: {arch: {d_model: 64, n_layers: 2, d_ff: 128}}             (a smaller network)
-  # Two this round, both aimed at long gaps (issue 19's diagnosis, Table 24: at 4 s the fill takes too few steps),
-  # chosen before any was scored: the gap seen through 64 tokens instead of 32 (a 4 s gap: a token every 1.9 frames
-  # instead of 3.8), and twice the optimiser steps. Each is one training (seed 0) and is judged on the validation
-  # trials (Table 24) before it may become the default.
+  # Two, both aimed at long gaps (issue 19's diagnosis, Table 24: at 4 s the fill takes too few steps), chosen
+  # before any was scored, each one training (seed 0) judged on the validation trials before it may become the
+  # default: the gap seen through 64 tokens instead of 32 (a 4 s gap: a token every 1.9 frames instead of 3.8), and
+  # twice the optimiser steps. Twice the steps (12,000) passed (Table 24b: its validation error over the long gaps
+  # below every seed of the 6,000-step recipe) and became the default; so the 6,000-step recipe is now the ablation,
+  # and the 64-token one stays as it was trained, on 6,000 steps.
   ablations:
-    tokens64: {hp: {max_tokens: 64}}
-    steps12k: {steps: 12000}
+    steps6k: {steps: 6000}
+    tokens64: {steps: 6000, hp: {max_tokens: 64}}
 # claims (notebook 43): the 2020 report's claims that its tables cannot decide, each with an experiment. Sweeps of the
 # VAE's training: the base recipe (a tenth of the paper VAE's optimiser steps, at a 10x learning rate) with one entry
 # replaced per setting; every setting trained once into the store (about 40 minutes of one core in all here).
