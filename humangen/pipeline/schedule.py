@@ -21,15 +21,18 @@ from .profiles import mix_ablation_of, mix_ablations, mix_recipe, mix_target, se
 # Seconds per training sample (optimiser steps x batch size), two trainings at a time on this project's 2-core
 # machine: the pose models from the paper profile's runs recorded in reports/timings.txt (2026-12-15: one `make
 # report`, vae and ae_small with denormals flushed, then the small network's training alone); the in-betweeners from
-# the run that retrained them with the faster step (2026-12-18: cmu-walk's 989 s, walk-mix's 833 s, its 64-token
-# ablation's 1,112 s for 6,000 steps of 32 windows, each less the process start). The small-network ablation is
-# from 2026-12-15's code (no profile trains it now).
+# the run that retrained them with the faster step (2026-12-18: cmu-walk's 989 s, walk-mix's 833 s, now the
+# steps6k ablation, its 64-token ablation's 1,112 s for 6,000 steps of 32 windows, each less the process start),
+# walk-mix's 12,000-step recipe from its two seeds trained side by side (2026-12-22: 1,918 and 1,929 s: its steps
+# cost more than the 6,000-step recipe's). The small-network ablation is from 2026-12-15's code (no profile trains
+# it now).
 SECONDS_PER_SAMPLE = {
     "vae": 3289 / (700 * 2023 * 8),  # 700 epochs of 2,023 steps of 8 poses
     "ae_small": 1980 / (400 * 2023 * 8),
     "ae_large": 492 / (400 * 127 * 128),
     "inbetween": 984 / (6000 * 32),
-    "inbetween_mix": 828 / (6000 * 32),
+    "inbetween_mix": 1919 / (12000 * 32),
+    "inbetween_mix_steps6k": 828 / (6000 * 32),
     "inbetween_mix_tokens64": 1107 / (6000 * 32),
     "inbetween_mix_small": 1236 / (6000 * 32),
     "vqvae": 26 / (2023 * 8),  # an epoch of 2,023 steps of 8 poses (autograd, one thread)
