@@ -81,29 +81,57 @@ def test_footfalls_count_contacts_begun():
 
 
 def _recipe_summary(means: dict) -> pd.DataFrame:
-    """A long_gap_tables summary: method -> its joint error at (gap 30, 60) x both protocols, 3 placements each."""
+    """A long_gap_tables summary: method -> its joint error at (gap 30, 60) x both protocols (1 cm more at gap 60),
+    3 placements a cell."""
     rows = [{"method": m, "gap": g, "protocol": p, "placements": 3, "joint error cm": e + (g == 60)}
             for m, e in {"SLERP": 20.0, **means}.items() for g in (30, 60) for p in ("keyframes", "context")]
     return pd.DataFrame(rows)
 
 
-def test_an_ablation_replaces_the_default_only_below_every_seed_of_its_recipe():
-    seeds = {longgaps.seed_name("walk-mix", s): e for s, e in enumerate([9.0, 9.4, 9.2])}
-    summ = _recipe_summary({**seeds, "low": 8.9, "inside": 9.1, "high": 9.5})
-    t = longgaps.recipe_table(summ, "walk-mix", [0, 1, 2]).set_index("model")
-    assert list(t.index) == [*seeds, "low", "inside", "high"]  # SLERP is no recipe
-    assert t.loc["low", "mean cm"] == pytest.approx(9.4) and t.loc["low", "placements"] == 12
-    assert t.loc["walk-mix, seed 1", "60 context"] == pytest.approx(10.4)
-    assert t.loc["low", "verdict"].startswith("below every seed")
-    assert t.loc["inside", "verdict"].startswith("within")  # below seed 0's alone is training randomness
-    assert t.loc["high", "verdict"].startswith("above")
-    assert t["default's seed"].tolist() == [True] * 3 + [False] * 3
-    text = longgaps.recipe_summary(t.reset_index(), "walk-mix")
-    assert "9.500 to 9.900 cm" in text and "So low should replace" in text
-    kept = longgaps.recipe_summary(t.drop(index="low").reset_index(), "walk-mix")
+def test_an_ablation_replaces_the_default_only_when_all_its_seeds_lie_below_all_the_defaults():
+    sn = longgaps.seed_name
+    means = {sn("walk-mix", 0): 9.3, sn("walk-mix", 1): 9.0, sn("walk-mix", 2): 9.4,
+             sn("low", 0): 8.9, sn("low", 1): 8.8,  # every seed below every default seed
+             sn("beats-shipped", 0): 9.1,  # below the shipped seed 0, not below seed 1: no effect
+             sn("straddles", 0): 8.5, sn("straddles", 1): 9.6,
+             sn("high", 0): 9.5, sn("two", 0): 1.0}
+    seeds = {"walk-mix": [0, 1, 2], "low": [0, 1], "beats-shipped": [0], "straddles": [0, 1], "high": [0],
+             "two": [0]}
+    t = longgaps.recipe_table(_recipe_summary(means), "walk-mix", seeds, changes={"two": ["steps", "hp.max_tokens"]})
+    v = t.groupby("model", sort=False).verdict.first()
+    assert v["low"].startswith("below every seed") and v["high"].startswith("above every seed")
+    assert v["beats-shipped"].startswith("overlaps") and v["straddles"].startswith("overlaps")
+    assert v["two"].startswith("changes 2 entries") and v["walk-mix"] == "the default's recipe"
+    row = t[(t.model == "low") & (t.seed == 1)].iloc[0]
+    assert row["mean cm"] == pytest.approx(9.3) and row["60 context (n=3)"] == pytest.approx(9.8)
+    text = longgaps.recipe_summary(t, "walk-mix")
+    assert "walk-mix scores 9.500 to 9.900 cm (3 seeds)" in text and text.endswith("So the recipe of low should replace walk-mix's.")
+    kept = longgaps.recipe_summary(t[t.model != "low"], "walk-mix")
     assert kept.endswith("So walk-mix's recipe stays the default.")
+    one = longgaps.recipe_table(_recipe_summary(means), "walk-mix", {"walk-mix": [0], "low": [0, 1]})
+    assert one.verdict.iloc[-1].startswith("one seed of walk-mix: too few")  # no seed range, nothing decided
+
+
+def test_the_recipe_rule_refuses_missing_duplicate_and_unpaired_cells():
+    sn = longgaps.seed_name
+    summ = _recipe_summary({sn("walk-mix", 0): 9.0, sn("walk-mix", 1): 9.2, sn("a", 0): 8.0})
     with pytest.raises(ValueError, match="no rows for"):
-        longgaps.recipe_table(summ, "walk-mix", [0, 3])
+        longgaps.recipe_table(summ, "walk-mix", {"walk-mix": [0, 3]})
+    with pytest.raises(ValueError, match="scored twice"):
+        longgaps.recipe_table(pd.concat([summ, summ.tail(1)]), "walk-mix", {"walk-mix": [0, 1], "a": [0]})
+    holes = summ.drop(index=summ.index[-1])  # a's last cell never scored
+    with pytest.raises(ValueError, match="no error for"):
+        longgaps.recipe_table(holes, "walk-mix", {"walk-mix": [0, 1], "a": [0]})
+    other = summ.copy()
+    other.loc[other.index[-1], "placements"] = 2
+    with pytest.raises(ValueError, match="different placements"):
+        longgaps.recipe_table(other, "walk-mix", {"walk-mix": [0, 1], "a": [0]})
+
+
+def test_recipe_changes_name_what_an_ablation_changes():
+    prof = resolve("paper")
+    assert longgaps.recipe_changes(prof, "steps6k") == ["steps 12000 -> 6000"]
+    assert longgaps.recipe_changes(prof, "tokens64") == ['hp null -> {"max_tokens": 64}', "steps 12000 -> 6000"]
 
 
 # --- c24: the VQ-VAE ---------------------------------------------------------------------------------------------

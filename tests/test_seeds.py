@@ -24,6 +24,24 @@ def test_seed_targets_name_the_model_and_seed():
     assert "train inbetween_mix_seed1" in nb42.needs  # notebook 42 waits for every seed it scores
 
 
+def test_a_walk_mix_ablation_may_be_trained_again_per_seed():
+    prof = resolve("smoke")  # its ablation: cmu (walk-mix's CMU trials alone)
+    prof["seeds"] = {"inbetween_mix": [1], "inbetween_mix_cmu": [1, 2]}
+    assert seed_targets(prof) == ["inbetween_mix_seed1", "inbetween_mix_cmu_seed1", "inbetween_mix_cmu_seed2"]
+    assert seed_of("inbetween_mix_cmu_seed2") == ("inbetween_mix_cmu", 2)
+    assert seeds_of(prof, "inbetween_mix_cmu") == [0, 1, 2]
+    kind, ds, hp = models._target_recipe(prof, "inbetween_mix_cmu_seed2", models._loader())
+    assert kind == "inbetween" and hp["val_subjects"] == ["06"] and models.target_seed(prof, "inbetween_mix_cmu_seed2") == 2
+    assert ds.spec.trials and all(not t.subject.startswith("bandai-") for t in ds.spec.trials)  # the ablation's data
+    nb42 = next(s for s in schedule.plan(prof, 1000) if s.name == "42_walk_mix")
+    assert "train inbetween_mix_cmu_seed2" in nb42.needs
+    prof["seeds"] = [1]  # a plain list names the headline models only
+    assert "inbetween_mix_cmu_seed1" not in seed_targets(prof)
+    prof["seeds"] = {"inbetween_mix_small": [1]}  # no such ablation in this profile
+    with pytest.raises(ProfileError, match="inbetween_mix_small"):
+        check_numbers(prof, "profile.yaml")
+
+
 @pytest.mark.parametrize("bad", [[0], [1, 1], [-1], ["1"], [True], {"vae": [1]}, {"inbetween": [0]}, 3])
 def test_bad_seeds_are_refused_in_one_line(bad):
     prof = resolve("smoke")

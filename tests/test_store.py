@@ -243,19 +243,18 @@ def test_the_paper_store_holds_every_model_of_the_current_code_and_data():
     status = models.store_status(profiles.resolve("paper"))
     missing = [f"{s['target']}: {s['why']}" for s in status if s["stored"] is None]
     assert not missing, "the model store is not current:\n  " + "\n  ".join(missing)
-    # issue 16's budget for the paper's own models (the pose models and the two shipped in-betweeners); budgets of
-    # their own for what later issues added: the headline models' extra seeds and the walk-mix ablations, and the
-    # claims' sweep VAEs and VQ-VAE (notebook 43)
+    # issue 16's budget for the paper's own models (the pose models and the two shipped in-betweeners); what later
+    # issues added (extra seeds, ablations and their seeds, the claims' sweeps) grows with their trainings, so each
+    # stored file is bounded instead: weights, statistics and the training log, never an optimiser's moments (which
+    # would double an in-betweener's 2.3 MB of weights)
     prof = profiles.resolve("paper")
     extra = set(profiles.seed_targets(prof)) | {profiles.mix_target(a) for a in profiles.mix_ablations(prof)}
-
-    def group(t):
-        return "claims" if t.startswith("claims_") else "extra" if t in extra else "paper"
-
-    size = {g: sum(s["stored"]["bytes"] for s in status if group(s["target"]) == g) for g in ("paper", "extra", "claims")}
-    assert size["paper"] < 30e6, f"the paper models take {size['paper'] / 1e6:.1f} MB"
-    assert size["extra"] < 25e6, f"the extra seeds and ablations take {size['extra'] / 1e6:.1f} MB"
-    assert size["claims"] < 25e6, f"the claims' models take {size['claims'] / 1e6:.1f} MB"
+    paper = [s for s in status if not s["target"].startswith("claims_") and s["target"] not in extra]
+    size = sum(s["stored"]["bytes"] for s in paper)
+    assert size < 30e6, f"the paper models take {size / 1e6:.1f} MB"
+    for s in status:
+        limit = 5e6 if s["target"].startswith("inbetween") else 3e6
+        assert s["stored"]["bytes"] < limit, f"{s['stored']['file']}: {s['stored']['bytes'] / 1e6:.1f} MB"
 
 
 def test_the_reproduction_record_compares_models_and_tables(stored, tmp_path, monkeypatch):

@@ -376,7 +376,8 @@ def models_block(out: Path) -> str:
         rows.append({"model": m["target"], "this run": m["this_run"], "training": length,
                      "batch": r.get("batch_size"), "lr": r.get("lr"), "parameters": m.get("parameters"),
                      "MB": (m.get("bytes") or 0) / 1e6, "trained": (p.get("date") or "–")[:10],
-                     "commit": p.get("commit", "–"), "wall s": p.get("wall_s"),
+                     "commit": p.get("commit", "–"), "trained as": p.get("trained_as", m["target"]),
+                     "wall s": p.get("wall_s"),
                      "steps/s": p.get("steps_per_s"), "threads": p.get("threads"),
                      "machine": p.get("machine", "–"), "torch": p.get("torch", "–")})
     text = [f"Every model comes from the model store `{rec['store']}` (`humangen/pipeline/modelstore.py`): this run "
@@ -385,7 +386,7 @@ def models_block(out: Path) -> str:
             table_block(pd.DataFrame(rows), "table_model_store", "The models of this run: each one's training "
                         "settings (AdamW for the in-betweeners, Adam for the pose models), size, and the run that "
                         "trained it (the store's records).",
-                        literal=("commit", "trained", "machine", "torch", "training", "lr"))]
+                        literal=("commit", "trained", "trained as", "machine", "torch", "training", "lr"))]
     rep = Path(out) / "reproduction.md"
     text += ["", "### The last reproduction", "",
              rep.read_text() if rep.exists() else "No `make reproduce` record is in this run's folder yet.", ""]

@@ -130,57 +130,83 @@ def choice(summary: pd.DataFrame, gap: int, default: str) -> str:
             f"{slerp}. {lead}.")
 
 
-def seed_name(default: str, seed: int) -> str:
-    """The method name of one training seed of the default recipe in recipe_table's summary."""
-    return f"{default}, seed {seed}"
+def seed_name(model: str, seed: int) -> str:
+    """The method name of one training seed of a recipe in recipe_table's summary."""
+    return f"{model}, seed {seed}"
 
 
-def recipe_table(summary: pd.DataFrame, default: str, seeds) -> pd.DataFrame:
-    """The rule a recipe becomes the default by, on the validation trials: from long_gap_tables' summary of every
-    seed of the default recipe (methods named seed_name(default, s)) and each ablation, one row per model: its
-    mean joint position error per gap and protocol, their mean (every gap and protocol weighted alike), the
-    placements behind it, and for an ablation its verdict against the seeds' range. An ablation may replace the
-    default only when its mean lies below every seed's: a lead inside the range that training randomness alone
-    spans is no effect (each ablation is one training, seed 0)."""
+def recipe_changes(prof: dict, ablation: str) -> list[str]:
+    """The entries in which a walk-mix ablation's recipe differs from the default's ("steps 12000 -> 6000")."""
+    from .modelstore import differences
+    from .profiles import mix_recipe
+
+    (_, a0, h0), (_, a1, h1) = mix_recipe(prof), mix_recipe(prof, ablation)
+    return differences({"dataset_args": a0, **h0}, {"dataset_args": a1, **h1})
+
+
+def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict | None = None) -> pd.DataFrame:
+    """The rule a recipe becomes the default by, on the validation trials, from long_gap_tables' summary.
+
+    seeds: model -> its training seeds, each scored as the method seed_name(model, seed); the default's and each
+    ablation's. changes: model -> the entries its recipe changes (recipe_changes). One row per model and seed: the
+    mean joint position error per gap and protocol (the header gives each cell's placements, the same for every
+    model), their mean (every gap and protocol weighted alike), and its model's verdict: an ablation that changes
+    one entry replaces the default only when all its seeds lie below all the default's (ranges apart: a lead
+    inside the spread that training randomness alone gives is no effect); one that changes more is not judged
+    against it (the change it would credit is not one thing); with one seed of the default nothing is decided."""
     d = summary[summary.method != "SLERP"]
-    wide = d.pivot_table(index="method", columns=["gap", "protocol"], values="joint error cm", sort=False)
-    wide.columns = [f"{g} {p}" for g, p in wide.columns]
-    n = d.groupby("method", sort=False)["placements"].sum()
-    names = [seed_name(default, s) for s in seeds]
-    missing = [m for m in names if m not in wide.index]
-    if missing:
-        raise ValueError(f"recipe_table: the summary has no rows for {missing}")
+    names = {(m, k): seed_name(m, k) for m, ks in seeds.items() for k in ks}
+    missing = sorted(set(names.values()) - set(d.method))
+    if missing or default not in seeds:
+        raise ValueError(f"recipe_table: the summary has no rows for {missing or default}")
+    d = d[d.method.isin(set(names.values()))]
+    try:
+        wide = d.pivot(index="method", columns=["gap", "protocol"], values="joint error cm")
+    except ValueError as e:
+        raise ValueError(f"recipe_table: a method scored twice on one gap and protocol ({e})") from None
+    n = d.pivot(index="method", columns=["gap", "protocol"], values="placements")
+    if wide.isna().any().any():
+        bad = [(wide.index[i], *wide.columns[j]) for i, j in np.argwhere(wide.isna().to_numpy())]
+        raise ValueError(f"recipe_table: no error for (method, gap, protocol) {bad[:3]}")
+    if (n.nunique() > 1).any():
+        raise ValueError("recipe_table: the models were scored on different placements")
+    cells = [f"{g} {p} (n={int(n[(g, p)].iloc[0])})" for g, p in wide.columns]
     mean = wide.mean(axis=1)
-    lo, hi = mean[names].min(), mean[names].max()
+    rng = {m: (min(mean[names[m, k]] for k in ks), max(mean[names[m, k]] for k in ks)) for m, ks in seeds.items()}
+    lo, hi = rng[default]
     rows = []
-    for m in wide.index:
-        seed = m in names
-        if seed:
+    for (m, k), method in names.items():
+        changed = (changes or {}).get(m, [])
+        if m == default:
             verdict = "the default's recipe"
-        elif mean[m] < lo:
+        elif len(seeds[default]) < 2:
+            verdict = f"one seed of {default}: too few to decide"
+        elif len(changed) > 1:
+            verdict = f"changes {len(changed)} entries ({'; '.join(changed)}): not judged"
+        elif rng[m][1] < lo:
             verdict = f"below every seed of {default}: becomes the default"
-        elif mean[m] > hi:
+        elif rng[m][0] > hi:
             verdict = f"above every seed of {default}"
         else:
-            verdict = f"within {default}'s seeds: no effect"
-        rows.append({"model": m, "default's seed": seed, **wide.loc[m].to_dict(), "mean cm": mean[m],
-                     "placements": int(n[m]), "verdict": verdict})
+            verdict = f"overlaps {default}'s seeds: no effect"
+        rows.append({"model": m, "seed": k, **dict(zip(cells, wide.loc[method])), "mean cm": mean[method],
+                     "verdict": verdict})
     return pd.DataFrame(rows)
 
 
 def recipe_summary(table: pd.DataFrame, default: str) -> str:
-    """One paragraph from recipe_table: the seeds' range and each ablation's verdict."""
-    seeds = table[table["default's seed"]]
-    lo, hi = seeds["mean cm"].min(), seeds["mean cm"].max()
-    abl = table[~table["default's seed"]]
-    parts = [f"{r.model} {r['mean cm']:.3f} cm ({r.verdict})" for _, r in abl.iterrows()]
-    n = int(seeds.placements.iloc[0])
-    head = (f"On the validation trials, over the long gaps and both protocols ({n} placements), the {len(seeds)} "
-            f"seeds of {default}'s recipe score {lo:.3f} to {hi:.3f} cm")
+    """One paragraph from recipe_table: each recipe's range over its seeds and each ablation's verdict."""
+    def span(t):
+        lo, hi = t["mean cm"].min(), t["mean cm"].max()
+        return (f"{lo:.3f} cm (1 seed)" if len(t) == 1 else f"{lo:.3f} to {hi:.3f} cm ({len(t)} seeds)")
+
+    mine = table[table.model == default]
+    parts = [f"{m} {span(t)}: {t.verdict.iloc[0]}" for m, t in table[table.model != default].groupby("model", sort=False)]
+    head = f"On the validation trials, over the long gaps and both protocols, {default} scores {span(mine)}"
     if not parts:
         return head + "; no ablation to compare."
-    won = abl[abl.verdict.str.startswith("below")]
-    tail = (f" So {', '.join(won.model)} should replace the recipe of {default}." if len(won) else
+    won = table[table.verdict.str.startswith("below")].model.unique()
+    tail = (f" So the recipe of {' or '.join(won)} should replace {default}'s." if len(won) else
             f" So {default}'s recipe stays the default.")
     return head + "; " + "; ".join(parts) + "." + tail
 

@@ -6,6 +6,9 @@ trained once and trains only what is missing or stale; `make reproduce` retrains
                                   format: loads with torch.load(weights_only=True))
     <store>/<name>-<digest>.json  {"name", "digest", "file", "sha256", "bytes", "material", "provenance"}
 
+A model trained under one name and kept under another (a recipe that became the default: its material is the
+default's, so nothing is trained again) says so in its provenance's `trained_as`.
+
 The material is the request the pipeline makes (models.pose_material, models.inbetween_material): the dataset's
 content key, every hyperparameter with the defaults that live in code resolved, the seed, and `code`: per module
 that the training runs, a hash of its syntax tree with docstrings dropped (comments never reach the tree). The

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from ..datasets import Dataset, load_dataset
 from . import figures, models
 from .artifacts import Outputs
-from .profiles import mix_ablations, mix_recipe, mix_target, resolve, seeds_of
+from .profiles import mix_ablation_of, mix_ablations, mix_recipe, mix_target, resolve, seedable, seeds_of
 
 
 @dataclass
@@ -85,15 +85,17 @@ class Run:
                                            profile=self.prof["name"])
 
     def seed_checkpoints(self, which: str, ds: Dataset | None = None) -> dict:
-        """{seed: checkpoint} of a headline in-betweener ("inbetween": notebook 41's; "inbetween_mix": the walk-mix
-        model, trained on ds or the profile's mix dataset) for every seed of the profile, the shipped one first
-        (profiles.seeds_of); each trained once into the store as <which>_seed<k>."""
+        """{seed: checkpoint} of an in-betweener target ("inbetween": notebook 41's; "inbetween_mix": the walk-mix
+        model; "inbetween_mix_<ablation>": one of its ablations; the walk-mix ones trained on ds or the profile's
+        dataset for it) for every seed of the profile, the shipped one first (profiles.seeds_of); each trained once
+        into the store as <which>_seed<k>."""
         if which == "inbetween":
             data, hp = ds or self.ds, self.prof["inbetween"]
-        elif which == "inbetween_mix":
-            data, hp = ds or self.mix_dataset(), mix_recipe(self.prof)[2]
+        elif which in seedable(self.prof):
+            ablation = mix_ablation_of(which)
+            data, hp = ds or self.mix_dataset(ablation), mix_recipe(self.prof, ablation)[2]
         else:
-            raise ValueError(f"no seeds of {which!r}: the headline models are inbetween and inbetween_mix")
+            raise ValueError(f"no seeds of {which!r}: the profile's in-betweeners are {seedable(self.prof)}")
         return {k: models.inbetween_checkpoint(data, hp, self.prof["models_dir"], k, store=self.store,
                                                name=which if k == self.seed else f"{which}_seed{k}",
                                                profile=self.prof["name"])

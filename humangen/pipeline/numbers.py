@@ -241,20 +241,17 @@ def mix_specs() -> list[Number]:
 
 
 def recipe_specs() -> list[Number]:
-    """Notebook 42's Table 24b: each seed's and each walk-mix ablation's mean validation error over the long gaps,
-    and the ablations' verdicts (which recipe is the default)."""
-    from .longgaps import seed_name
-
+    """Notebook 42's Table 24b: the mean validation error over the long gaps of each seed of the walk-mix recipe and
+    of the 6,000-step one (the paper profile's seeds), and each walk-mix ablation's verdict against the default."""
     recipe = _file("table_mix_recipe_validation")
-    out = [Number(f"recipe_seed{s}_cm", recipe, {"model": seed_name("walk-mix", s)}, "mean cm", ".2f",
-                  f"walk-mix seed {s}: mean validation error over the long gaps (cm)") for s in (0, 1, 2)]
-    for model, short in ABLATION_MODELS.items():
-        if model in MIX_MODELS:
-            continue
-        out += [Number(f"recipe_{short}_cm", recipe, {"model": model}, "mean cm", ".2f",
-                       f"{model}: mean validation error over the long gaps (cm)"),
-                Number(f"recipe_{short}_verdict", recipe, {"model": model}, "verdict", "text",
-                       f"{model}: against walk-mix's seeds on validation")]
+    out = [Number(f"recipe_{short}_seed{s}_cm", recipe, {"model": model, "seed": s}, "mean cm", ".2f",
+                  f"{model}, seed {s}: mean validation error over the long gaps (cm)")
+           for model, short in (("walk-mix", "mix"), (ablation_label("steps6k"), "steps6k")) for s in (0, 1, 2)]
+    for a in ("steps6k", "tokens64", "small"):  # the ablations trained on walk-mix itself
+        out += [Number(f"recipe_{a}_cm", recipe, {"model": ablation_label(a), "seed": 0}, "mean cm", ".2f",
+                       f"{ablation_label(a)}, seed 0: mean validation error over the long gaps (cm)"),
+                Number(f"recipe_{a}_verdict", recipe, {"model": ablation_label(a), "seed": 0}, "verdict", "text",
+                       f"{ablation_label(a)}: against walk-mix's seeds on validation")]
     return out
 
 

@@ -72,13 +72,14 @@ def check_numbers(prof: dict, where) -> None:
             _positive(f"{where}: models.{name}.{k}", hp.get(k))
         _positive(f"{where}: models.{name}.lr", hp.get("lr"), float)
     seeds = prof.get("seeds") or []
-    if isinstance(seeds, dict) and set(seeds) - set(HEADLINE):
-        raise ProfileError(f"{where}: seeds names {sorted(set(seeds) - set(HEADLINE))}; the headline models are "
-                           f"{list(HEADLINE)}")
+    seeded = seedable(prof)
+    if isinstance(seeds, dict) and set(seeds) - set(seeded):
+        raise ProfileError(f"{where}: seeds names {sorted(set(seeds) - set(seeded))}; the models it may name are "
+                           f"{seeded} (the headline models and the walk-mix ablations)")
     for lst in (seeds.values() if isinstance(seeds, dict) else [seeds]):
         if not isinstance(lst, list) or any(isinstance(k, bool) or not isinstance(k, int) or k < 0 for k in lst) \
                 or len(set(lst)) != len(lst) or prof.get("seed") in lst:
-            raise ProfileError(f"{where}: seeds must be a list (or per headline model a list) of distinct "
+            raise ProfileError(f"{where}: seeds must be a list (or per model a list) of distinct "
                                f"non-negative integers other than seed {prof.get('seed')!r}, got {seeds!r}")
     sections = [("inbetween", prof.get("inbetween"))] + [("mix.inbetween", (prof.get("mix") or {}).get("inbetween"))]
     for name, hp in sections:
@@ -171,29 +172,38 @@ def mix_ablations(prof: dict) -> list[str]:
 HEADLINE = ("inbetween", "inbetween_mix")
 
 
+def seedable(prof: dict) -> list[str]:
+    """The in-betweener targets `seeds` may name: the headline ones the profile trains, and each walk-mix ablation
+    (a mapping entry only: an ablation trained again per seed, so that a recipe is judged against another over
+    seeds on both sides, Table 24b)."""
+    present = [t for t in HEADLINE if (t == "inbetween" and "inbetween" in prof) or (t == "inbetween_mix" and "mix" in prof)]
+    return present + [mix_target(a) for a in mix_ablations(prof)]
+
+
 def _extra_seeds(prof: dict, target: str) -> list[int]:
-    """The profile's `seeds` for one headline target: a list (both models) or a mapping target -> list."""
+    """The profile's `seeds` for one target: a list (both headline models) or a mapping target -> list."""
     seeds = prof.get("seeds") or []
-    return list(seeds.get(target) or []) if isinstance(seeds, dict) else list(seeds)
+    if isinstance(seeds, dict):
+        return list(seeds.get(target) or [])
+    return list(seeds) if target in HEADLINE else []
 
 
 def seed_targets(prof: dict) -> list[str]:
-    """The extra-seed trainings of the headline in-betweeners: <target>_seed<k> for each of the profile's `seeds`
-    (the profile's own `seed` is the target itself, the shipped model)."""
-    present = [t for t in HEADLINE if (t == "inbetween" and "inbetween" in prof) or (t == "inbetween_mix" and "mix" in prof)]
-    return [f"{t}_seed{k}" for t in present for k in _extra_seeds(prof, t)]
+    """The extra-seed trainings: <target>_seed<k> for each of the profile's `seeds` (the profile's own `seed` is the
+    target itself, the shipped model), the headline in-betweeners' and any walk-mix ablation's."""
+    return [f"{t}_seed{k}" for t in seedable(prof) for k in _extra_seeds(prof, t)]
 
 
 def seed_of(target: str) -> tuple[str, int | None]:
     """(the target a seed training repeats, its seed), or (target, None) for a target of the profile's seed."""
     base, sep, k = target.rpartition("_seed")
-    if sep and base in HEADLINE and k.isdigit():
+    if sep and (base in HEADLINE or base.startswith("inbetween_mix_")) and k.isdigit():
         return base, int(k)
     return target, None
 
 
 def seeds_of(prof: dict, target: str) -> list[int]:
-    """Every seed a headline in-betweener is trained with, the profile's own first."""
+    """Every seed an in-betweener target is trained with, the profile's own first."""
     return [int(prof["seed"]), *(int(k) for k in _extra_seeds(prof, target))]
 
 

@@ -9,8 +9,10 @@ seed: 0
 notebook_cores: 0
 # the two headline in-betweeners (inbetween, inbetween_mix) trained again with these seeds: each verdict needs every
 # seed, and the seeds' range stands beside each headline ratio (seed 0 above stays the shipped model). Three seeds in
-# all for each (a list per model is allowed: {inbetween: [1, 2], inbetween_mix: [1]})
-seeds: [1, 2]
+# all for each (a plain list, [1, 2], gives both headline models the same). A walk-mix ablation may be named too: the
+# 6,000-step recipe, the default before, keeps its three seeds, so Table 24b judges the two recipes seed range against
+# seed range
+seeds: {inbetween: [1, 2], inbetween_mix: [1, 2], inbetween_mix_steps6k: [1, 2]}
 models:
   ae_large: {epochs: 400, batch_size: 128, lr: 1.0e-5}
   ae_small: {epochs: 400, batch_size: 8, lr: 1.0e-5}
