@@ -39,12 +39,12 @@ SECONDS_PER_SAMPLE = {
 }
 PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
 # the same runs (00_data and 10_train beside the trainings; 10_train: loading a trained model, drawing its figures);
-# 42_walk_mix from 2026-12-22's run that scored motion matching, its blends and the coarse-to-fine stage (the
-# split's validation grid and each seed's blend cut into pieces) again with the search that reads four entries for
-# the turn and partitions out the k lowest: 883 s with the in-betweeners' rows loaded, so a run that scores those
-# too takes longer (it is mostly one thread: the matching search is numpy; 1,382 s with the search before)
+# 42_walk_mix from 2026-12-22's run after the walk-mix default moved to 12,000 steps: every row of the new default
+# and its seeds scored again (the model's, motion matching's blends and the coarse-to-fine stage's), the ablations'
+# rows loaded: 954 s (883 s on the run before, which scored only the matching rows; it is mostly one thread: the
+# matching search is numpy), so a run that scores every row takes longer
 NOTEBOOK_S = {"00_data": 60, "10_train": 15, "20_autoencoding": 34, "30_inpainting": 77, "40_evaluation": 192,
-              "41_inbetweening": 114, "42_walk_mix": 883,
+              "41_inbetweening": 114, "42_walk_mix": 954,
               "43_claims": 240}  # 43: an estimate until a run measures it
 BESIDE_TRAINING = ("00_data", "10_train")  # one thread each; the other notebooks run alone
 
