@@ -150,7 +150,7 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
     seeds: model -> its training seeds, each scored as the method seed_name(model, seed); the default's and each
     ablation's. changes: model -> the entries its recipe changes (recipe_changes). One row per model and seed: the
     mean joint position error per gap and protocol (the header gives each cell's placements, the same for every
-    model), their mean (every gap and protocol weighted alike), and its model's verdict: an ablation that changes
+    model), their mean (every gap and protocol weighted alike), what its recipe changes, and its model's verdict: an ablation that changes
     one entry replaces the default only when all its seeds lie below all the default's (ranges apart: a lead
     inside the spread that training randomness alone gives is no effect); one that changes more is not judged
     against it (the change it would credit is not one thing); with one seed of the default nothing is decided."""
@@ -182,7 +182,7 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
         elif len(seeds[default]) < 2:
             verdict = f"one seed of {default}: too few to decide"
         elif len(changed) > 1:
-            verdict = f"changes {len(changed)} entries ({'; '.join(changed)}): not judged"
+            verdict = f"changes {len(changed)} entries: not judged"
         elif rng[m][1] < lo:
             verdict = f"below every seed of {default}: becomes the default"
         elif rng[m][0] > hi:
@@ -190,7 +190,7 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
         else:
             verdict = f"overlaps {default}'s seeds: no effect"
         rows.append({"model": m, "seed": k, **dict(zip(cells, wide.loc[method])), "mean cm": mean[method],
-                     "verdict": verdict})
+                     "changes": "; ".join(changed), "verdict": verdict})
     return pd.DataFrame(rows)
 
 

@@ -234,10 +234,10 @@ _add("table_mix_long_gaps", "table", MIX, "42_walk_mix", "Why long gaps fail, on
      "with the walk-mix model (Tables 26a-26c) are the last two methods.", "Table 24")
 _add("table_mix_recipe_validation", "table", MIX, "42_walk_mix", "Which recipe is the default, decided on the "
      "validation placements of Table 24 (the long gaps, both protocols): every training seed of the walk-mix "
-     "recipe and each ablation trained on walk-mix, its mean joint position error (cm) per gap (frames at 30 fps) "
-     "and protocol, their mean (each gap and protocol alike) and the placements behind it; an ablation replaces "
-     "the default only when its mean lies below every seed's (a lead inside the seeds' range is training "
-     "randomness).", "Table 24b")
+     "recipe and of each ablation trained on walk-mix, its mean joint position error (cm) per gap (frames at 30 "
+     "fps) and protocol (n: the placements), their mean (each gap and protocol alike), the entries its recipe "
+     "changes, and the verdict: an ablation that changes one entry replaces the default only when all its seeds' "
+     "means lie below all the default's (a lead inside the seeds' range is training randomness).", "Table 24b")
 _add("fig23_mix_long_gaps", "figure", MIX, "42_walk_mix", "Where the error of a gap lies, on the {model} model's "
      "validation trials: mean joint position error (solid) and the root's horizontal error (dashed) against the "
      "position in the gap, SLERP grey, the model green and each ablation of Table 16, motion matching and its "
