@@ -150,10 +150,11 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
     seeds: model -> its training seeds, each scored as the method seed_name(model, seed); the default's and each
     ablation's. changes: model -> the entries its recipe changes (recipe_changes). One row per model and seed: the
     mean joint position error per gap and protocol (the header gives each cell's placements, the same for every
-    model), their mean (every gap and protocol weighted alike), what its recipe changes, and its model's verdict: an ablation that changes
-    one entry replaces the default only when all its seeds lie below all the default's (ranges apart: a lead
-    inside the spread that training randomness alone gives is no effect); one that changes more is not judged
-    against it (the change it would credit is not one thing); with one seed of the default nothing is decided."""
+    model), their mean (every gap and protocol weighted alike), what its recipe changes, and its model's verdict:
+    an ablation that changes one entry replaces the default only when all its seeds lie below all the default's
+    (ranges apart: a lead inside the spread that training randomness alone gives is no effect); one that changes
+    more is not judged against it (the change it would credit is not one thing); with one seed of the default
+    nothing is decided."""
     d = summary[summary.method != "SLERP"]
     names = {(m, k): seed_name(m, k) for m, ks in seeds.items() for k in ks}
     missing = sorted(set(names.values()) - set(d.method))

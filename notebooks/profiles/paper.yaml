@@ -41,9 +41,9 @@ mix:
   # Two, both aimed at long gaps (issue 19's diagnosis, Table 24: at 4 s the fill takes too few steps), chosen
   # before any was scored, each one training (seed 0) judged on the validation trials before it may become the
   # default: the gap seen through 64 tokens instead of 32 (a 4 s gap: a token every 1.9 frames instead of 3.8), and
-  # twice the optimiser steps. Twice the steps (12,000) passed the rule of Table 24b (its one training's mean
-  # validation error over the long gaps below every seed of the 6,000-step recipe) and became the default; so the
-  # 6,000-step recipe is now the ablation, and the 64-token one stays as it was trained, on 6,000 steps.
+  # twice the optimiser steps. Twice the steps (12,000) became the default: its one training's mean validation
+  # error over the long gaps lay below every seed of the 6,000-step recipe, and Table 24b now holds both recipes'
+  # three seeds apart. The 6,000-step recipe is the ablation; the 64-token one stays as trained, on 6,000 steps.
   ablations:
     steps6k: {steps: 6000}
     tokens64: {steps: 6000, hp: {max_tokens: 64}}
