@@ -16,7 +16,8 @@ On the paper recipe (cmu-walk, batch 32, max gap 128, context 10, one thread), i
 3. torch.profiler's top operators of the steps, and the share of a step each part takes;
 4. the ceiling on a faster step that computes the same numbers: the steps' matrix products (their floating-point
    operations as torch.profiler counts them, in a pass of their own) against this core's best single-precision rate
-   on a square product, and what a step would take if they ran at that rate and everything else took no time.
+   on a square product, and what a step would take if they ran at that rate and everything else took no time;
+5. torch.compile of the network's forward and backward against the eager path, with dropout as trained and off.
 """
 from __future__ import annotations
 
@@ -251,6 +252,27 @@ def main(argv=None) -> int:
     peak = rates[n_peak]
     floor_s = g_flops / peak  # every matrix product at that rate, the rest of the step free
 
+    # 5. torch.compile (inductor, its C++ code for the CPU, dynamic shapes: windows vary in length) of the network's
+    # forward and backward, against the code's eager path, on the same batches and weights; dropout on (as trained:
+    # numpy's masks break the graph at each of the four places a layer draws one) and off (one graph)
+    model.load_state_dict(state)
+    compiled = {}
+    for p in (p_drop, 0.0):
+        set_dropout(net, p)
+        e = net_pass(False)
+        model.net = torch.compile(net, dynamic=True)  # model(b) calls model.net(...): now the compiled module
+        t0 = time.perf_counter()
+        try:
+            for b in batches[:2]:  # the first calls compile
+                model(b).square().sum().backward()
+            warm = time.perf_counter() - t0
+            compiled[p] = (e, best_of(lambda: [model(b).square().sum().backward() for b in batches], args.repeats)
+                           / len(batches), warm)
+        finally:
+            model.net = net
+    set_dropout(net, p_drop)
+    model.load_state_dict(state)
+
     load = os.getloadavg()[0]
     lines = [f"In-betweener training step, paper recipe (batch 32, max gap 128, context 10), one thread, "
              f"{os.cpu_count()} cores, load average {load:.1f} while it ran (other processes share the cores "
@@ -278,7 +300,12 @@ def main(argv=None) -> int:
              f"of a profiled step; this core's best on one square product here is {peak / 1e9:.1f} GFLOP/s "
              f"({n_peak}x{n_peak}, of 256, 512, 1024); at that rate with everything else free a step would take "
              f"{floor_s * 1e3:.0f} ms, **{s_new / floor_s:.1f}x** less than the {s_new * 1e3:.0f} ms of a whole "
-             "step above: about the most a path computing the same products in float32 on this core could gain."]
+             "step above: about the most a path computing the same products in float32 on this core could gain;",
+             "- torch.compile (inductor, dynamic shapes) of the network's forward and backward against the eager "
+             "path above, the same batches and weights: "
+             + "; ".join(f"dropout {p:g}{' (as trained)' if p else ''}: {e * 1e3:.0f} ms eager, {c * 1e3:.0f} ms "
+                         f"compiled, **{e / c:.2f}x** (compiling took {w:.0f} s)"
+                         for p, (e, c, w) in compiled.items()) + "."]
     text = "\n".join(lines)
     print(text)
     if not args.no_readme:

@@ -134,7 +134,8 @@ def test_root_choice_takes_each_gaps_lowest_error_on_validation_rows():
 
     # per (gap, protocol): SLERP 10 cm; the blend 6 cm at 1 s and 9 cm at 4 s; the straight root 7 and 8 cm
     cm = {"SLERP": (10, 10), L.root_name(0.0): (6, 9), L.root_name(0.5): (6.5, 8.5), L.root_name(1.0): (7, 8)}
-    rows = pd.DataFrame([{"method": m, "gap": g, "gap_s": g / 30, "protocol": p, "pos_cm": v[i] + d}
+    rows = pd.DataFrame([{"method": m, "gap": g, "gap_s": g / 30, "protocol": p, "pos_cm": v[i] + d,
+                          "trial": f"t{d}", "a": 0}
                          for m, v in cm.items() for i, g in enumerate((30, 120)) for p in ("keyframes", "context")
                          for d in (-0.5, 0.5)])
     table, chosen = L.root_choice(rows)
@@ -142,6 +143,34 @@ def test_root_choice_takes_each_gaps_lowest_error_on_validation_rows():
     got = table[table.chosen].set_index("gap")
     assert got.loc[120, "ratio"] == pytest.approx(0.8) and got.loc[120, "/ blend"] == pytest.approx(8 / 9)
     assert (table.groupby("gap").chosen.sum() == 1).all() and set(table["n"]) == {4}
+    # four placements on two trials: below the goals' minimum, so the evidence says too few, never lower
+    assert set(table.loc[table["root weight"] > 0, "evidence"]) == {"too few (n=4, 2 trials)"}
+    assert set(table.loc[table["root weight"] == 0, "evidence"]) == {L.PLAIN} and set(table.trials) == {2}
+
+
+def test_choice_evidence_follows_the_verdict_rules_on_paired_placements():
+    from humangen.pipeline import longgaps as L
+
+    rng = np.random.default_rng(0)
+    base = rng.uniform(5, 15, 40)  # placements' errors of the plain option, 10 trials x 4
+    rows = []
+    for m, f in {L.BLEND: lambda x: x, "lower": lambda x: 0.8 * x, "higher": lambda x: 1.2 * x,
+                 "noisy": lambda x: x * rng.uniform(0.5, 1.5, x.shape)}.items():
+        for p in ("keyframes", "context"):
+            rows += [{"method": m, "gap": 60, "gap_s": 2.0, "protocol": p, "trial": f"t{i // 4}", "a": i,
+                      "pos_cm": v} for i, v in enumerate(f(base))]
+    rows = pd.DataFrame(rows)
+    ev = {m: L._evidence(rows, m, L.BLEND, 500, 0).iloc[0] for m in ("lower", "higher", "noisy", L.BLEND)}
+    assert ev["lower"].evidence == L.LOWER and ev["lower"].hi < 1 and ev["lower"].lo == pytest.approx(0.8)
+    assert ev["higher"].evidence == L.HIGHER and ev["higher"].lo > 1
+    assert ev["noisy"].evidence == L.UNDECIDED and ev["noisy"].lo < 1 < ev["noisy"].hi
+    assert ev[L.BLEND].evidence == L.PLAIN and ev["lower"].trials == 10
+    again = L._evidence(rows, "noisy", L.BLEND, 500, 0).iloc[0]  # seeded: the same interval
+    assert (again.lo, again.hi) == (ev["noisy"].lo, ev["noisy"].hi)
+    # the statistic is _mean_cm's: each protocol's mean, then their mean, whatever the protocols' counts
+    one = rows[~((rows.protocol == "context") & (rows.a >= 20))]
+    r = L._evidence(one, "higher", L.BLEND, 200, 0).iloc[0]
+    assert r.lo == pytest.approx(1.2) and r.hi == pytest.approx(1.2)
 
 
 def test_memo_computes_once_per_motion_object(walks):
@@ -360,13 +389,20 @@ def test_matching_summary_says_which_gaps_pull_the_root_and_by_how_much():
                             "gap_s": [1.0, 4.0], "n": [10, 5], "trials": [3, 2], "walk-mix": [0.5, 0.9],
                             L.BLEND: [0.45, 0.8], "motion matching": [0.6, 0.85], "blend / walk-mix": [0.9, 0.8 / 0.9]})
     goal = pd.DataFrame({"met": [True, False]})
-    val = pd.DataFrame({"gap": [30, 120], "gap_s": [1.0, 4.0], "weight": [0.5, 0.75], "chosen": [True, True]})
+    val = pd.DataFrame({"gap": [30, 120], "gap_s": [1.0, 4.0], "weight": [0.5, 0.75], "chosen": [True, True],
+                        "n": [49, 10], "trials": [6, 5], "/ model": [0.91, 0.89], "lo": [0.875, 0.794],
+                        "hi": [0.946, 1.007], "evidence": [L.LOWER, L.UNDECIDED]})
     root = pd.DataFrame({"gap": [30, 30, 120, 120], "gap_s": [1.0, 1.0, 4.0, 4.0], "root weight": [0.0, 1.0] * 2,
-                         "/ blend": [1.0, 1.1, 1.0, 0.924], "chosen": [True, False, False, True]})
+                         "/ blend": [1.0, 1.1, 1.0, 0.924], "chosen": [True, False, False, True], "n": [49, 49, 10, 10],
+                         "trials": [6, 6, 5, 5], "lo": [1.0, 1.08, 1.0, 0.843], "hi": [1.0, 1.12, 1.0, 0.992],
+                         "evidence": [L.PLAIN, L.HIGHER, L.PLAIN, L.LOWER]})
     text = L.matching_summary(compare, goal, val, 8, root)
     assert "straight line by 1 at 4 s (0.924x the blend's own validation error); at the other 1 gap it stays as it is." \
         in text
     assert "1 of 2 met" in text
+    # the blend weights and the root weight that change the fill: two lower by the interval, the 4 s weight not
+    assert "2 of those 3 lie lower by the interval's upper end, and these do not: the blend weight at 4 s (0.890x " \
+        "its plain option, interval 0.794 to 1.007, n=10, 5 trials: undecided)." in text
     none = root.assign(chosen=[True, False, True, False])
     assert "its root path stays as it is" in L.matching_summary(compare, goal, val, 8, none)
     assert "straight line" not in L.matching_summary(compare, goal, val, 8)
@@ -439,7 +475,8 @@ def test_split_choice_takes_each_gaps_lowest_error_on_validation_rows():
 
     # per (gap, protocol): the blend 6 cm at 1 s and 9 cm at 4 s; 2 pieces 6.5 and 8.5, 4 pieces 7 and 8
     cm = {"SLERP": (10, 10), L.split_name(1): (6, 9), L.split_name(2): (6.5, 8.5), L.split_name(4): (7, 8)}
-    rows = pd.DataFrame([{"method": m, "gap": g, "gap_s": g / 30, "protocol": p, "pos_cm": v[i] + d}
+    rows = pd.DataFrame([{"method": m, "gap": g, "gap_s": g / 30, "protocol": p, "pos_cm": v[i] + d,
+                          "trial": f"t{d}", "a": 0}
                          for m, v in cm.items() for i, g in enumerate((30, 120)) for p in ("keyframes", "context")
                          for d in (-0.5, 0.5)])
     table, chosen = L.split_choice(rows, (2, 4))
@@ -489,11 +526,16 @@ def test_split_tables_are_saved_keyed_and_summarised(db, walks, tmp_path):
                             "gap_s": [1.0, 4.0], "n": [10, 5], "trials": [3, 2], "walk-mix": [0.5, 0.9],
                             L.BLEND: [0.45, 0.8], "motion matching": [0.6, 0.85], "blend / walk-mix": [0.9, 0.8 / 0.9]})
     goal = pd.DataFrame({"met": [True, False]})
-    val = pd.DataFrame({"gap": [30, 120], "gap_s": [1.0, 4.0], "weight": [0.5, 0.75], "chosen": [True, True]})
+    val = pd.DataFrame({"gap": [30, 120], "gap_s": [1.0, 4.0], "weight": [0.5, 0.75], "chosen": [True, True],
+                        "n": 10, "trials": 5, "/ model": [0.9, 0.8], "lo": [0.8, 0.7], "hi": [0.95, 0.9],
+                        "evidence": L.LOWER})
     split = pd.DataFrame({"gap": [30, 30, 120, 120], "gap_s": [1.0, 1.0, 4.0, 4.0], "pieces": [1, 4] * 2, "n": 10,
-                          "/ blend": [1.0, 1.1, 1.0, 0.85], "chosen": [True, False, False, True]})
+                          "/ blend": [1.0, 1.1, 1.0, 0.85], "chosen": [True, False, False, True], "trials": 5,
+                          "lo": [1.0, 1.05, 1.0, 0.7], "hi": [1.0, 1.2, 1.0, 0.95],
+                          "evidence": [L.PLAIN, L.HIGHER, L.PLAIN, L.LOWER]})
     text = L.matching_summary(compare, goal, val, 8, None, split)
     assert "4 pieces at 4 s (0.850x the blend's own validation error, n=10); 1 of the 2 long gaps scored stays whole" \
         in text
+    assert "3 of those 3 lie lower by the interval's upper end, all of them." in text
     whole = split.assign(chosen=[True, False, True, False])
     assert "every gap stays whole" in L.matching_summary(compare, goal, val, 8, None, whole)

@@ -279,11 +279,65 @@ def _mean_cm(d: pd.DataFrame) -> pd.Series:
     return d.groupby(["gap", "protocol"])["pos_cm"].mean().groupby("gap").mean()
 
 
-def blend_choice(rows: pd.DataFrame, name: str, ks=MATCH_KS, weights=BLEND_WEIGHTS):
+# the evidence beside a choice: each option against its stage's plain one (the in-betweener alone, the root as the
+# blend has it, the gap whole) on the same validation placements, with the verdict rules of the report's goals
+# (humangen.summaries: the interval's far end, enough placements and trials). The choice itself stays the lowest
+# mean error: this says how far the validation trials back it.
+LOWER, HIGHER, UNDECIDED, PLAIN = "lower", "higher", "undecided", "plain"
+
+
+def _two_protocol_ratio(v, b, kf, axis=-1):
+    """_mean_cm's statistic on paired placements: the mean over both protocols of each one's mean, of v over b;
+    kf is 1 on keyframes placements, 0 on context ones (a protocol a resample misses counts as the other's)."""
+    def both(x):
+        nk, nc = kf.sum(axis=axis), (1 - kf).sum(axis=axis)
+        mk = np.divide((x * kf).sum(axis=axis), nk, out=np.full(np.shape(nk), np.nan), where=nk > 0)
+        mc = np.divide((x * (1 - kf)).sum(axis=axis), nc, out=np.full(np.shape(nc), np.nan), where=nc > 0)
+        return np.where(nk == 0, mc, np.where(nc == 0, mk, (mk + mc) / 2))
+    return both(v) / both(b)
+
+
+def _evidence(rows: pd.DataFrame, option: str, plain: str, n_boot: int, seed: int) -> pd.DataFrame:
+    """Per gap: option / plain (_mean_cm's ratio), its paired percentile-bootstrap interval over the placements
+    both scored (summaries._interval, seeded), n placements (both protocols), trials, and the verdict: `lower`
+    when the interval's upper end is below 1, `higher` when its lower end is above, else `undecided`; `too few`
+    (with n and trials) below the goals' minimum placements or trials; `plain` for the plain option itself."""
+    from .. import summaries as S
+
+    keys = ["protocol", "trial", "a", "gap"]
+    a = rows[rows.method == option].set_index(keys)["pos_cm"]
+    b = rows[rows.method == plain].set_index(keys)["pos_cm"]
+    j = pd.concat([a.rename("opt"), b.rename("plain")], axis=1, join="inner").dropna().reset_index()
+    out = []
+    for gap, d in j.groupby("gap"):
+        v, w = d["opt"].to_numpy(float), d["plain"].to_numpy(float)
+        kf = (d["protocol"] == "keyframes").to_numpy(float)
+        lo, hi = S._interval((v, w, kf), _two_protocol_ratio, n_boot, seed, 0.95)
+        n, trials = len(d), d["trial"].nunique()
+        if option == plain:
+            verdict = PLAIN
+        elif n < S.MIN_PLACEMENTS or trials < S.MIN_TRIALS:
+            verdict = S.shown(S.TOO_FEW, {"n": n, "trials": trials})
+        else:
+            verdict = LOWER if hi < 1 else HIGHER if lo > 1 else UNDECIDED
+        out.append({"gap": gap, "lo": lo, "hi": hi, "trials": trials, "evidence": verdict})
+    return pd.DataFrame(out, columns=["gap", "lo", "hi", "trials", "evidence"])
+
+
+def _with_evidence(t: pd.DataFrame, rows: pd.DataFrame, name_of, value: str, plain: str, n_boot: int,
+                   seed: int) -> pd.DataFrame:
+    """t (one row per gap and value of column `value`) with _evidence's columns of name_of(value) against plain."""
+    ev = [_evidence(rows, name_of(v), plain, n_boot, seed).assign(**{value: v}) for v in t[value].unique()]
+    return t.merge(pd.concat(ev, ignore_index=True), on=["gap", value], how="left")
+
+
+def blend_choice(rows: pd.DataFrame, name: str, ks=MATCH_KS, weights=BLEND_WEIGHTS, n_boot: int = 1000,
+                 seed: int = 0):
     """From match_grid's evaluation rows on the validation trials: per gap the weight with the lowest mean joint
     position error (_mean_cm) for each k, and the k whose chosen weights give the lowest mean ratio to SLERP over
     the gaps. Returns (table, k, blend table [(gap s, weight)]): the table has per gap and k every weight's mean
-    error and ratio, n placements (both protocols) and which weight was chosen."""
+    error and ratio, n placements (both protocols), its error over the in-betweener's alone (`/ model`) with
+    _evidence's interval, trials and verdict (n_boot resamples, seeded), and which weight was chosen."""
     slerp = _mean_cm(rows[rows.method == "SLERP"])
     secs = rows.groupby("gap")["gap_s"].first()
     n = rows[rows.method == "SLERP"].groupby("gap").size()
@@ -296,6 +350,10 @@ def blend_choice(rows: pd.DataFrame, name: str, ks=MATCH_KS, weights=BLEND_WEIGH
                                        "n": n[e.index].values, "SLERP cm": slerp[e.index].values,
                                        "cm": e.values, "ratio": (e / slerp[e.index]).values}))
     t = pd.concat(parts, ignore_index=True)
+    alone = _mean_cm(rows[rows.method == name])
+    t["/ model"] = t["cm"] / t["gap"].map(alone)
+    t = pd.concat([_with_evidence(t[t.k == k], rows, lambda w, k=k: name if w == 0 else blend_name(k, w), "weight",
+                                  name, n_boot, seed) for k in ks], ignore_index=True)
     best = t.loc[t.groupby(["k", "gap"])["cm"].idxmin()]
     k = int(best.groupby("k")["ratio"].mean().idxmin())
     t["chosen"] = False
@@ -325,10 +383,12 @@ def root_grid(inbetween: dict, match: MatchFill, table, weights=ROOT_WEIGHTS) ->
     return out
 
 
-def _per_gap_choice(rows: pd.DataFrame, values, name_of, column: str) -> tuple[pd.DataFrame, list]:
+def _per_gap_choice(rows: pd.DataFrame, values, name_of, column: str, n_boot: int = 1000,
+                    seed: int = 0) -> tuple[pd.DataFrame, list]:
     """Per gap the value (named name_of(value) in the rows) with the lowest mean joint position error (_mean_cm):
     (table of every value's mean error, ratio to SLERP and to the blend as it is, n placements (both protocols),
-    which was chosen; [(gap s, chosen value)])."""
+    _evidence's interval, trials and verdict against the blend as it is, which was chosen; [(gap s, chosen
+    value)])."""
     slerp, plain = _mean_cm(rows[rows.method == "SLERP"]), _mean_cm(rows[rows.method == BLEND])
     secs = rows.groupby("gap")["gap_s"].first()
     n = rows[rows.method == "SLERP"].groupby("gap").size()
@@ -339,19 +399,19 @@ def _per_gap_choice(rows: pd.DataFrame, values, name_of, column: str) -> tuple[p
                                    "n": n[e.index].values, "SLERP cm": slerp[e.index].values, "cm": e.values,
                                    "ratio": (e / slerp[e.index]).values,
                                    "/ blend": (e / plain[e.index]).values}))
-    t = pd.concat(parts, ignore_index=True)
+    t = _with_evidence(pd.concat(parts, ignore_index=True), rows, name_of, column, BLEND, n_boot, seed)
     t["chosen"] = False
     t.loc[t.groupby("gap")["cm"].idxmin(), "chosen"] = True
     chosen = t[t.chosen].sort_values("gap")
     return t, [(float(s), v) for s, v in zip(chosen.gap_s, chosen[column])]
 
 
-def root_choice(rows: pd.DataFrame, weights=ROOT_WEIGHTS):
+def root_choice(rows: pd.DataFrame, weights=ROOT_WEIGHTS, n_boot: int = 1000, seed: int = 0):
     """From root_grid's evaluation rows on the validation trials: per gap the root weight with the lowest mean joint
     position error (_mean_cm). Returns (table, root table [(gap s, weight)]): per gap every weight's mean error, its
-    ratio to SLERP and to the blend as it is, n placements (both protocols), and which was chosen. Between the
+    ratio to SLERP and to the blend as it is, n placements (both protocols), the evidence against the blend as it is (_evidence) and which was chosen. Between the
     gaps scored, BlendFill interpolates the weight in log gap length, as it does the blend table's."""
-    t, chosen = _per_gap_choice(rows, weights, root_name, "root weight")
+    t, chosen = _per_gap_choice(rows, weights, root_name, "root weight", n_boot, seed)
     return t, [(s, float(r)) for s, r in chosen]
 
 
@@ -388,11 +448,11 @@ def split_grid(inbetween: dict, match: MatchFill, table, root_table=(), pieces=S
     return out
 
 
-def split_choice(rows: pd.DataFrame, pieces=SPLIT_PIECES):
+def split_choice(rows: pd.DataFrame, pieces=SPLIT_PIECES, n_boot: int = 1000, seed: int = 0):
     """From split_grid's evaluation rows (long gaps only) on the validation trials: per gap the pieces with the
     lowest mean joint position error (_mean_cm). Returns (table as root_choice's, split table [(gap s, pieces)]):
     SplitFill leaves a gap shorter than the table's first (a gap not scored here) whole."""
-    t, chosen = _per_gap_choice(rows, sorted({1, *pieces}), split_name, "pieces")
+    t, chosen = _per_gap_choice(rows, sorted({1, *pieces}), split_name, "pieces", n_boot, seed)
     return t, [(s, int(n)) for s, n in chosen]
 
 
@@ -441,6 +501,20 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
     c = cells.groupby("gap_s")[["walk-mix", BLEND, "motion matching", "blend / walk-mix"]].mean()
     lines = [f"Chosen on the validation trials: k = {k} candidates, blend weight per gap {picks} "
              f"(0: the in-betweener alone, 1: matching alone)."]
+    staged = [("blend weight", chosen[chosen.weight > 0], "/ model")]
+    if root_val is not None:
+        staged.append(("root weight", root_val[root_val.chosen & (root_val["root weight"] > 0)], "/ blend"))
+    if split_val is not None:
+        staged.append(("pieces", split_val[split_val.chosen & (split_val.pieces > 1)], "/ blend"))
+    weak = [f"the {what} at {r.gap_s:.3g} s ({r[col]:.3f}x its plain option, interval {r.lo:.3f} to {r.hi:.3f}, "
+            f"n={int(r.n)}, {int(r.trials)} trials: {r.evidence})"
+            for what, t, col in staged for _, r in t.sort_values("gap").iterrows() if r.evidence != LOWER]
+    strong = sum(int((t.evidence == LOWER).sum()) for _, t, _ in staged)
+    total = sum(len(t) for _, t, _ in staged)
+    lines.append(f"Each choice that changes the fill is the lowest mean on the validation placements; against its "
+                 f"stage's plain option (the in-betweener alone, the root path as the blend has it, the gap whole) "
+                 f"{strong} of those {total} lie lower by the interval's upper end" +
+                 (", and these do not: " + "; ".join(weak) + "." if weak else ", all of them."))
     if root_val is not None:
         rc = root_val[root_val.chosen].sort_values("gap")
         pulled = rc[rc["root weight"] > 0]

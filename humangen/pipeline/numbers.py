@@ -256,12 +256,25 @@ def recipe_specs() -> list[Number]:
 
 
 def matching_specs() -> list[Number]:
-    """Notebook 42's motion matching: the blend's and matching alone's ratios to SLERP at 1, 2 and 4 s per test set
-    and protocol (Table 27), and each goal's verdict and worst ratio for the blend over the seeds (Table 28)."""
+    """Notebook 42's motion matching: the evidence on validation for the blend weight and the pieces chosen at 2
+    and 4 s (Tables 26a, 26c), the blend's and matching alone's ratios to SLERP at 1, 2 and 4 s per test set and
+    protocol (Table 27), and each goal's verdict and worst ratio for the blend over the seeds (Table 28)."""
     from ..summaries import mix_goal_names
     from .longgaps import BLEND
 
     out = []
+    # Tables 26a and 26c: the option chosen at 2 and 4 s, its error over its stage's plain option and that ratio's
+    # interval's upper end on the validation placements, and the verdict the interval gives
+    for key, stage in (("table_mix_matching_validation", "blend"), ("table_mix_split_validation", "split")):
+        val, col = _file(key), "/ model" if stage == "blend" else "/ blend"
+        for seconds, sec in ((2.0, "2s"), (4.0, "4s")):
+            row = {"gap_s": seconds, "chosen": "True"}
+            out += [Number(f"matchval_{stage}_{sec}_ratio", val, row, col, ".3f",
+                           f"{stage} chosen at {sec} / its plain option, validation"),
+                    Number(f"matchval_{stage}_{sec}_hi", val, row, "hi", ".3f",
+                           f"{stage} chosen at {sec}: upper end of that ratio's interval"),
+                    Number(f"matchval_{stage}_{sec}_evidence", val, row, "evidence", "text",
+                           f"{stage} chosen at {sec}: the interval's verdict against the plain option")]
     match, goal = _file("table_mix_matching"), _file("table_mix_matching_goal")
     for p in PROTOCOLS:
         for ts, tag in MIX_TEST_SETS.items():

@@ -246,19 +246,22 @@ _add("table_mix_matching_validation", "table", MIX, "42_walk_mix", "Motion match
      "on the validation trials of Table 24 (its database: the other training trials and their mirror images): per "
      "gap and number of candidates k, each blend weight's mean joint position error (0: the "
      "walk-mix model alone, 1: matching alone; the mean of the two protocols' means), its ratio to SLERP's on the "
-     "same n placements (both protocols; twice as dense as the test's, long gaps end to end), and the weight chosen "
-     "per gap for the chosen k.", "Table 26a")
+     "same n placements (both protocols; twice as dense as the test's, long gaps end to end), its error over the "
+     "model's alone (/ model) with that ratio's paired 95% interval (lo, hi), trials and the interval's verdict "
+     "(lower: its upper end below 1; higher; undecided; too few), and the weight chosen per gap for the chosen k.",
+     "Table 26a")
 _add("table_mix_root_validation", "table", MIX, "42_walk_mix", "The blend's root path, chosen after Table 26a on "
      "the same validation placements: per gap, each weight by which the blend's horizontal root path is lerped "
      "toward the keyframes' straight line (0: the blend as Table 26a chose it, 1: the straight line; its height "
      "stays), its mean joint position error (the mean of the two protocols' means), its ratio to SLERP's and to "
-     "the blend's own on the same n placements, and the weight chosen per gap.", "Table 26b")
+     "the blend's own on the same n placements, that last ratio's interval, trials and verdict as in Table 26a, and "
+     "the weight chosen per gap.", "Table 26b")
 _add("table_mix_split_validation", "table", MIX, "42_walk_mix", "Coarse to fine, chosen after Tables 26a and 26b "
      "on the same validation placements, the long gaps of Table 24 only: per gap, each number of pieces the gap "
      "is cut into (the blend's frames at evenly spaced points inside it taken as keyframes, the blend filling the "
      "pieces between them; 1: the gap whole), its mean joint position error (the mean of the two protocols' "
-     "means), its ratio to SLERP's and to the blend's own on the same n placements, and the pieces chosen per "
-     "gap.", "Table 26c")
+     "means), its ratio to SLERP's and to the blend's own on the same n placements, that last ratio's interval, "
+     "trials and verdict as in Table 26a, and the pieces chosen per gap.", "Table 26c")
 _add("table_mix_matching", "table", MIX, "42_walk_mix", "The walk-mix model blended with motion matching by "
      "the choice of Tables 26a-26c (walk-mix + matching) against the model alone and matching alone, on "
      "walk-mix's test split: "

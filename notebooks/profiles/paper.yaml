@@ -28,13 +28,17 @@ evaluation: {stride_scale: 2.0, n_boot: 1000}
 inbetween: {steps: 6000, batch_size: 32, lr: 1.0e-3, max_gap: 128, context: 10, threads: 1, val_subjects: ["06"]}
 # mix: notebook 42, every walking dataset (walk-mix: CMU + Bandai Namco on one body at 30 fps). The in-betweener's
 # recipe is the one above (batch, lr, model size) with twice its optimiser steps (below); max_gap 120 frames = 4 s at
-# 30 fps, the longest gap reported. Gaps are chosen in seconds; val_subjects: a CMU subject and a Bandai style.
+# 30 fps, the longest gap reported. Gaps are chosen in seconds. val_subjects: a CMU subject and three Bandai styles,
+# the style just before each test style in the style list's order (the 2nd, 7th and 12th: happy, masculinity,
+# active), so validation holds as many Bandai trials as the test split. One style (happy) was too few: its five
+# trials gave the 4 s gaps five placements a protocol, and the long-gap stages chosen on them (Tables 26a-26c) did
+# not carry over (issue 19's last round). The CMU trials of the training side are 2 to 4 s long: none holds a 4 s gap.
 mix:
   dataset: walk-mix
   dataset_args: {}
   gaps_s: [0.1, 0.25, 0.5, 1.0, 2.0, 4.0]
   inbetween: {steps: 12000, batch_size: 32, lr: 1.0e-3, max_gap: 120, context: 10, threads: 1,
-              val_subjects: ["06", "bandai-happy"]}
+              val_subjects: ["06", "bandai-happy", "bandai-masculinity", "bandai-active"]}
   # ablations (Table 16): each this recipe with the entries given replaced, trained and scored the same way, e.g.
   #   cmu: {dataset_args: {sources: ["cmu"]}, val_subjects: ["06"]}   (walk-mix's CMU trials alone)
   #   small: {arch: {d_model: 64, n_layers: 2, d_ff: 128}}             (a smaller network)
