@@ -260,6 +260,11 @@ def main(argv=None) -> int:
     for p in (p_drop, 0.0):
         set_dropout(net, p)
         e = net_pass(False)
+        torch._dynamo.reset()  # each setting compiles afresh (no recompile limit carried over)
+        b0 = batches[0]
+        x0 = (torch.as_tensor(b0.x) - model.feat_mean) / model.feat_std
+        breaks = torch._dynamo.explain(net)(x0, torch.as_tensor(b0.pad)).graph_break_count
+        torch._dynamo.reset()
         model.net = torch.compile(net, dynamic=True)  # model(b) calls model.net(...): now the compiled module
         t0 = time.perf_counter()
         try:
@@ -267,7 +272,9 @@ def main(argv=None) -> int:
                 model(b).square().sum().backward()
             warm = time.perf_counter() - t0
             compiled[p] = (e, best_of(lambda: [model(b).square().sum().backward() for b in batches], args.repeats)
-                           / len(batches), warm)
+                           / len(batches), warm, breaks)
+        except Exception as err:  # no C++ compiler, or inductor fails here: say so, keep the other lines
+            compiled[p] = (e, None, f"{type(err).__name__}: {str(err).splitlines()[0][:120]}", breaks)
         finally:
             model.net = net
     set_dropout(net, p_drop)
@@ -303,9 +310,10 @@ def main(argv=None) -> int:
              "step above: about the most a path computing the same products in float32 on this core could gain;",
              "- torch.compile (inductor, dynamic shapes) of the network's forward and backward against the eager "
              "path above, the same batches and weights: "
-             + "; ".join(f"dropout {p:g}{' (as trained)' if p else ''}: {e * 1e3:.0f} ms eager, {c * 1e3:.0f} ms "
-                         f"compiled, **{e / c:.2f}x** (compiling took {w:.0f} s)"
-                         for p, (e, c, w) in compiled.items()) + "."]
+             + "; ".join(f"dropout {p:g}{' (as trained)' if p else ''}, {k} graph break{'' if k == 1 else 's'}: "
+                         + (f"{e * 1e3:.0f} ms eager, {c * 1e3:.0f} ms compiled, **{e / c:.2f}x** (compiling took "
+                            f"{w:.0f} s)" if c is not None else f"compiling failed ({w})")
+                         for p, (e, c, w, k) in compiled.items()) + "."]
     text = "\n".join(lines)
     print(text)
     if not args.no_readme:

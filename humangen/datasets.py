@@ -240,7 +240,8 @@ def bvh_folder(root: str | Path, test: str | list[str] = "", subject: str | None
 
 
 # walk-mix: the Bandai Namco styles held out, chosen by a rule on the style list's order (cfg_style_label.txt:
-# the 3rd, 8th and 13th for test, the 2nd for validation) and written down before any model was trained on it.
+# the 3rd, 8th and 13th for test, the 2nd for validation) and written down before any model was trained on it; the
+# paper profile's validation later grew by the 7th and 12th, after results on the 2nd alone (see paper.yaml).
 BANDAI_TEST_STYLES = ["sad", "feminine", "musical"]
 BANDAI_VAL_STYLE = "happy"  # a training-side style profiles select on (val_subjects "bandai-happy"); the paper
 # profile also holds out the 7th and 12th (masculinity, active): the style just before each test style

@@ -167,10 +167,46 @@ def test_choice_evidence_follows_the_verdict_rules_on_paired_placements():
     assert ev[L.BLEND].evidence == L.PLAIN and ev["lower"].trials == 10
     again = L._evidence(rows, "noisy", L.BLEND, 500, 0).iloc[0]  # seeded: the same interval
     assert (again.lo, again.hi) == (ev["noisy"].lo, ev["noisy"].hi)
-    # the statistic is _mean_cm's: each protocol's mean, then their mean, whatever the protocols' counts
-    one = rows[~((rows.protocol == "context") & (rows.a >= 20))]
-    r = L._evidence(one, "higher", L.BLEND, 200, 0).iloc[0]
-    assert r.lo == pytest.approx(1.2) and r.hi == pytest.approx(1.2)
+    # the statistic is _mean_cm's: each protocol's mean, then their mean, whatever the protocols' counts (here
+    # 40 keyframes placements, 20 context ones, the option 0.8x on the first, 1.3x on the second)
+    mixed = rows[(rows.method == L.BLEND) & ~((rows.protocol == "context") & (rows.a >= 20))]
+    opt = mixed.assign(method="mixed", pos_cm=np.where(mixed.protocol == "keyframes", 0.8, 1.3) * mixed.pos_cm)
+    both = pd.concat([mixed, opt])
+    r = L._evidence(both, "mixed", L.BLEND, 500, 0).iloc[0]
+    want = L._mean_cm(opt).iloc[0] / L._mean_cm(mixed).iloc[0]
+    pooled = opt.pos_cm.mean() / mixed.pos_cm.mean()
+    assert abs(want - pooled) > 0.01 and r.lo <= want <= r.hi and r.hi - r.lo < 0.2
+    # the goals count placements per protocol: 40 + 9 is too few, whatever the total
+    few = both[~((both.protocol == "context") & (both.a >= 9))]
+    assert L._evidence(few, "mixed", L.BLEND, 100, 0).iloc[0].evidence == "too few (n=49, 10 trials)"
+    # pairing by placement: shuffled rows give the same interval; a placement one method lacks is left out
+    shuffled = L._evidence(both.sample(frac=1, random_state=1), "mixed", L.BLEND, 500, 0).iloc[0]
+    assert (shuffled.lo, shuffled.hi) == (r.lo, r.hi)
+    assert L._evidence(both.iloc[1:], "mixed", L.BLEND, 100, 0).iloc[0].trials == 10
+    one_trial = both.assign(trial="t0")
+    assert L._evidence(one_trial, "mixed", L.BLEND, 100, 0).iloc[0].evidence == "too few (n=60, 1 trial)"
+
+
+def test_blend_choice_gives_every_weight_its_evidence_against_the_model_alone():
+    from humangen.pipeline import longgaps as L
+
+    rng = np.random.default_rng(1)
+    base = rng.uniform(5, 15, 24)
+    rows = []
+    for m, f in {"SLERP": 2.0, "walk-mix": 1.0, L.blend_name(4, 0.5): 0.9, L.blend_name(4, 1.0): 1.1,
+                 L.blend_name(8, 0.5): 0.85, L.blend_name(8, 1.0): 1.2}.items():
+        for p in ("keyframes", "context"):
+            rows += [{"method": m, "gap": g, "gap_s": g / 30, "protocol": p, "trial": f"t{i // 4}", "a": i,
+                      "pos_cm": f * v} for g in (30, 60) for i, v in enumerate(base)]
+    table, k, blend = L.blend_choice(pd.DataFrame(rows), "walk-mix", (4, 8), (0.0, 0.5, 1.0), 300, 0)
+    assert len(table) == 2 * 3 * 2 and k == 8 and blend == [(1.0, 0.5), (2.0, 0.5)]
+    assert set(table[table.weight == 0].evidence) == {L.PLAIN}
+    got = table.set_index(["k", "weight", "gap"])
+    # each k's options against the model alone, not against another k's (the lambda binds its own k)
+    assert got.loc[(4, 0.5, 30), "/ model"] == pytest.approx(0.9) and got.loc[(8, 0.5, 30), "/ model"] == \
+        pytest.approx(0.85)
+    assert got.loc[(8, 1.0, 60), "evidence"] == L.HIGHER and got.loc[(8, 0.5, 60), "evidence"] == L.LOWER
+    assert got.loc[(8, 0.5, 60), "lo"] == pytest.approx(0.85) and set(table.trials) == {6}
 
 
 def test_memo_computes_once_per_motion_object(walks):
@@ -401,8 +437,12 @@ def test_matching_summary_says_which_gaps_pull_the_root_and_by_how_much():
         in text
     assert "1 of 2 met" in text
     # the blend weights and the root weight that change the fill: two lower by the interval, the 4 s weight not
-    assert "2 of those 3 lie lower by the interval's upper end, and these do not: the blend weight at 4 s (0.890x " \
-        "its plain option, interval 0.794 to 1.007, n=10, 5 trials: undecided)." in text
+    assert "2 of those 3 lie lower by the interval's upper end; not backed: the blend weight at 4 s (0.890x its " \
+        "plain option, interval 0.794 to 1.007, n=10, 5 trials: undecided)." in text
+    # after the stages' own sentences; with nothing that changes the fill, nothing to weigh
+    assert text.index("lie lower") > text.index("straight line by 1")
+    plain = L.matching_summary(compare, goal, val.assign(weight=0.0), 8, root.assign(chosen=[True, False] * 2))
+    assert "No choice changes the fill" in plain
     none = root.assign(chosen=[True, False, True, False])
     assert "its root path stays as it is" in L.matching_summary(compare, goal, val, 8, none)
     assert "straight line" not in L.matching_summary(compare, goal, val, 8)
@@ -536,6 +576,6 @@ def test_split_tables_are_saved_keyed_and_summarised(db, walks, tmp_path):
     text = L.matching_summary(compare, goal, val, 8, None, split)
     assert "4 pieces at 4 s (0.850x the blend's own validation error, n=10); 1 of the 2 long gaps scored stays whole" \
         in text
-    assert "3 of those 3 lie lower by the interval's upper end, all of them." in text
+    assert "all 3 lie lower by the interval's upper end." in text
     whole = split.assign(chosen=[True, False, True, False])
     assert "every gap stays whole" in L.matching_summary(compare, goal, val, 8, None, whole)

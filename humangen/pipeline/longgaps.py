@@ -281,8 +281,9 @@ def _mean_cm(d: pd.DataFrame) -> pd.Series:
 
 # the evidence beside a choice: each option against its stage's plain one (the in-betweener alone, the root as the
 # blend has it, the gap whole) on the same validation placements, with the verdict rules of the report's goals
-# (humangen.summaries: the interval's far end, enough placements and trials). The choice itself stays the lowest
-# mean error: this says how far the validation trials back it.
+# (humangen.summaries: the interval's far end, enough placements of each protocol and enough trials). The choice
+# itself stays the lowest mean error: this says how far the validation trials back it. It is optimistic: the
+# placements that chose the option also score it, and they are resampled one by one, not trial by trial.
 LOWER, HIGHER, UNDECIDED, PLAIN = "lower", "higher", "undecided", "plain"
 
 
@@ -300,23 +301,26 @@ def _two_protocol_ratio(v, b, kf, axis=-1):
 def _evidence(rows: pd.DataFrame, option: str, plain: str, n_boot: int, seed: int) -> pd.DataFrame:
     """Per gap: option / plain (_mean_cm's ratio), its paired percentile-bootstrap interval over the placements
     both scored (summaries._interval, seeded), n placements (both protocols), trials, and the verdict: `lower`
-    when the interval's upper end is below 1, `higher` when its lower end is above, else `undecided`; `too few`
-    (with n and trials) below the goals' minimum placements or trials; `plain` for the plain option itself."""
+    when the interval's upper end is below 1, `higher` when its lower end is above, else `undecided` (a NaN
+    interval too); `too few` (with n and trials) when a protocol has fewer placements than the goals' minimum (they
+    count each protocol's alone) or there are too few trials; `plain` for the plain option itself."""
     from .. import summaries as S
 
     keys = ["protocol", "trial", "a", "gap"]
     a = rows[rows.method == option].set_index(keys)["pos_cm"]
     b = rows[rows.method == plain].set_index(keys)["pos_cm"]
-    j = pd.concat([a.rename("opt"), b.rename("plain")], axis=1, join="inner").dropna().reset_index()
+    # in the placements' order, so the resamples (and the interval) do not depend on the rows' order
+    j = pd.concat([a.rename("opt"), b.rename("plain")], axis=1, join="inner").dropna().sort_index().reset_index()
     out = []
     for gap, d in j.groupby("gap"):
         v, w = d["opt"].to_numpy(float), d["plain"].to_numpy(float)
         kf = (d["protocol"] == "keyframes").to_numpy(float)
         lo, hi = S._interval((v, w, kf), _two_protocol_ratio, n_boot, seed, 0.95)
         n, trials = len(d), d["trial"].nunique()
+        least = d.groupby("protocol").size().min()  # a protocol the rows lack has no placements at all
         if option == plain:
             verdict = PLAIN
-        elif n < S.MIN_PLACEMENTS or trials < S.MIN_TRIALS:
+        elif least < S.MIN_PLACEMENTS or d["protocol"].nunique() < len(E.PROTOCOLS) or trials < S.MIN_TRIALS:
             verdict = S.shown(S.TOO_FEW, {"n": n, "trials": trials})
         else:
             verdict = LOWER if hi < 1 else HIGHER if lo > 1 else UNDECIDED
@@ -409,8 +413,9 @@ def _per_gap_choice(rows: pd.DataFrame, values, name_of, column: str, n_boot: in
 def root_choice(rows: pd.DataFrame, weights=ROOT_WEIGHTS, n_boot: int = 1000, seed: int = 0):
     """From root_grid's evaluation rows on the validation trials: per gap the root weight with the lowest mean joint
     position error (_mean_cm). Returns (table, root table [(gap s, weight)]): per gap every weight's mean error, its
-    ratio to SLERP and to the blend as it is, n placements (both protocols), the evidence against the blend as it is (_evidence) and which was chosen. Between the
-    gaps scored, BlendFill interpolates the weight in log gap length, as it does the blend table's."""
+    ratio to SLERP and to the blend as it is, n placements (both protocols), the evidence against the blend as it
+    is (_evidence) and which was chosen. Between the gaps scored, BlendFill interpolates the weight in log gap
+    length, as it does the blend table's."""
     t, chosen = _per_gap_choice(rows, weights, root_name, "root weight", n_boot, seed)
     return t, [(s, float(r)) for s, r in chosen]
 
@@ -492,6 +497,27 @@ def matching_comparison(walkmix: pd.DataFrame, per_seed: dict) -> pd.DataFrame:
     return out.reset_index()
 
 
+def _evidence_sentence(staged) -> str:
+    """How many of the choices that change the fill (staged: [(what, chosen rows, ratio column)]) their validation
+    intervals back, and the others with their numbers."""
+    def trials(r):
+        return "?" if pd.isna(r.trials) else int(r.trials)
+
+    weak = [f"the {what} at {r.gap_s:.3g} s ({r[col]:.3f}x its plain option, interval {r.lo:.3f} to {r.hi:.3f}, "
+            f"n={int(r.n)}, {trials(r)} trials: {str(r.evidence).split(' (')[0]})"  # too few's n: already there
+            for what, t, col in staged for _, r in t.sort_values("gap").iterrows() if r.evidence != LOWER]
+    strong = sum(int((t.evidence == LOWER).sum()) for _, t, _ in staged)
+    total = sum(len(t) for _, t, _ in staged)
+    if not total:
+        return "No choice changes the fill, so there is no evidence to weigh."
+    head = ("Each choice that changes the fill is the lowest mean on the validation placements; against its stage's "
+            "plain option (the in-betweener alone, the root path as the blend has it, the gap whole) ")
+    if not weak:
+        return head + (f"all {total} lie" if total > 1 else "it lies") + " lower by the interval's upper end."
+    return head + f"{strong} of those {total} {'lies' if strong == 1 else 'lie'} lower by the interval's upper end; " \
+        "not backed: " + "; ".join(weak) + "."
+
+
 def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFrame, k: int,
                      root_val: pd.DataFrame | None = None, split_val: pd.DataFrame | None = None) -> str:
     """A paragraph from Tables 26a-28: what was chosen on validation, and what the test split says."""
@@ -506,15 +532,6 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
         staged.append(("root weight", root_val[root_val.chosen & (root_val["root weight"] > 0)], "/ blend"))
     if split_val is not None:
         staged.append(("pieces", split_val[split_val.chosen & (split_val.pieces > 1)], "/ blend"))
-    weak = [f"the {what} at {r.gap_s:.3g} s ({r[col]:.3f}x its plain option, interval {r.lo:.3f} to {r.hi:.3f}, "
-            f"n={int(r.n)}, {int(r.trials)} trials: {r.evidence})"
-            for what, t, col in staged for _, r in t.sort_values("gap").iterrows() if r.evidence != LOWER]
-    strong = sum(int((t.evidence == LOWER).sum()) for _, t, _ in staged)
-    total = sum(len(t) for _, t, _ in staged)
-    lines.append(f"Each choice that changes the fill is the lowest mean on the validation placements; against its "
-                 f"stage's plain option (the in-betweener alone, the root path as the blend has it, the gap whole) "
-                 f"{strong} of those {total} lie lower by the interval's upper end" +
-                 (", and these do not: " + "; ".join(weak) + "." if weak else ", all of them."))
     if root_val is not None:
         rc = root_val[root_val.chosen].sort_values("gap")
         pulled = rc[rc["root weight"] > 0]
@@ -542,6 +559,7 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
                          (f"; {rest} of the {len(sc)} long gaps scored {'stays' if rest == 1 else 'stay'} whole"
                           if rest else "") +
                          "; gaps shorter than the shortest scored stay whole.")
+    lines.append(_evidence_sentence(staged))
     lines.append("On the test split, the mean over protocols and test sets (CMU 08, CMU 09, Bandai) of each ratio to "
                  "SLERP: " + "; ".join(
         f"{s:.3g} s: walk-mix {r['walk-mix']:.3f}, blend {r[BLEND]:.3f}, matching alone {r['motion matching']:.3f}"

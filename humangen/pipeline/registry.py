@@ -225,7 +225,7 @@ _add("table_mix_calibration", "table", MIX, "42_walk_mix", "What each calibratio
      "trials before the test split was scored: the factor on the correction per gap length (frames at the model's "
      "rate; 0: SLERP there), with one frame known before the gap and with more.", "Table 17")
 _add("table_mix_long_gaps", "table", MIX, "42_walk_mix", "Why long gaps fail, on the validation trials of the "
-     "walk-mix model and its ablations (Table 16) only (a CMU subject and a Bandai style of the training side; no "
+     "walk-mix model and its ablations (Table 16) only (a CMU subject and Bandai styles of the training side; no "
      "test motion is read; where an ablation may become the default is decided here): per gap (frames "
      "at 30 fps), protocol and method, the placements (end to end), the mean joint position error and the root's "
      "horizontal error in the gap (cm), the root's share of the error, and the footfalls in the gap (contacts "
@@ -247,8 +247,10 @@ _add("table_mix_matching_validation", "table", MIX, "42_walk_mix", "Motion match
      "gap and number of candidates k, each blend weight's mean joint position error (0: the "
      "walk-mix model alone, 1: matching alone; the mean of the two protocols' means), its ratio to SLERP's on the "
      "same n placements (both protocols; twice as dense as the test's, long gaps end to end), its error over the "
-     "model's alone (/ model) with that ratio's paired 95% interval (lo, hi), trials and the interval's verdict "
-     "(lower: its upper end below 1; higher; undecided; too few), and the weight chosen per gap for the chosen k.",
+     "model's alone (/ model) with that ratio's paired 95% interval (lo, hi; placements resampled, and the same "
+     "placements choose, so it is optimistic), trials and the interval's verdict (lower: its upper end below 1; "
+     "higher; undecided; too few: under the goals' placements per protocol or trials; plain: the model alone "
+     "itself), and the weight chosen per gap for the chosen k.",
      "Table 26a")
 _add("table_mix_root_validation", "table", MIX, "42_walk_mix", "The blend's root path, chosen after Table 26a on "
      "the same validation placements: per gap, each weight by which the blend's horizontal root path is lerped "

@@ -32,7 +32,8 @@ inbetween: {steps: 6000, batch_size: 32, lr: 1.0e-3, max_gap: 128, context: 10, 
 # the style just before each test style in the style list's order (the 2nd, 7th and 12th: happy, masculinity,
 # active), so validation holds as many Bandai trials as the test split. One style (happy) was too few: its five
 # trials gave the 4 s gaps five placements a protocol, and the long-gap stages chosen on them (Tables 26a-26c) did
-# not carry over (issue 19's last round). The CMU trials of the training side are 2 to 4 s long: none holds a 4 s gap.
+# not carry over to the test split, where that was seen (so the test split's verdict on this change is not clean).
+# The CMU trials of the training side are 2 to 4 s long: none holds a 4 s gap.
 mix:
   dataset: walk-mix
   dataset_args: {}
