@@ -254,7 +254,7 @@ def main(argv=None) -> int:
 
     # 5. torch.compile (inductor, its C++ code for the CPU, dynamic shapes: windows vary in length) of the network's
     # forward and backward, against the code's eager path, on the same batches and weights; dropout on (as trained:
-    # numpy's masks break the graph at each of the four places a layer draws one) and off (one graph)
+    # numpy's masks break the graph; torch._dynamo.explain counts the breaks) and off (one graph)
     model.load_state_dict(state)
     compiled = {}
     for p in (p_drop, 0.0):
