@@ -101,7 +101,7 @@ def test_an_ablation_replaces_the_default_only_when_all_its_seeds_lie_below_all_
     v = t.groupby("model", sort=False).verdict.first()
     assert v["low"].startswith("below every seed") and v["high"].startswith("above every seed")
     assert v["beats-shipped"].startswith("overlaps") and v["straddles"].startswith("overlaps")
-    assert v["two"] == "changes 2 entries: not judged" and v["walk-mix"] == "the default's recipe"
+    assert v["two"] == "changes 2 entries: not judged" and v["walk-mix"] == "the default recipe"
     assert t[t.model == "two"].changes.iloc[0] == "steps; hp.max_tokens" and t[t.model == "low"].changes.iloc[0] == ""
     row = t[(t.model == "low") & (t.seed == 1)].iloc[0]
     assert row["mean cm"] == pytest.approx(9.3) and row["60 context (n=3)"] == pytest.approx(9.8)

@@ -179,7 +179,8 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
     for (m, k), method in names.items():
         changed = (changes or {}).get(m, [])
         if m == default:
-            verdict = "the default's recipe"
+            # verdicts are quoted in the book, whose typography curls an apostrophe: none in them
+            verdict = "the default recipe"
         elif len(seeds[default]) < 2:
             verdict = f"one seed of {default}: too few to decide"
         elif len(changed) > 1:
@@ -189,7 +190,7 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
         elif rng[m][0] > hi:
             verdict = f"above every seed of {default}"
         else:
-            verdict = f"overlaps {default}'s seeds: no effect"
+            verdict = f"overlaps the seeds of {default}: no effect"
         rows.append({"model": m, "seed": k, **dict(zip(cells, wide.loc[method])), "mean cm": mean[method],
                      "changes": "; ".join(changed), "verdict": verdict})
     return pd.DataFrame(rows)
