@@ -24,10 +24,41 @@ def _interval(samples: tuple, statistic, n_boot: int, seed: int, ci: float) -> t
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
-def mean_ci(values, n_boot: int = 1000, seed: int = 0, ci: float = 0.95) -> dict:
+# Intervals resample trials, not gap placements. The placements of one trial are one performer's one recording,
+# often overlapping windows of it: they are not independent draws, and resampling them one by one gives intervals
+# that are too narrow for what the goals claim (new recordings, new people). Each trial's sums are resampled
+# together (a cluster bootstrap); a statistic of means is then a statistic of the resampled trials' sums. With one
+# trial there is nothing to resample between, so its placements are resampled (the verdict rules call one trial too
+# few to decide anyway).
+
+
+def trial_interval(parts: tuple, trials, of_sums, fallback: tuple, statistic, n_boot: int, seed: int,
+                   ci: float = 0.95) -> tuple[float, float]:
+    """Percentile-bootstrap interval over trials. parts: per-placement arrays (N,), each summed within its trial;
+    trials: (N,) each placement's trial; of_sums(*sums, axis): the statistic from summed per-trial sums. With fewer
+    than two trials: statistic(*fallback, axis) with its placements resampled (paired)."""
+    labels, inv = np.unique(np.asarray(trials), return_inverse=True)
+    if labels.size < 2:
+        return _interval(fallback, statistic, n_boot, seed, ci)
+    sums = tuple(np.bincount(inv, weights=np.asarray(p, dtype=np.float64), minlength=labels.size) for p in parts)
+    return _interval(sums, of_sums, n_boot, seed, ci)
+
+
+def _mean_of_sums(s, n, axis=-1):
+    return s.sum(axis=axis) / n.sum(axis=axis)
+
+
+def mean_ci(values, n_boot: int = 1000, seed: int = 0, ci: float = 0.95, trials=None) -> dict:
     """Mean of values with a percentile-bootstrap interval (seeded: same inputs, same interval); NaN values (e.g.
-    foot_skate with no contact frames) are left out, n says how many were used. Returns dict(mean, lo, hi, n)."""
+    foot_skate with no contact frames) are left out, n says how many were used. trials: each value's trial (the
+    interval then resamples trials, see trial_interval); None: values resampled one by one. Returns dict(mean,
+    lo, hi, n)."""
     v = np.asarray(values, dtype=np.float64).ravel()
+    if trials is not None:
+        trials = np.asarray(trials).ravel()
+        if trials.shape != v.shape:
+            raise ValueError(f"mean_ci: {trials.size} trials for {v.size} values")
+        trials = trials[~np.isnan(v)]
     v = v[~np.isnan(v)]
     if v.size == 0:
         raise ValueError("mean_ci: no (non-NaN) values")
@@ -37,23 +68,27 @@ def mean_ci(values, n_boot: int = 1000, seed: int = 0, ci: float = 0.95) -> dict
         raise ValueError(f"ci must lie in (0, 1), got {ci}")
     if n_boot < 1:
         raise ValueError(f"n_boot must be >= 1, got {n_boot}")
-    lo, hi = _interval((v,), np.mean, n_boot, seed, ci)
+    if trials is None:
+        lo, hi = _interval((v,), np.mean, n_boot, seed, ci)
+    else:
+        lo, hi = trial_interval((v, np.ones_like(v)), trials, _mean_of_sums, (v,), np.mean, n_boot, seed, ci)
     return {"mean": float(v.mean()), "lo": lo, "hi": hi, "n": int(v.size)}
 
 
 def summarize(df, metric: str = "pos_cm", by=("method", "gap"), n_boot: int = 1000, seed: int = 0):
-    """Mean with a bootstrap 95% interval over gap placements, per group."""
+    """Mean with a bootstrap 95% interval over the trials (their gap placements together), per group."""
     import pandas as pd
 
     out = []
     for key, d in df.groupby(list(by), sort=False):
         vals = d[metric].to_numpy(dtype=float)
-        vals = vals[np.isfinite(vals)]
-        if not vals.size:
+        ok = np.isfinite(vals)
+        if not ok.any():
             continue
-        agg = mean_ci(vals, n_boot=n_boot, seed=seed)
+        trials = d["trial"].to_numpy()[ok] if "trial" in d else None  # rows without trials: values one by one
+        agg = mean_ci(vals[ok], n_boot=n_boot, seed=seed, trials=trials)
         out.append({**dict(zip(by, key if isinstance(key, tuple) else (key,))), "metric": metric,
-                    "mean": agg["mean"], "lo": agg["lo"], "hi": agg["hi"], "n": int(vals.size)})
+                    "mean": agg["mean"], "lo": agg["lo"], "hi": agg["hi"], "n": int(ok.sum())})
     return pd.DataFrame(out)
 
 
@@ -61,9 +96,13 @@ def _ratio_of_means(v, b, axis=-1):
     return v.mean(axis=axis) / b.mean(axis=axis)
 
 
+def _ratio_of_sums(v, b, axis=-1):
+    return v.sum(axis=axis) / b.sum(axis=axis)
+
+
 def ratio_to(df, baseline: str = "SLERP", metric: str = "pos_cm", n_boot: int = 1000, seed: int = 0):
     """Per method and gap: mean(method) / mean(baseline) over the same gap placements, with a paired bootstrap
-    95% interval (placements resampled together for both)."""
+    95% interval over the trials (each trial's placements resampled together, for both: trial_interval)."""
     import pandas as pd
 
     keys = ["trial", "gap", "a"]
@@ -77,17 +116,18 @@ def ratio_to(df, baseline: str = "SLERP", metric: str = "pos_cm", n_boot: int = 
         v, b = v[ok], b[ok]
         if not v.size or b.mean() == 0:
             continue
-        lo, hi = _interval((v, b), _ratio_of_means, n_boot, seed, 0.95)
-        trials = d.index.get_level_values("trial")[ok].nunique()
+        t = d.index.get_level_values("trial")[ok].to_numpy()
+        lo, hi = trial_interval((v, b), t, _ratio_of_sums, (v, b), _ratio_of_means, n_boot, seed)
         out.append({"method": method, "gap": gap, "ratio": v.mean() / b.mean(), "lo": lo, "hi": hi, "n": int(v.size),
-                    "trials": int(trials)})
+                    "trials": int(np.unique(t).size)})
     return pd.DataFrame(out, columns=["method", "gap", "ratio", "lo", "hi", "n", "trials"])
 
 
 def ratio_table(results: dict, method: str, baseline: str = "SLERP", by: str | None = None, n_boot: int = 1000,
                 seed: int = 0):
     """`method` / `baseline` position error per protocol (and per `by` group, e.g. "subject") and gap, with paired
-    intervals and the baseline's own error in cm. results: protocol -> evaluate() rows of both methods."""
+    intervals over the trials and the baseline's own error in cm. results: protocol -> evaluate() rows of both
+    methods."""
     import pandas as pd
 
     parts = []

@@ -124,7 +124,9 @@ def test_mix_ratios_and_goals_per_test_set():
     g = goal.loc[("CMU, keyframes: <= 0.5x SLERP at gaps >= 0.25 s", "mix")]
     assert not g["met"] and g["missed by"] == pytest.approx(g["hi"] - 0.5) and g["worst ratio"] > 0.5
     assert g["n"] == 48 and g["trials"] == 4
-    assert goal.loc[("Bandai, keyframes: <= 0.75x SLERP at 2 s", "mix"), "met"]
+    # 0.7x pooled, but the interval resamples trials and two of the four are sad's at 0.8x: not shown to be <= 0.75
+    b2 = goal.loc[("Bandai, keyframes: <= 0.75x SLERP at 2 s", "mix")]
+    assert b2["ratio"] == pytest.approx(0.7, abs=0.02) and not b2["met"] and 0.75 < b2["hi"] <= 0.8 + 1e-9
     assert not goal.loc[("Bandai, keyframes: <= 0.6x SLERP at 1 s", "mix"), "met"]
     assert goal.loc[("CMU, keyframes: never worse than SLERP at every gap", "other"), "met"]  # a tie is not worse
     # one row per model and calibration, one column per protocol and test set, the gaps >= 0.25 s only

@@ -155,7 +155,8 @@ def test_choice_evidence_follows_the_verdict_rules_on_paired_placements():
     base = rng.uniform(5, 15, 40)  # placements' errors of the plain option, 10 trials x 4
     rows = []
     for m, f in {L.BLEND: lambda x: x, "lower": lambda x: 0.8 * x, "higher": lambda x: 1.2 * x,
-                 "noisy": lambda x: x * rng.uniform(0.5, 1.5, x.shape)}.items():
+                 # every other trial 0.7x, the rest 1.3x: about 1 over all, and the trials disagree
+                 "noisy": lambda x: x * np.where(np.arange(x.size) // 4 % 2 == 0, 0.7, 1.3)}.items():
         for p in ("keyframes", "context"):
             rows += [{"method": m, "gap": 60, "gap_s": 2.0, "protocol": p, "trial": f"t{i // 4}", "a": i,
                       "pos_cm": v} for i, v in enumerate(f(base))]

@@ -462,6 +462,57 @@ def test_aggregate_coverage_of_a_known_mean():
     assert 0.88 <= hits / 200 <= 0.99  # nominal 95%; the percentile bootstrap runs a little short at n = 40
 
 
+def _disagreeing_trials(n_trials=8, per=20, seed=0):
+    """Rows of SLERP and a method 0.6x SLERP on half the trials and 1.0x on the others (a little noise)."""
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    rows = []
+    for t in range(n_trials):
+        for a in range(per):
+            base = rng.uniform(5, 15)
+            f = (0.6 if t % 2 else 1.0) * rng.uniform(0.98, 1.02)
+            rows += [{"method": "SLERP", "trial": f"t{t}", "gap": 30, "a": a, "pos_cm": base},
+                     {"method": "m", "trial": f"t{t}", "gap": 30, "a": a, "pos_cm": f * base}]
+    return pd.DataFrame(rows)
+
+
+def test_ratio_intervals_resample_trials_not_placements():
+    """The placements of a trial are not independent draws: when the trials disagree, the interval must show it.
+    Resampling 160 placements one by one would call this method clearly below 0.85x; over 8 trials it is not."""
+    df = _disagreeing_trials()
+    r = S.ratio_to(df, n_boot=1000, seed=0).set_index("method").loc["m"]
+    v = df[df.method == "m"].pos_cm.to_numpy()
+    b = df[df.method == "SLERP"].pos_cm.to_numpy()
+    lo_p, hi_p = S._interval((v, b), S._ratio_of_means, 1000, 0, 0.95)  # the placement bootstrap, for contrast
+    assert r["ratio"] == pytest.approx(v.mean() / b.mean()) and r["trials"] == 8 and r["n"] == 160
+    assert hi_p < 0.85 < r["hi"] and r["lo"] < lo_p and r["hi"] - r["lo"] > 3 * (hi_p - lo_p)
+    assert 0.6 < r["lo"] < r["ratio"] < r["hi"] < 1.0
+    # the same rows in another order: the same interval (trials' sums; float sums to rounding)
+    again = S.ratio_to(df.sample(frac=1, random_state=2), n_boot=1000, seed=0).set_index("method").loc["m"]
+    assert (again["lo"], again["hi"]) == pytest.approx((r["lo"], r["hi"]), abs=1e-12)
+    # one trial: nothing to resample between, so its placements are (and the verdict rules say too few)
+    one = df[df.trial == "t1"]
+    r1 = S.ratio_to(one, n_boot=500, seed=0).set_index("method").loc["m"]
+    v1, b1 = one[one.method == "m"].pos_cm.to_numpy(), one[one.method == "SLERP"].pos_cm.to_numpy()
+    assert (r1["lo"], r1["hi"]) == S._interval((v1, b1), S._ratio_of_means, 500, 0, 0.95) and r1["trials"] == 1
+
+
+def test_means_resample_trials_too():
+    df = _disagreeing_trials()
+    m = df[df.method == "m"]
+    by_trial = S.mean_ci(m.pos_cm, seed=1, trials=m.trial)
+    alone = S.mean_ci(m.pos_cm, seed=1)
+    assert by_trial["mean"] == alone["mean"] and by_trial["n"] == alone["n"] == 160
+    assert by_trial["hi"] - by_trial["lo"] > alone["hi"] - alone["lo"]
+    s = S.summarize(df, n_boot=200, seed=1).set_index("method")
+    assert (s.loc["m", "lo"], s.loc["m", "hi"]) == pytest.approx(
+        tuple(S.mean_ci(m.pos_cm, n_boot=200, seed=1, trials=m.trial)[k] for k in ("lo", "hi")))
+    with pytest.raises(ValueError, match="3 trials for 2 values"):
+        S.mean_ci([1.0, 2.0], trials=["a", "b", "c"])
+    assert S.mean_ci([1.0, np.nan, 3.0], trials=["a", "b", "c"])["n"] == 2  # a NaN's trial leaves with it
+
+
 @pytest.mark.parametrize("kw", [dict(values=[]), dict(values=[np.nan]), dict(values=[1.0, np.inf]),
                                 dict(values=[1.0], ci=1.0), dict(values=[1.0], n_boot=0)])
 def test_aggregate_rejects_bad_input(kw):

@@ -284,24 +284,35 @@ def _mean_cm(d: pd.DataFrame) -> pd.Series:
 # blend has it, the gap whole) on the same validation placements, with the verdict rules of the report's goals
 # (humangen.summaries: the interval's far end, enough placements of each protocol and enough trials). The choice
 # itself stays the lowest mean error: this says how far the validation trials back it. It is optimistic: the
-# placements that chose the option also score it, and they are resampled one by one, not trial by trial.
+# placements that chose the option also score it (their trials are resampled, as every interval of the report).
 LOWER, HIGHER, UNDECIDED, PLAIN = "lower", "higher", "undecided", "plain"
 
 
-def _two_protocol_ratio(v, b, kf, axis=-1):
-    """_mean_cm's statistic on paired placements: the mean over both protocols of each one's mean, of v over b;
-    kf is 1 on keyframes placements, 0 on context ones (a protocol a resample misses counts as the other's)."""
-    def both(x):
-        nk, nc = kf.sum(axis=axis), (1 - kf).sum(axis=axis)
-        mk = np.divide((x * kf).sum(axis=axis), nk, out=np.full(np.shape(nk), np.nan), where=nk > 0)
-        mc = np.divide((x * (1 - kf)).sum(axis=axis), nc, out=np.full(np.shape(nc), np.nan), where=nc > 0)
+def _two_protocol_of_sums(vk, bk, nk, vc, bc, nc, axis=-1):
+    """_mean_cm's statistic from sums (of v and b over keyframes placements, their count, the same over context
+    ones): the mean over both protocols of each one's mean, of v over b (a protocol a resample misses counts as
+    the other's)."""
+    nk, nc = nk.sum(axis=axis), nc.sum(axis=axis)
+
+    def both(k, c):
+        mk = np.divide(k.sum(axis=axis), nk, out=np.full(np.shape(nk), np.nan), where=nk > 0)
+        mc = np.divide(c.sum(axis=axis), nc, out=np.full(np.shape(nc), np.nan), where=nc > 0)
         return np.where(nk == 0, mc, np.where(nc == 0, mk, (mk + mc) / 2))
-    return both(v) / both(b)
+    return both(vk, vc) / both(bk, bc)
+
+
+def _protocol_parts(v, b, kf) -> tuple:
+    return v * kf, b * kf, kf, v * (1 - kf), b * (1 - kf), 1 - kf
+
+
+def _two_protocol_ratio(v, b, kf, axis=-1):
+    """_mean_cm's statistic on paired placements, of v over b; kf is 1 on keyframes placements, 0 on context ones."""
+    return _two_protocol_of_sums(*_protocol_parts(v, b, kf), axis=axis)
 
 
 def _evidence(rows: pd.DataFrame, option: str, plain: str, n_boot: int, seed: int) -> pd.DataFrame:
-    """Per gap: option / plain (_mean_cm's ratio), its paired percentile-bootstrap interval over the placements
-    both scored (summaries._interval, seeded), n placements (both protocols), trials, and the verdict: `lower`
+    """Per gap: option / plain (_mean_cm's ratio), its paired percentile-bootstrap interval over the trials whose
+    placements both scored (summaries.trial_interval, seeded), n placements (both protocols), trials, and the verdict: `lower`
     when the interval's upper end is below 1, `higher` when its lower end is above, else `undecided` (a NaN
     interval too); `too few` (with n and trials) when a protocol has fewer placements than the goals' minimum (they
     count each protocol's alone) or there are too few trials; `plain` for the plain option itself."""
@@ -316,7 +327,8 @@ def _evidence(rows: pd.DataFrame, option: str, plain: str, n_boot: int, seed: in
     for gap, d in j.groupby("gap"):
         v, w = d["opt"].to_numpy(float), d["plain"].to_numpy(float)
         kf = (d["protocol"] == "keyframes").to_numpy(float)
-        lo, hi = S._interval((v, w, kf), _two_protocol_ratio, n_boot, seed, 0.95)
+        lo, hi = S.trial_interval(_protocol_parts(v, w, kf), d["trial"].to_numpy(), _two_protocol_of_sums, (v, w, kf),
+                                  _two_protocol_ratio, n_boot, seed)
         n, trials = len(d), d["trial"].nunique()
         least = d.groupby("protocol").size().min()  # a protocol the rows lack has no placements at all
         if option == plain:

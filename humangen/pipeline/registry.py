@@ -82,7 +82,7 @@ def _per_protocol(role, key, kind, section, notebook, caption, numbers, best="")
 
 
 _METRICS_CAPTION = ("{what}, {protocol} protocol, every test motion of {dataset}: one panel per metric ({metrics}), "
-                    "each method's mean over the gap placements with a 95% bootstrap interval (shaded); gap length "
+                    "each method's mean over the gap placements with a 95% bootstrap interval over the trials (shaded); gap length "
                     "in seconds at the data's {fps:g} fps, in frames on the top axis.")
 
 
@@ -167,14 +167,15 @@ _per_protocol("inbetween_table", "table_inbetween_pos_{protocol}", "table", SEQ,
               {"keyframes": "Table 11a", "context": "Table 11b"}, best="min")
 _add("table_inbetween_ratio", "table", SEQ, "41_inbetweening", "In-betweener / SLERP mean joint position error per "
      "gap length (frames, and seconds) and protocol, with a paired bootstrap 95% interval (lo, hi) over n gap "
-     "placements in `trials` trials.", "Table 12")
+     "placements in `trials` trials (the trials resampled, each with its placements).", "Table 12")
 _add("table_inbetween_seeds", "table", SEQ, "41_inbetweening", "Training randomness: in-betweener / SLERP mean "
      "joint position error per protocol and gap (frames) for the recipe trained with each seed of the profile "
      "(columns seed <k>; the first is the shipped model), their mean and range (highest - lowest), and the shipped "
      "seed's paired 95% interval over n placements in `trials` trials. A difference smaller than the seed range "
      "is not an effect of what differs.", "Table 18")
 _add("table_inbetween_subjects", "table", SEQ, "41_inbetweening", "In-betweener / SLERP position error per test "
-     "subject, gap length (frames) and protocol, with a paired bootstrap 95% interval; SLERP's own error in cm.",
+     "subject, gap length (frames) and protocol, with a paired bootstrap 95% interval over the subject's trials; "
+     "SLERP's own error in cm.",
      "Table 13")
 _per_protocol("inbetween_gap", "fig{n}_inpaint32_inbetween_{protocol}", "figure", SEQ, "41_inbetweening",
               "the in-betweener ({protocol} protocol) filling a 32-frame gap (frames {first}..{last}) of test trial "
@@ -194,7 +195,8 @@ _add("fig20_walk_mix_bodies", "figure", MIX, "42_walk_mix", "{walks} on the shar
 _add("table_mix_ratio", "table", MIX, "42_walk_mix", "Each in-betweener / SLERP mean joint position error on "
      "walk-mix's test split at 30 fps, per protocol, test set (CMU: subjects 08 and 09; each alone; Bandai: its "
      "held-out styles) and gap (frames, and seconds), with a paired bootstrap 95% interval (lo, hi) over n gap "
-     "placements in `trials` trials; SLERP's own error in cm.", "Table 14")
+     "placements in `trials` trials (the trials resampled, each with its placements); SLERP's own error in cm.",
+     "Table 14")
 _add("table_mix_goal", "table", MIX, "42_walk_mix", "The goals for the model trained on every walking dataset, "
      "and the CMU-only model measured against the same: per goal, protocol and model the verdict (met only when "
      "the upper end of the paired 95% interval meets the limit at every gap of the goal; a gap of fewer than "
@@ -247,7 +249,7 @@ _add("table_mix_matching_validation", "table", MIX, "42_walk_mix", "Motion match
      "gap and number of candidates k, each blend weight's mean joint position error (0: the "
      "walk-mix model alone, 1: matching alone; the mean of the two protocols' means), its ratio to SLERP's on the "
      "same n placements (both protocols; twice as dense as the test's, long gaps end to end), its error over the "
-     "model's alone (/ model) with that ratio's paired 95% interval (lo, hi; placements resampled, and the same "
+     "model's alone (/ model) with that ratio's paired 95% interval (lo, hi; trials resampled, and the same "
      "placements choose, so it is optimistic), trials and the interval's verdict (lower: its upper end below 1; "
      "higher; undecided; too few: under the goals' placements per protocol or trials; plain: the model alone "
      "itself), and the weight chosen per gap for the chosen k.",
