@@ -169,3 +169,42 @@ def test_notebook42_method_names_split_back_into_model_and_calibration():
     named = [methods.ablation_label(a) for a in ("tokens64", "steps6k")]  # the paper profile's, with their numbers
     assert set(numbers.ABLATION_MODELS) == {"walk-mix", "CMU only", *labels[:2], *named}
     assert set(numbers.ABLATION_CALIBRATIONS) == {label for _, label, *_ in methods.CALIBRATIONS}
+
+
+def test_subject_ratios_split_the_pooled_test_sets_and_say_where_a_fill_loses():
+    """Table 29: each test subject alone (a Bandai style, a CMU subject), intervals over its own trials, and the
+    summary names the subject a model does worst on and every cell above SLERP with what the rules make of it."""
+    import pandas as pd
+
+    from humangen.pipeline import tables
+
+    rng = np.random.default_rng(3)
+    rows = []
+    for subject, factor in (("08", 0.5), ("bandai-sad", 0.7), ("bandai-musical", 1.2)):
+        for gap, sec in ((15, 0.5), (60, 2.0)):
+            for a in range(6 if subject == "bandai-sad" else 12):
+                base = 10.0 + rng.random()
+                for method, v in (("SLERP", base), ("mix", base * factor * rng.uniform(0.95, 1.05)),
+                                  ("other", base * 0.9)):
+                    rows.append({"method": method, "protocol": "keyframes", "trial": f"{subject}_t{a % 3}",
+                                 "subject": subject, "gap": gap, "gap_s": sec, "a": a, "pos_cm": v})
+    rows = pd.DataFrame(rows)
+    t = tables.subject_ratios({"mix": rows, "other": rows}, n_boot=200, seed=0)
+    assert set(t.subject) == {"CMU 08", "Bandai sad", "Bandai musical"} and set(t.model) == {"mix", "other"}
+    got = t.set_index(["model", "subject", "gap"])
+    assert got.loc[("mix", "Bandai musical", 60), "ratio"] == pytest.approx(1.2, abs=0.03)
+    assert got.loc[("mix", "Bandai musical", 60), "trials"] == 3 and got.loc[("mix", "Bandai sad", 60), "n"] == 6
+    assert got.loc[("other", "Bandai sad", 15), "ratio"] == pytest.approx(0.9)
+    # the same rows for one subject alone give the same interval: it resamples that subject's trials only
+    alone = S.ratio_to(rows[rows.subject.eq("bandai-sad") & rows.gap.eq(60) & rows.method.isin(["SLERP", "mix"])],
+                       n_boot=200, seed=0).set_index("method").loc["mix"]
+    assert (alone.lo, alone.hi) == (got.loc[("mix", "Bandai sad", 60), "lo"], got.loc[("mix", "Bandai sad", 60), "hi"])
+    text = tables.subject_summary(t)
+    assert "mix does worst on Bandai musical (1 of 1)" in text and "best on CMU 08 (1)" in text
+    r = got.loc[("mix", "Bandai musical", 60)]
+    assert f"Bandai musical keyframes 2 s ({r.ratio:.3f}x, interval {r.lo:.3f} to {r.hi:.3f}, n=12, 3 trials: worse " \
+        "by its whole interval)" in text
+    # a cell under the goals' placements or trials describes, it does not decide
+    assert tables._above_verdict(r.where(r.index != "n", 9)) == "under 10 placements, too few to decide"
+    assert tables._above_verdict(r.where(r.index != "trials", 1)) == "under 2 trials, too few to decide"
+    assert "other scores alike on every subject there; its mean error is never above SLERP's" in text

@@ -290,6 +290,26 @@ def matching_specs() -> list[Number]:
                        f"{BLEND}: worst ratio, {name}"),
                 Number(f"matchgoal{i}_hi", goal, {"goal": name}, "hi, seed max", ".3f",
                        f"{BLEND}: {name}: the deciding gap's interval upper end, highest over seeds")]
+    return out + subject_specs()
+
+
+def subject_specs() -> list[Number]:
+    """Notebook 42's Table 29: the walk-mix model's and the blend's ratio to SLERP per Bandai test style and CMU
+    subject at 2 and 4 s, both protocols."""
+    from .longgaps import BLEND
+
+    subjects = _file("table_mix_subjects")
+    out = []
+    for model, short in (("walk-mix", "mix"), (BLEND, "blend")):
+        for subject in ("CMU 08", "Bandai feminine", "Bandai musical", "Bandai sad"):
+            tag = subject.split()[-1]
+            for p in PROTOCOLS:
+                for seconds, sec in ((2.0, "2s"), (4.0, "4s")):
+                    row = {"model": model, "protocol": p, "subject": subject, "gap_s": seconds}
+                    out += [Number(f"subj_{short}_{tag}_{p}_{sec}", subjects, row, "ratio", ".3f",
+                                   f"{model} / SLERP, {subject}, {p}, {sec}"),
+                            Number(f"subj_{short}_{tag}_{p}_{sec}_lo", subjects, row, "lo", ".3f",
+                                   f"{model} / SLERP, {subject}, {p}, {sec}: interval lower end")]
     return out
 
 

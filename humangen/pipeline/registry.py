@@ -275,6 +275,12 @@ _add("table_mix_matching", "table", MIX, "42_walk_mix", "The walk-mix model blen
 _add("table_mix_matching_goal", "table", MIX, "42_walk_mix", "The goals of Table 15 for walk-mix + "
      "matching: each goal's verdict by the verdict rules over every training seed of the walk-mix model, the "
      "deciding gap's ratio and interval upper end, and the seeds' range.", "Table 28")
+_add("table_mix_subjects", "table", MIX, "42_walk_mix", "Per test subject (CMU 08, CMU 09, each held-out Bandai "
+     "style alone): the shipped seed of the walk-mix model and its blend with matching (walk-mix + matching), "
+     "each one's mean joint position error over SLERP's per protocol and gap on the placements of Tables 14 and 27, "
+     "with a paired bootstrap 95% interval (lo, hi) over that subject's trials, n placements and trials. It shows "
+     "where a pooled test set's ratio comes from; a cell under the goals' placements or trials decides nothing.",
+     "Table 29")
 _add("eval_windows_mix", "rows", MIX, "42_walk_mix", "Every gap placement's metrics on walk-mix's test split for "
      "SLERP and every in-betweener, each with three calibrations.", role="mix_rows")
 _add("inbetween_mix", "model", MIX, "42_walk_mix", "The in-betweener trained on every walking dataset: "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
+from .. import evaluation as E
 from .. import summaries as S
 from ..datasets import Dataset
 from .methods import split_method
@@ -97,6 +98,75 @@ def mix_ratios(rows: pd.DataFrame, models: list[str], n_boot: int, seed: int) ->
             parts.append(r)
     out = pd.concat(parts, ignore_index=True)
     return out[["protocol", "test set", "model", "gap", "gap_s", "SLERP cm", "ratio", "lo", "hi", "n", "trials"]]
+
+
+def subject_name(subject: str) -> str:
+    """A test subject as the tables name it: a CMU subject by number, a Bandai style by its name."""
+    s = str(subject)
+    return f"Bandai {s[len('bandai-'):]}" if s.startswith("bandai-") else f"CMU {s}"
+
+
+def subject_ratios(rows_by_model: dict, n_boot: int, seed: int) -> pd.DataFrame:
+    """Each model / SLERP position error per protocol, test subject (each CMU subject, each Bandai style alone) and
+    gap, with paired bootstrap intervals over that subject's trials: where a pooled test set's ratio comes from.
+    rows_by_model: model -> evaluate() rows holding SLERP and that model on the same placements."""
+    parts = []
+    for model, rows in rows_by_model.items():
+        seconds = rows.groupby("gap")["gap_s"].first()
+        for p in dict.fromkeys(rows["protocol"]):
+            for subject, d in rows[rows["protocol"].eq(p) & rows["method"].isin(["SLERP", model])].groupby(
+                    "subject", sort=True):
+                r = S.ratio_to(d, "SLERP", n_boot=n_boot, seed=seed)
+                r = r[r.method == model].rename(columns={"method": "model"})
+                r.insert(0, "subject", subject_name(subject))
+                r.insert(0, "protocol", p)
+                r["gap_s"] = r["gap"].map(seconds)
+                r["SLERP cm"] = r["gap"].map(d[d.method == "SLERP"].groupby("gap")["pos_cm"].mean())
+                parts.append(r)
+    out = pd.concat(parts, ignore_index=True)
+    return out[["model", "protocol", "subject", "gap", "gap_s", "SLERP cm", "ratio", "lo", "hi", "n", "trials"]]
+
+
+_ORDER = {p: i for i, p in enumerate(E.PROTOCOLS)}
+
+
+def subject_summary(table: pd.DataFrame, from_s: float = 1.0) -> str:
+    """A paragraph from subject_ratios' table: per model, the subjects it does worst and best on over the gaps of
+    from_s seconds and longer, and every cell where its mean error is above SLERP's, with what the verdict rules
+    make of that cell (a subject's cell is often below their placements: then it describes, it does not decide)."""
+    long = table[table.gap_s >= from_s * (1 - 1e-9)]
+    cells = long.groupby(["protocol", "gap"]).ngroups
+    lines = [f"Per test subject, over the {cells} protocol and gap cells of {from_s:g} s and longer (Table 29):"]
+    for m, d in long.groupby("model", sort=False):
+        spread = d.groupby(["protocol", "gap"])["ratio"].transform(lambda r: r.max() - r.min())
+        apart = d[spread > 1e-9]  # cells where the subjects differ (one subject, or SLERP itself everywhere: none)
+        if apart.empty:
+            text = f"{m} scores alike on every subject there"
+        else:
+            worst = apart.loc[apart.groupby(["protocol", "gap"])["ratio"].idxmax(), "subject"].value_counts()
+            best = apart.loc[apart.groupby(["protocol", "gap"])["ratio"].idxmin(), "subject"].value_counts()
+            n = apart.groupby(["protocol", "gap"]).ngroups
+            text = (f"{m} does worst on " + ", ".join(f"{s} ({c} of {n})" for s, c in worst.items()) +
+                    " and best on " + ", ".join(f"{s} ({c})" for s, c in best.items()))
+        above = d[d.ratio > 1].sort_values(["protocol", "gap"], key=lambda c: c.map(_ORDER) if c.name == "protocol"
+                                           else c)
+        if above.empty:
+            text += "; its mean error is never above SLERP's on any subject."
+        else:
+            text += ("; its mean error is above SLERP's on " + "; ".join(
+                f"{r.subject} {r.protocol} {r.gap_s:.3g} s ({r.ratio:.3f}x, interval {r.lo:.3f} to {r.hi:.3f}, "
+                f"n={int(r.n)}, {int(r.trials)} trial{'' if int(r.trials) == 1 else 's'}: {_above_verdict(r)})"
+                for r in above.itertuples()) + ".")
+        lines.append(text)
+    return " ".join(lines)
+
+
+def _above_verdict(r) -> str:
+    if r.trials < S.MIN_TRIALS:
+        return f"under {S.MIN_TRIALS} trials, too few to decide"
+    if r.n < S.MIN_PLACEMENTS:
+        return f"under {S.MIN_PLACEMENTS} placements, too few to decide"
+    return "worse by its whole interval" if r.lo > 1 else "undecided"
 
 
 def calibration_choices(checkpoints: dict) -> pd.DataFrame:
