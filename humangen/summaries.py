@@ -26,10 +26,11 @@ def _interval(samples: tuple, statistic, n_boot: int, seed: int, ci: float) -> t
 
 # Intervals resample trials, not gap placements. The placements of one trial are one performer's one recording,
 # often overlapping windows of it: they are not independent draws, and resampling them one by one gives intervals
-# that are too narrow for what the goals claim (new recordings, new people). Each trial's sums are resampled
-# together (a cluster bootstrap); a statistic of means is then a statistic of the resampled trials' sums. With one
-# trial there is nothing to resample between, so its placements are resampled (the verdict rules call one trial too
-# few to decide anyway).
+# too narrow for what the goals claim (new recordings; the performers themselves are not resampled, there are too
+# few). Each trial's sums are resampled together (a cluster bootstrap); a statistic of means is then a statistic of
+# the resampled trials' sums. With one trial there is nothing to resample between, so its placements are resampled
+# (the verdict rules call one trial too few to decide). With few trials the percentile interval runs short of its
+# 95% (tests/test_metrics.py measures it), hence MIN_TRIALS below.
 
 
 def trial_interval(parts: tuple, trials, of_sums, fallback: tuple, statistic, n_boot: int, seed: int,
@@ -175,7 +176,9 @@ NOT_WORSE = 1.0005  # "never worse than SLERP": within 0.05% of 1 counts as a ti
 # gap's cell meets it; one cell that fails decides "not met"; otherwise one cell with too little evidence leaves it
 # "too few".
 MIN_PLACEMENTS = 10
-MIN_TRIALS = 2
+# the trials a cell needs (in each protocol, where both count together): a bootstrap over fewer than five clusters
+# has a handful of distinct resamples, and its percentile interval covers far less than 95%
+MIN_TRIALS = 5
 MET, NOT_MET, TOO_FEW = "met", "not met", "too few"
 
 

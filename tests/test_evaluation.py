@@ -90,11 +90,12 @@ def test_goal_table():
 
 
 def test_span_verdict_rules():
-    cell = {"hi": 0.9, "limit": 1.0, "n": 40, "trials": 3}
+    cell = {"hi": 0.9, "limit": 1.0, "n": 40, "trials": S.MIN_TRIALS}
     assert S.span_verdict([cell])[0] == "met"
     assert S.span_verdict([cell, {**cell, "hi": 1.2}])[0] == "not met"  # one failing cell decides
     assert S.span_verdict([cell, {**cell, "n": S.MIN_PLACEMENTS - 1}])[0] == "too few"
     assert S.span_verdict([{**cell, "trials": 1}])[0] == "too few"  # one trial: one person's walk decides nothing
+    assert S.span_verdict([{**cell, "trials": S.MIN_TRIALS - 1}])[0] == "too few"  # a bootstrap over too few trials
     assert S.span_verdict([{**cell, "n": 2}, {**cell, "hi": 1.2}])[0] == "not met"  # a failure outranks too few
 
 
@@ -113,7 +114,7 @@ def test_mix_ratios_and_goals_per_test_set():
                 base = 10.0 + rng.random()
                 for method, v in (("SLERP", base), ("mix", base * factor), ("mix, gated", base * factor * 0.8),
                                   ("other", base)):
-                    rows.append({"method": method, "protocol": "keyframes", "trial": f"{subject}_t{a % 2}",
+                    rows.append({"method": method, "protocol": "keyframes", "trial": f"{subject}_t{a % 3}",
                                  "subject": subject,
                                  "gap": gap, "gap_s": sec, "a": a, "pos_cm": v})
     ratios = tables.mix_ratios(pd.DataFrame(rows), ["mix", "mix, gated", "other"], n_boot=50, seed=0)
@@ -123,7 +124,7 @@ def test_mix_ratios_and_goals_per_test_set():
     goal = S.mix_goal_table(ratios[ratios.model != "mix, gated"]).set_index(["goal", "model"])
     g = goal.loc[("CMU, keyframes: <= 0.5x SLERP at gaps >= 0.25 s", "mix")]
     assert not g["met"] and g["missed by"] == pytest.approx(g["hi"] - 0.5) and g["worst ratio"] > 0.5
-    assert g["n"] == 48 and g["trials"] == 4
+    assert g["n"] == 48 and g["trials"] == 6
     # 0.7x pooled, but the interval resamples trials and two of the four are sad's at 0.8x: not shown to be <= 0.75
     b2 = goal.loc[("Bandai, keyframes: <= 0.75x SLERP at 2 s", "mix")]
     assert b2["ratio"] == pytest.approx(0.7, abs=0.02) and not b2["met"] and 0.75 < b2["hi"] <= 0.8 + 1e-9
@@ -182,29 +183,54 @@ def test_subject_ratios_split_the_pooled_test_sets_and_say_where_a_fill_loses():
     rows = []
     for subject, factor in (("08", 0.5), ("bandai-sad", 0.7), ("bandai-musical", 1.2)):
         for gap, sec in ((15, 0.5), (60, 2.0)):
-            for a in range(6 if subject == "bandai-sad" else 12):
+            for a in range(6 if subject == "bandai-sad" else 12):  # six trials each
                 base = 10.0 + rng.random()
                 for method, v in (("SLERP", base), ("mix", base * factor * rng.uniform(0.95, 1.05)),
                                   ("other", base * 0.9)):
-                    rows.append({"method": method, "protocol": "keyframes", "trial": f"{subject}_t{a % 3}",
+                    rows.append({"method": method, "protocol": "keyframes", "trial": f"{subject}_t{a % 6}",
                                  "subject": subject, "gap": gap, "gap_s": sec, "a": a, "pos_cm": v})
     rows = pd.DataFrame(rows)
     t = tables.subject_ratios({"mix": rows, "other": rows}, n_boot=200, seed=0)
     assert set(t.subject) == {"CMU 08", "Bandai sad", "Bandai musical"} and set(t.model) == {"mix", "other"}
     got = t.set_index(["model", "subject", "gap"])
     assert got.loc[("mix", "Bandai musical", 60), "ratio"] == pytest.approx(1.2, abs=0.03)
-    assert got.loc[("mix", "Bandai musical", 60), "trials"] == 3 and got.loc[("mix", "Bandai sad", 60), "n"] == 6
+    assert got.loc[("mix", "Bandai musical", 60), "trials"] == 6 and got.loc[("mix", "Bandai sad", 60), "n"] == 6
     assert got.loc[("other", "Bandai sad", 15), "ratio"] == pytest.approx(0.9)
     # the same rows for one subject alone give the same interval: it resamples that subject's trials only
     alone = S.ratio_to(rows[rows.subject.eq("bandai-sad") & rows.gap.eq(60) & rows.method.isin(["SLERP", "mix"])],
                        n_boot=200, seed=0).set_index("method").loc["mix"]
     assert (alone.lo, alone.hi) == (got.loc[("mix", "Bandai sad", 60), "lo"], got.loc[("mix", "Bandai sad", 60), "hi"])
     text = tables.subject_summary(t)
-    assert "mix does worst on Bandai musical (1 of 1)" in text and "best on CMU 08 (1)" in text
     r = got.loc[("mix", "Bandai musical", 60)]
-    assert f"Bandai musical keyframes 2 s ({r.ratio:.3f}x, interval {r.lo:.3f} to {r.hi:.3f}, n=12, 3 trials: worse " \
+    assert f"Bandai musical keyframes 2 s ({r.ratio:.3f}x, interval {r.lo:.3f} to {r.hi:.3f}, n=12, 6 trials: worse " \
         "by its whole interval)" in text
     # a cell under the goals' placements or trials describes, it does not decide
     assert tables._above_verdict(r.where(r.index != "n", 9)) == "under 10 placements, too few to decide"
-    assert tables._above_verdict(r.where(r.index != "trials", 1)) == "under 2 trials, too few to decide"
-    assert "other scores alike on every subject there; its mean error is never above SLERP's" in text
+    assert tables._above_verdict(r.where(r.index != "trials", 1)) == f"under {S.MIN_TRIALS} trials, too few to decide"
+    assert "other: alike on every subject in 1 cell; its mean error is never above SLERP's" in text
+    assert "mix: of the 1 protocol and gap cell where its subjects differ, worst on Bandai musical in 1 and best " \
+        "on CMU 08 in 1" in text
+
+
+def test_subject_summary_counts_ties_and_says_what_it_lacks():
+    import pandas as pd
+
+    from humangen.pipeline import tables
+
+    def cell(model, subject, ratio, gap_s=2.0, n=12, trials=6, lo=None, hi=None):
+        return {"model": model, "protocol": "keyframes", "subject": subject, "gap": int(gap_s * 30), "gap_s": gap_s,
+                "SLERP cm": 10.0, "ratio": ratio, "lo": ratio - 0.1 if lo is None else lo,
+                "hi": ratio + 0.1 if hi is None else hi, "n": n, "trials": trials}
+
+    t = pd.DataFrame([cell("m", "Bandai sad", 1.1), cell("m", "Bandai musical", 1.1), cell("m", "CMU 08", 0.5),
+                      cell("m", "CMU 08", 0.9, gap_s=0.5), cell("m", "Bandai sad", 1.0003, gap_s=4.0),
+                      cell("m", "CMU 08", 0.4, gap_s=4.0), cell("one", "CMU 08", 0.7)])
+    text = tables.subject_summary(t, models=["m", "one", "none"])
+    # two styles tied worst both count; a cell within the goals' tie tolerance is not above SLERP; 0.5 s is left out
+    assert "worst on Bandai sad in 2, Bandai musical in 1" in text and "best on CMU 08 in 2" in text
+    assert "Bandai sad keyframes 2 s (1.100x, interval 1.000 to 1.200, n=12, 6 trials: undecided)" in text
+    assert "4 s (1.000x" not in text and "0.5 s" not in text
+    assert "one: scored on one subject only (CMU 08, 1 cell)" in text and "none: no such cell." in text
+    assert tables.subject_summary(t[t.gap_s < 1]) == "Per test subject, at the gaps of 1 s and longer (Table 29): " \
+        "no cell to show."
+    assert tables.subject_ratios({}, n_boot=10, seed=0).columns.tolist() == tables.COLUMNS_SUBJECTS

@@ -186,6 +186,10 @@ def test_choice_evidence_follows_the_verdict_rules_on_paired_placements():
     assert L._evidence(both.iloc[1:], "mixed", L.BLEND, 100, 0).iloc[0].trials == 10
     one_trial = both.assign(trial="t0")
     assert L._evidence(one_trial, "mixed", L.BLEND, 100, 0).iloc[0].evidence == "too few (n=60, 1 trial)"
+    # enough placements of each protocol, but context's all in few trials: a resample could miss every one of them
+    # (the statistic would then be keyframes' alone), so the goals' trial minimum holds per protocol too
+    narrow = both.assign(trial=np.where(both.protocol == "context", "t" + (both.a % 2).astype(str), both.trial))
+    assert L._evidence(narrow, "mixed", L.BLEND, 100, 0).iloc[0].evidence == "too few (n=60, 10 trials)"
 
 
 def test_blend_choice_gives_every_weight_its_evidence_against_the_model_alone():

@@ -498,6 +498,46 @@ def test_ratio_intervals_resample_trials_not_placements():
     assert (r1["lo"], r1["hi"]) == S._interval((v1, b1), S._ratio_of_means, 500, 0, 0.95) and r1["trials"] == 1
 
 
+def test_one_placement_per_trial_is_the_placement_bootstrap():
+    rng = np.random.default_rng(5)
+    b = rng.uniform(5, 15, 30)
+    v = b * rng.uniform(0.5, 1.0, 30)
+    got = S.trial_interval((v, b), np.arange(30), S._ratio_of_sums, (v, b), S._ratio_of_means, 500, 3)
+    assert got == pytest.approx(S._interval((v, b), S._ratio_of_means, 500, 3, 0.95), abs=1e-12)
+
+
+def test_trial_intervals_cover_a_known_ratio_once_there_are_enough_trials():
+    """Trials that differ (each its own ratio, lognormal around 0.7) with 3 to 11 placements each: how often the
+    95% interval holds the population's ratio. The percentile bootstrap over clusters runs short with few of them,
+    which is why a cell needs summaries.MIN_TRIALS trials before it decides anything."""
+    rng = np.random.default_rng(0)
+    true = np.exp(np.log(0.7) + 0.25 ** 2 / 2)  # E[v] / E[b]: the trials' ratios' mean (b does not depend on them)
+
+    def coverage(k, reps=150):
+        hits = 0
+        for i in range(reps):
+            eff = rng.lognormal(np.log(0.7), 0.25, k)
+            t = np.repeat(np.arange(k), rng.integers(3, 12, k))
+            b = rng.uniform(5, 15, t.size)
+            v = b * eff[t] * rng.uniform(0.9, 1.1, t.size)
+            lo, hi = S.trial_interval((v, b), t, S._ratio_of_sums, (v, b), S._ratio_of_means, 300, i)
+            hits += lo <= true <= hi
+        return hits / reps
+
+    at_min, at_15 = coverage(S.MIN_TRIALS), coverage(15)
+    assert 0.7 <= at_min < at_15 and 0.85 <= at_15 <= 0.99
+    # the placement bootstrap on the same kind of data: far too narrow
+    hits = 0
+    for i in range(100):
+        eff = rng.lognormal(np.log(0.7), 0.25, 15)
+        t = np.repeat(np.arange(15), rng.integers(3, 12, 15))
+        b = rng.uniform(5, 15, t.size)
+        v = b * eff[t] * rng.uniform(0.9, 1.1, t.size)
+        lo, hi = S._interval((v, b), S._ratio_of_means, 300, i, 0.95)
+        hits += lo <= true <= hi
+    assert hits / 100 < at_15 - 0.1
+
+
 def test_means_resample_trials_too():
     df = _disagreeing_trials()
     m = df[df.method == "m"]
@@ -510,7 +550,10 @@ def test_means_resample_trials_too():
         tuple(S.mean_ci(m.pos_cm, n_boot=200, seed=1, trials=m.trial)[k] for k in ("lo", "hi")))
     with pytest.raises(ValueError, match="3 trials for 2 values"):
         S.mean_ci([1.0, 2.0], trials=["a", "b", "c"])
-    assert S.mean_ci([1.0, np.nan, 3.0], trials=["a", "b", "c"])["n"] == 2  # a NaN's trial leaves with it
+    # a NaN's trial leaves with it: "b" holds no value, so two trials are resampled, as without it
+    with_nan = S.mean_ci([1.0, np.nan, 3.0, 5.0], seed=2, trials=["a", "b", "c", "c"])
+    without = S.mean_ci([1.0, 3.0, 5.0], seed=2, trials=["a", "c", "c"])
+    assert with_nan == without and with_nan["n"] == 3
 
 
 @pytest.mark.parametrize("kw", [dict(values=[]), dict(values=[np.nan]), dict(values=[1.0, np.inf]),

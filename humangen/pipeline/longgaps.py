@@ -312,10 +312,11 @@ def _two_protocol_ratio(v, b, kf, axis=-1):
 
 def _evidence(rows: pd.DataFrame, option: str, plain: str, n_boot: int, seed: int) -> pd.DataFrame:
     """Per gap: option / plain (_mean_cm's ratio), its paired percentile-bootstrap interval over the trials whose
-    placements both scored (summaries.trial_interval, seeded), n placements (both protocols), trials, and the verdict: `lower`
-    when the interval's upper end is below 1, `higher` when its lower end is above, else `undecided` (a NaN
-    interval too); `too few` (with n and trials) when a protocol has fewer placements than the goals' minimum (they
-    count each protocol's alone) or there are too few trials; `plain` for the plain option itself."""
+    placements both scored (summaries.trial_interval, seeded), n placements (both protocols), trials, and the
+    verdict: `lower` when the interval's upper end is below 1, `higher` when its lower end is above, else
+    `undecided` (a NaN interval too); `too few` (with n and trials, both protocols together) when a protocol has
+    fewer placements or trials than the goals' minimum (they count each protocol's alone); `plain` for the plain
+    option itself."""
     from .. import summaries as S
 
     keys = ["protocol", "trial", "a", "gap"]
@@ -330,10 +331,13 @@ def _evidence(rows: pd.DataFrame, option: str, plain: str, n_boot: int, seed: in
         lo, hi = S.trial_interval(_protocol_parts(v, w, kf), d["trial"].to_numpy(), _two_protocol_of_sums, (v, w, kf),
                                   _two_protocol_ratio, n_boot, seed)
         n, trials = len(d), d["trial"].nunique()
-        least = d.groupby("protocol").size().min()  # a protocol the rows lack has no placements at all
+        # each protocol on its own must have the goals' placements and trials (a protocol the rows lack has none):
+        # a resample then seldom misses every trial of one protocol, which would leave the other's ratio alone
+        by = d.groupby("protocol")
+        least, fewest = by.size().min(), by["trial"].nunique().min()
         if option == plain:
             verdict = PLAIN
-        elif least < S.MIN_PLACEMENTS or d["protocol"].nunique() < len(E.PROTOCOLS) or trials < S.MIN_TRIALS:
+        elif least < S.MIN_PLACEMENTS or d["protocol"].nunique() < len(E.PROTOCOLS) or fewest < S.MIN_TRIALS:
             verdict = S.shown(S.TOO_FEW, {"n": n, "trials": trials})
         else:
             verdict = LOWER if hi < 1 else HIGHER if lo > 1 else UNDECIDED

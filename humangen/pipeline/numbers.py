@@ -306,10 +306,8 @@ def subject_specs() -> list[Number]:
             for p in PROTOCOLS:
                 for seconds, sec in ((2.0, "2s"), (4.0, "4s")):
                     row = {"model": model, "protocol": p, "subject": subject, "gap_s": seconds}
-                    out += [Number(f"subj_{short}_{tag}_{p}_{sec}", subjects, row, "ratio", ".3f",
-                                   f"{model} / SLERP, {subject}, {p}, {sec}"),
-                            Number(f"subj_{short}_{tag}_{p}_{sec}_lo", subjects, row, "lo", ".3f",
-                                   f"{model} / SLERP, {subject}, {p}, {sec}: interval lower end")]
+                    out.append(Number(f"subj_{short}_{tag}_{p}_{sec}", subjects, row, "ratio", ".3f",
+                                      f"{model} / SLERP, {subject}, {p}, {sec}"))
     return out
 
 

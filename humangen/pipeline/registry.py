@@ -82,7 +82,8 @@ def _per_protocol(role, key, kind, section, notebook, caption, numbers, best="")
 
 
 _METRICS_CAPTION = ("{what}, {protocol} protocol, every test motion of {dataset}: one panel per metric ({metrics}), "
-                    "each method's mean over the gap placements with a 95% bootstrap interval over the trials (shaded); gap length "
+                    "each method's mean over the gap placements with a 95% bootstrap interval over the trials "
+                    "(shaded); gap length "
                     "in seconds at the data's {fps:g} fps, in frames on the top axis.")
 
 
@@ -171,8 +172,8 @@ _add("table_inbetween_ratio", "table", SEQ, "41_inbetweening", "In-betweener / S
 _add("table_inbetween_seeds", "table", SEQ, "41_inbetweening", "Training randomness: in-betweener / SLERP mean "
      "joint position error per protocol and gap (frames) for the recipe trained with each seed of the profile "
      "(columns seed <k>; the first is the shipped model), their mean and range (highest - lowest), and the shipped "
-     "seed's paired 95% interval over n placements in `trials` trials. A difference smaller than the seed range "
-     "is not an effect of what differs.", "Table 18")
+     "seed's paired 95% interval over n placements in `trials` trials (trials resampled). A difference smaller than "
+     "the seed range is not an effect of what differs.", "Table 18")
 _add("table_inbetween_subjects", "table", SEQ, "41_inbetweening", "In-betweener / SLERP position error per test "
      "subject, gap length (frames) and protocol, with a paired bootstrap 95% interval over the subject's trials; "
      "SLERP's own error in cm.",
@@ -209,7 +210,8 @@ _add("table_mix_goal", "table", MIX, "42_walk_mix", "The goals for the model tra
 _add("table_mix_seeds", "table", MIX, "42_walk_mix", "Training randomness: each headline model / SLERP mean joint "
      "position error per protocol, test set and gap (frames at 30 fps) for every seed of the profile (columns seed "
      "<k>; the first is the shipped model), their mean and range (highest - lowest), and the shipped seed's paired "
-     "95% interval over n placements in `trials` trials. Table 16's differences are effects only where they exceed "
+     "95% interval over n placements in `trials` trials (trials resampled). Table 16's differences are effects "
+     "only where they exceed "
      "this range.", "Table 19")
 _add("fig21_mix_ratio", "figure", MIX, "42_walk_mix", "position error / SLERP's against gap length (seconds, log "
      "scale) for the in-betweener trained on CMU only (blue, dashed) and on every walking dataset (green), on "
@@ -270,7 +272,8 @@ _add("table_mix_matching", "table", MIX, "42_walk_mix", "The walk-mix model blen
      "the choice of Tables 26a-26c (walk-mix + matching) against the model alone and matching alone, on "
      "walk-mix's test split: "
      "each one's ratio to SLERP per protocol, test set and gap, the blend's paired 95% interval (lo, hi) over n "
-     "placements and trials, its range over the {seeds} training seeds of the walk-mix model (each blended the "
+     "placements and trials (trials resampled), its range over the {seeds} training seeds of the walk-mix model "
+     "(each blended the "
      "same way), and blend / walk-mix.", "Table 27")
 _add("table_mix_matching_goal", "table", MIX, "42_walk_mix", "The goals of Table 15 for walk-mix + "
      "matching: each goal's verdict by the verdict rules over every training seed of the walk-mix model, the "
@@ -278,7 +281,8 @@ _add("table_mix_matching_goal", "table", MIX, "42_walk_mix", "The goals of Table
 _add("table_mix_subjects", "table", MIX, "42_walk_mix", "Per test subject (CMU 08, CMU 09, each held-out Bandai "
      "style alone): the shipped seed of the walk-mix model and its blend with matching (walk-mix + matching), "
      "each one's mean joint position error over SLERP's per protocol and gap on the placements of Tables 14 and 27, "
-     "with a paired bootstrap 95% interval (lo, hi) over that subject's trials, n placements and trials. It shows "
+     "with a paired bootstrap 95% interval (lo, hi) over that subject's trials (one trial: its placements), n "
+     "placements and trials. It shows "
      "where a pooled test set's ratio comes from; a cell under the goals' placements or trials decides nothing.",
      "Table 29")
 _add("eval_windows_mix", "rows", MIX, "42_walk_mix", "Every gap placement's metrics on walk-mix's test split for "
@@ -297,7 +301,8 @@ _add("table_claims_sweep", "table", CLAIMS, "43_claims", "The claims' sweeps of 
      "of its training, final train and test MSE of normalised poses (comparable within one normalisation only), "
      "test / train MSE, autoencoding error in cm on training and test motions (comparable across normalisations "
      "and data), and latent in-painting / SLERP mean joint position error per gap (missing frames, keyframes "
-     "protocol) with the paired 95% interval's upper end (hi) over n placements. The data settings are scored on "
+     "protocol) with the paired 95% interval's upper end (hi) over n placements (trials resampled). The data "
+     "settings are scored on "
      "walk-mix's CMU test subjects, the others on {dataset}'s test split.", "Table 20")
 _add("fig22_claims_vae_accuracy", "figure", CLAIMS, "43_claims", "c23, a more accurate VAE: latent in-painting / "
      "SLERP (mean joint position error, keyframes protocol; bars: paired 95% interval) against the VAE's "
@@ -327,7 +332,8 @@ _add("table_claims_vqvae", "table", CLAIMS, "43_claims", "c24, a VQ-VAE beside t
      "and the paper profile's VAE, on {dataset}: reconstruction MSE of normalised poses on train and test, all "
      "measured the same way (eval mode, the VAE by its mean), test / train MSE (how much each overfits), "
      "autoencoding error in cm, the codes the training poses use, and latent in-painting / SLERP per gap "
-     "(keyframes protocol) with the paired 95% interval's upper end (hi) over n placements.", "Table 25")
+     "(keyframes protocol) with the paired 95% interval's upper end (hi) over n placements (trials resampled).",
+     "Table 25")
 
 BY_KEY = {a.key: a for a in ARTIFACTS}
 

@@ -77,8 +77,8 @@ def test_set(subject: str) -> str:
 
 def mix_ratios(rows: pd.DataFrame, models: list[str], n_boot: int, seed: int) -> pd.DataFrame:
     """Each model / SLERP position error per protocol, test set ("CMU": every CMU subject; "CMU 08", ...; "Bandai")
-    and gap, with paired bootstrap intervals over the same placements; rows: evaluate() rows of SLERP and the
-    models on walk-mix's test split, every protocol."""
+    and gap, with paired bootstrap intervals over the same placements (their trials resampled); rows: evaluate()
+    rows of SLERP and the models on walk-mix's test split, every protocol."""
     sets = rows["subject"].map(test_set)
     groups = {"CMU": ~sets.eq("Bandai"), **{s: sets.eq(s) for s in sorted(set(sets)) if s != "Bandai"},
               "Bandai": sets.eq("Bandai")}
@@ -106,10 +106,14 @@ def subject_name(subject: str) -> str:
     return f"Bandai {s[len('bandai-'):]}" if s.startswith("bandai-") else f"CMU {s}"
 
 
+COLUMNS_SUBJECTS = ["model", "protocol", "subject", "gap", "gap_s", "SLERP cm", "ratio", "lo", "hi", "n", "trials"]
+
+
 def subject_ratios(rows_by_model: dict, n_boot: int, seed: int) -> pd.DataFrame:
     """Each model / SLERP position error per protocol, test subject (each CMU subject, each Bandai style alone) and
-    gap, with paired bootstrap intervals over that subject's trials: where a pooled test set's ratio comes from.
-    rows_by_model: model -> evaluate() rows holding SLERP and that model on the same placements."""
+    gap, with paired bootstrap intervals over that subject's trials (one trial: its placements): where a pooled
+    test set's ratio comes from. rows_by_model: model -> evaluate() rows holding SLERP and that model on the same
+    placements."""
     parts = []
     for model, rows in rows_by_model.items():
         seconds = rows.groupby("gap")["gap_s"].first()
@@ -123,35 +127,51 @@ def subject_ratios(rows_by_model: dict, n_boot: int, seed: int) -> pd.DataFrame:
                 r["gap_s"] = r["gap"].map(seconds)
                 r["SLERP cm"] = r["gap"].map(d[d.method == "SLERP"].groupby("gap")["pos_cm"].mean())
                 parts.append(r)
-    out = pd.concat(parts, ignore_index=True)
-    return out[["model", "protocol", "subject", "gap", "gap_s", "SLERP cm", "ratio", "lo", "hi", "n", "trials"]]
+    parts = [r for r in parts if len(r)]
+    return pd.concat(parts, ignore_index=True)[COLUMNS_SUBJECTS] if parts else pd.DataFrame(columns=COLUMNS_SUBJECTS)
 
 
 _ORDER = {p: i for i, p in enumerate(E.PROTOCOLS)}
+_TIE = 1e-9
 
 
-def subject_summary(table: pd.DataFrame, from_s: float = 1.0) -> str:
-    """A paragraph from subject_ratios' table: per model, the subjects it does worst and best on over the gaps of
-    from_s seconds and longer, and every cell where its mean error is above SLERP's, with what the verdict rules
-    make of that cell (a subject's cell is often below their placements: then it describes, it does not decide)."""
+def subject_summary(table: pd.DataFrame, from_s: float = 1.0, models=()) -> str:
+    """A paragraph from subject_ratios' table: per model (`models` first, in that order, then any other the table
+    holds), the subjects it does worst and best on over the gaps of from_s seconds and longer (subjects tied there
+    all count), and every cell where its mean error is above SLERP's by more than the goals' tie tolerance, with
+    what the verdict rules make of that cell (a subject's cell is often under their placements or trials: then it
+    describes, it does not decide)."""
     long = table[table.gap_s >= from_s * (1 - 1e-9)]
-    cells = long.groupby(["protocol", "gap"]).ngroups
-    lines = [f"Per test subject, over the {cells} protocol and gap cells of {from_s:g} s and longer (Table 29):"]
-    for m, d in long.groupby("model", sort=False):
-        spread = d.groupby(["protocol", "gap"])["ratio"].transform(lambda r: r.max() - r.min())
-        apart = d[spread > 1e-9]  # cells where the subjects differ (one subject, or SLERP itself everywhere: none)
-        if apart.empty:
-            text = f"{m} scores alike on every subject there"
+    head = f"Per test subject, at the gaps of {from_s:g} s and longer (Table 29):"
+    names = list(dict.fromkeys([*models, *long["model"]]))
+    if not names:
+        return f"{head} no cell to show."
+    lines = [head]
+    for m in names:
+        d = long[long.model == m]
+        if d.empty:
+            lines.append(f"{m}: no such cell.")
+            continue
+        keys = ["protocol", "gap"]
+        cells = d.groupby(keys).ngroups
+        if d["subject"].nunique() < 2:
+            text = f"{m}: scored on one subject only ({d['subject'].iloc[0]}, {_cells(cells)})"
         else:
-            worst = apart.loc[apart.groupby(["protocol", "gap"])["ratio"].idxmax(), "subject"].value_counts()
-            best = apart.loc[apart.groupby(["protocol", "gap"])["ratio"].idxmin(), "subject"].value_counts()
-            n = apart.groupby(["protocol", "gap"]).ngroups
-            text = (f"{m} does worst on " + ", ".join(f"{s} ({c} of {n})" for s, c in worst.items()) +
-                    " and best on " + ", ".join(f"{s} ({c})" for s, c in best.items()))
-        above = d[d.ratio > 1].sort_values(["protocol", "gap"], key=lambda c: c.map(_ORDER) if c.name == "protocol"
-                                           else c)
+            hi, lo = d.groupby(keys)["ratio"].transform("max"), d.groupby(keys)["ratio"].transform("min")
+            apart = d[hi - lo > _TIE]  # cells where the subjects differ
+            if apart.empty:
+                text = f"{m}: alike on every subject in {'all ' if cells > 1 else ''}{_cells(cells)}"
+            else:
+                n = apart.groupby(keys).ngroups
+                worst = apart[hi[apart.index] - apart.ratio <= _TIE]["subject"].value_counts()
+                best = apart[apart.ratio - lo[apart.index] <= _TIE]["subject"].value_counts()
+                text = (f"{m}: of the {_cells(n, 'protocol and gap ')} where its subjects differ, worst on " +
+                        ", ".join(f"{s} in {c}" for s, c in worst.items()) + " and best on " +
+                        ", ".join(f"{s} in {c}" for s, c in best.items()))
+        above = d[d.ratio > S.NOT_WORSE].sort_values(keys, key=lambda c: c.map(_ORDER) if c.name == "protocol"
+                                                      else c)
         if above.empty:
-            text += "; its mean error is never above SLERP's on any subject."
+            text += "; its mean error is never above SLERP's (beyond the goals' tie tolerance) on any subject."
         else:
             text += ("; its mean error is above SLERP's on " + "; ".join(
                 f"{r.subject} {r.protocol} {r.gap_s:.3g} s ({r.ratio:.3f}x, interval {r.lo:.3f} to {r.hi:.3f}, "
@@ -161,7 +181,12 @@ def subject_summary(table: pd.DataFrame, from_s: float = 1.0) -> str:
     return " ".join(lines)
 
 
+def _cells(n: int, what: str = "") -> str:
+    return f"{n} {what}cell{'' if n == 1 else 's'}"
+
+
 def _above_verdict(r) -> str:
+    """What the verdict rules make of a cell whose mean ratio is above 1."""
     if r.trials < S.MIN_TRIALS:
         return f"under {S.MIN_TRIALS} trials, too few to decide"
     if r.n < S.MIN_PLACEMENTS:
