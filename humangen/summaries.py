@@ -29,20 +29,31 @@ def _interval(samples: tuple, statistic, n_boot: int, seed: int, ci: float) -> t
 # too narrow for what the goals claim (new recordings; the performers themselves are not resampled, there are too
 # few). Each trial's sums are resampled together (a cluster bootstrap); a statistic of means is then a statistic of
 # the resampled trials' sums. With one trial there is nothing to resample between, so its placements are resampled
-# (the verdict rules call one trial too few to decide). With few trials the percentile interval runs short of its
-# 95% (tests/test_metrics.py measures it), hence MIN_TRIALS below.
+# (the verdict rules call one trial too few to decide). With few trials a percentile interval runs short of its
+# level, so it is expanded as for a small sample of k trials (Hesterberg's expanded percentile: the level whose
+# normal quantile is sqrt(k / (k - 1)) times Student's t quantile on k - 1 degrees of freedom); tests/test_metrics.py
+# measures its coverage, and MIN_TRIALS below still keeps a cell of very few trials from deciding.
 
 
 def trial_interval(parts: tuple, trials, of_sums, fallback: tuple, statistic, n_boot: int, seed: int,
                    ci: float = 0.95) -> tuple[float, float]:
-    """Percentile-bootstrap interval over trials. parts: per-placement arrays (N,), each summed within its trial;
-    trials: (N,) each placement's trial; of_sums(*sums, axis): the statistic from summed per-trial sums. With fewer
-    than two trials: statistic(*fallback, axis) with its placements resampled (paired)."""
+    """Percentile-bootstrap `ci` interval over trials, expanded for their number (expanded_level). parts:
+    per-placement arrays (N,), each summed within its trial; trials: (N,) each placement's trial; of_sums(*sums,
+    axis): the statistic from summed per-trial sums. With fewer than two trials: statistic(*fallback, axis) with its
+    placements resampled (paired), at `ci` itself."""
     labels, inv = np.unique(np.asarray(trials), return_inverse=True)
     if labels.size < 2:
         return _interval(fallback, statistic, n_boot, seed, ci)
     sums = tuple(np.bincount(inv, weights=np.asarray(p, dtype=np.float64), minlength=labels.size) for p in parts)
-    return _interval(sums, of_sums, n_boot, seed, ci)
+    return _interval(sums, of_sums, n_boot, seed, expanded_level(labels.size, ci))
+
+
+def expanded_level(k: int, ci: float = 0.95) -> float:
+    """The percentile level that gives a `ci` interval from k clusters (the expanded percentile bootstrap)."""
+    from scipy import stats
+
+    z = math.sqrt(k / (k - 1)) * stats.t.ppf(0.5 + ci / 2, k - 1)
+    return float(1 - 2 * stats.norm.sf(z))
 
 
 def _mean_of_sums(s, n, axis=-1):

@@ -503,29 +503,32 @@ def test_one_placement_per_trial_is_the_placement_bootstrap():
     b = rng.uniform(5, 15, 30)
     v = b * rng.uniform(0.5, 1.0, 30)
     got = S.trial_interval((v, b), np.arange(30), S._ratio_of_sums, (v, b), S._ratio_of_means, 500, 3)
-    assert got == pytest.approx(S._interval((v, b), S._ratio_of_means, 500, 3, 0.95), abs=1e-12)
+    # at the level expanded for 30 trials (30 placements one by one would be resampled at the same level)
+    assert got == pytest.approx(S._interval((v, b), S._ratio_of_means, 500, 3, S.expanded_level(30)), abs=1e-12)
+    assert 0.95 < S.expanded_level(30) < S.expanded_level(5) < 1 and S.expanded_level(10 ** 6) == pytest.approx(0.95)
 
 
 def test_trial_intervals_cover_a_known_ratio_once_there_are_enough_trials():
     """Trials that differ (each its own ratio, lognormal around 0.7) with 3 to 11 placements each: how often the
-    95% interval holds the population's ratio. The percentile bootstrap over clusters runs short with few of them,
-    which is why a cell needs summaries.MIN_TRIALS trials before it decides anything."""
+    95% interval holds the population's ratio. A plain percentile bootstrap over clusters runs short with few of
+    them (about 0.8 at five trials, measured when this was written); expanded for the number of trials it comes
+    near its level, and a cell still needs summaries.MIN_TRIALS trials before it decides anything."""
     rng = np.random.default_rng(0)
     true = np.exp(np.log(0.7) + 0.25 ** 2 / 2)  # E[v] / E[b]: the trials' ratios' mean (b does not depend on them)
 
-    def coverage(k, reps=150):
+    def coverage(k, reps=300):
         hits = 0
         for i in range(reps):
             eff = rng.lognormal(np.log(0.7), 0.25, k)
             t = np.repeat(np.arange(k), rng.integers(3, 12, k))
             b = rng.uniform(5, 15, t.size)
             v = b * eff[t] * rng.uniform(0.9, 1.1, t.size)
-            lo, hi = S.trial_interval((v, b), t, S._ratio_of_sums, (v, b), S._ratio_of_means, 300, i)
+            lo, hi = S.trial_interval((v, b), t, S._ratio_of_sums, (v, b), S._ratio_of_means, 1000, i)
             hits += lo <= true <= hi
         return hits / reps
 
     at_min, at_15 = coverage(S.MIN_TRIALS), coverage(15)
-    assert 0.7 <= at_min < at_15 and 0.85 <= at_15 <= 0.99
+    assert 0.85 <= at_min <= 0.99 and 0.85 <= at_15 <= 0.99
     # the placement bootstrap on the same kind of data: far too narrow
     hits = 0
     for i in range(100):
@@ -535,7 +538,7 @@ def test_trial_intervals_cover_a_known_ratio_once_there_are_enough_trials():
         v = b * eff[t] * rng.uniform(0.9, 1.1, t.size)
         lo, hi = S._interval((v, b), S._ratio_of_means, 300, i, 0.95)
         hits += lo <= true <= hi
-    assert hits / 100 < at_15 - 0.1
+    assert hits / 100 < min(at_min, at_15) - 0.2
 
 
 def test_means_resample_trials_too():
