@@ -35,16 +35,16 @@ def _interval(samples: tuple, statistic, n_boot: int, seed: int, ci: float) -> t
 # measures its coverage, and MIN_TRIALS below still keeps a cell of very few trials from deciding.
 
 
-def trial_interval(parts: tuple, trials, of_sums, fallback: tuple, statistic, n_boot: int, seed: int,
-                   ci: float = 0.95) -> tuple[float, float]:
+def trial_interval(parts: tuple, trials, of_sums, n_boot: int, seed: int, ci: float = 0.95) -> tuple[float, float]:
     """Percentile-bootstrap `ci` interval over trials, expanded for their number (expanded_level). parts:
     per-placement arrays (N,), each summed within its trial; trials: (N,) each placement's trial; of_sums(*sums,
-    axis): the statistic from summed per-trial sums. With fewer than two trials: statistic(*fallback, axis) with its
-    placements resampled (paired), at `ci` itself."""
+    axis): the statistic from sums (so it is the same statistic on the placements themselves). With fewer than two
+    trials the placements are resampled (paired), at `ci` itself."""
     labels, inv = np.unique(np.asarray(trials), return_inverse=True)
+    parts = tuple(np.asarray(p, dtype=np.float64) for p in parts)
     if labels.size < 2:
-        return _interval(fallback, statistic, n_boot, seed, ci)
-    sums = tuple(np.bincount(inv, weights=np.asarray(p, dtype=np.float64), minlength=labels.size) for p in parts)
+        return _interval(parts, of_sums, n_boot, seed, ci)
+    sums = tuple(np.bincount(inv, weights=p, minlength=labels.size) for p in parts)
     return _interval(sums, of_sums, n_boot, seed, expanded_level(labels.size, ci))
 
 
@@ -54,10 +54,6 @@ def expanded_level(k: int, ci: float = 0.95) -> float:
 
     z = math.sqrt(k / (k - 1)) * stats.t.ppf(0.5 + ci / 2, k - 1)
     return float(1 - 2 * stats.norm.sf(z))
-
-
-def _mean_of_sums(s, n, axis=-1):
-    return s.sum(axis=axis) / n.sum(axis=axis)
 
 
 def mean_ci(values, n_boot: int = 1000, seed: int = 0, ci: float = 0.95, trials=None) -> dict:
@@ -83,7 +79,7 @@ def mean_ci(values, n_boot: int = 1000, seed: int = 0, ci: float = 0.95, trials=
     if trials is None:
         lo, hi = _interval((v,), np.mean, n_boot, seed, ci)
     else:
-        lo, hi = trial_interval((v, np.ones_like(v)), trials, _mean_of_sums, (v,), np.mean, n_boot, seed, ci)
+        lo, hi = trial_interval((v, np.ones_like(v)), trials, _ratio_of_sums, n_boot, seed, ci)  # sum / count
     return {"mean": float(v.mean()), "lo": lo, "hi": hi, "n": int(v.size)}
 
 
@@ -129,7 +125,7 @@ def ratio_to(df, baseline: str = "SLERP", metric: str = "pos_cm", n_boot: int = 
         if not v.size or b.mean() == 0:
             continue
         t = d.index.get_level_values("trial")[ok].to_numpy()
-        lo, hi = trial_interval((v, b), t, _ratio_of_sums, (v, b), _ratio_of_means, n_boot, seed)
+        lo, hi = trial_interval((v, b), t, _ratio_of_sums, n_boot, seed)
         out.append({"method": method, "gap": gap, "ratio": v.mean() / b.mean(), "lo": lo, "hi": hi, "n": int(v.size),
                     "trials": int(np.unique(t).size)})
     return pd.DataFrame(out, columns=["method", "gap", "ratio", "lo", "hi", "n", "trials"])

@@ -495,14 +495,15 @@ def test_ratio_intervals_resample_trials_not_placements():
     one = df[df.trial == "t1"]
     r1 = S.ratio_to(one, n_boot=500, seed=0).set_index("method").loc["m"]
     v1, b1 = one[one.method == "m"].pos_cm.to_numpy(), one[one.method == "SLERP"].pos_cm.to_numpy()
-    assert (r1["lo"], r1["hi"]) == S._interval((v1, b1), S._ratio_of_means, 500, 0, 0.95) and r1["trials"] == 1
+    assert (r1["lo"], r1["hi"]) == pytest.approx(S._interval((v1, b1), S._ratio_of_means, 500, 0, 0.95), abs=1e-12)
+    assert r1["trials"] == 1
 
 
 def test_one_placement_per_trial_is_the_placement_bootstrap():
     rng = np.random.default_rng(5)
     b = rng.uniform(5, 15, 30)
     v = b * rng.uniform(0.5, 1.0, 30)
-    got = S.trial_interval((v, b), np.arange(30), S._ratio_of_sums, (v, b), S._ratio_of_means, 500, 3)
+    got = S.trial_interval((v, b), np.arange(30), S._ratio_of_sums, 500, 3)
     # at the level expanded for 30 trials (30 placements one by one would be resampled at the same level)
     assert got == pytest.approx(S._interval((v, b), S._ratio_of_means, 500, 3, S.expanded_level(30)), abs=1e-12)
     assert 0.95 < S.expanded_level(30) < S.expanded_level(5) < 1 and S.expanded_level(10 ** 6) == pytest.approx(0.95)
@@ -523,7 +524,7 @@ def test_trial_intervals_cover_a_known_ratio_once_there_are_enough_trials():
             t = np.repeat(np.arange(k), rng.integers(3, 12, k))
             b = rng.uniform(5, 15, t.size)
             v = b * eff[t] * rng.uniform(0.9, 1.1, t.size)
-            lo, hi = S.trial_interval((v, b), t, S._ratio_of_sums, (v, b), S._ratio_of_means, 1000, i)
+            lo, hi = S.trial_interval((v, b), t, S._ratio_of_sums, 1000, i)
             hits += lo <= true <= hi
         return hits / reps
 

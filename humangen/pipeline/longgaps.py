@@ -302,12 +302,8 @@ def _two_protocol_of_sums(vk, bk, nk, vc, bc, nc, axis=-1):
 
 
 def _protocol_parts(v, b, kf) -> tuple:
+    """_two_protocol_of_sums' per-placement parts; kf is 1 on keyframes placements, 0 on context ones."""
     return v * kf, b * kf, kf, v * (1 - kf), b * (1 - kf), 1 - kf
-
-
-def _two_protocol_ratio(v, b, kf, axis=-1):
-    """_mean_cm's statistic on paired placements, of v over b; kf is 1 on keyframes placements, 0 on context ones."""
-    return _two_protocol_of_sums(*_protocol_parts(v, b, kf), axis=axis)
 
 
 def _evidence(rows: pd.DataFrame, option: str, plain: str, n_boot: int, seed: int) -> pd.DataFrame:
@@ -328,8 +324,8 @@ def _evidence(rows: pd.DataFrame, option: str, plain: str, n_boot: int, seed: in
     for gap, d in j.groupby("gap"):
         v, w = d["opt"].to_numpy(float), d["plain"].to_numpy(float)
         kf = (d["protocol"] == "keyframes").to_numpy(float)
-        lo, hi = S.trial_interval(_protocol_parts(v, w, kf), d["trial"].to_numpy(), _two_protocol_of_sums, (v, w, kf),
-                                  _two_protocol_ratio, n_boot, seed)
+        lo, hi = S.trial_interval(_protocol_parts(v, w, kf), d["trial"].to_numpy(), _two_protocol_of_sums, n_boot,
+                                  seed)
         n, trials = len(d), d["trial"].nunique()
         # each protocol on its own must have the goals' placements and trials (a protocol the rows lack has none):
         # a resample then seldom misses every trial of one protocol, which would leave the other's ratio alone

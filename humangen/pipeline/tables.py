@@ -116,18 +116,14 @@ def subject_ratios(rows_by_model: dict, n_boot: int, seed: int) -> pd.DataFrame:
     placements."""
     parts = []
     for model, rows in rows_by_model.items():
-        seconds = rows.groupby("gap")["gap_s"].first()
-        for p in dict.fromkeys(rows["protocol"]):
-            for subject, d in rows[rows["protocol"].eq(p) & rows["method"].isin(["SLERP", model])].groupby(
-                    "subject", sort=True):
-                r = S.ratio_to(d, "SLERP", n_boot=n_boot, seed=seed)
-                r = r[r.method == model].rename(columns={"method": "model"})
-                r.insert(0, "subject", subject_name(subject))
-                r.insert(0, "protocol", p)
-                r["gap_s"] = r["gap"].map(seconds)
-                r["SLERP cm"] = r["gap"].map(d[d.method == "SLERP"].groupby("gap")["pos_cm"].mean())
-                parts.append(r)
-    parts = [r for r in parts if len(r)]
+        mine = rows[rows["method"].isin(["SLERP", model])]
+        if not mine["method"].eq(model).any():
+            continue
+        t = S.ratio_table(dict(tuple(mine.groupby("protocol", sort=False))), model, by="subject", n_boot=n_boot,
+                          seed=seed)
+        t = t.assign(model=model, subject=t["subject"].map(subject_name),
+                     gap_s=t["gap"].map(rows.groupby("gap")["gap_s"].first()))
+        parts.append(t)
     return pd.concat(parts, ignore_index=True)[COLUMNS_SUBJECTS] if parts else pd.DataFrame(columns=COLUMNS_SUBJECTS)
 
 
