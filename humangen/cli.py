@@ -10,7 +10,9 @@ humangen.retarget: a CMU, Bandai Namco or AMASS-layout file is retargeted onto i
 names choose, filled at the model's frame rate, and mapped back; an unknown skeleton gets an error listing the
 supported ones and how to train on your own data. With the default model the fill is blended with motion matching
 (humangen.matching: a real stretch of walking from the model's training trials, weighted per gap length as chosen on
-validation in notebook 42); `--match none` turns that off, `--match FILE` names another database.
+validation in notebook 42); `--match none` turns that off, `--match FILE` names another database. The blend is then
+checked against its own mirror image where notebook 42 chose so (humangen.agreement); `--agreement none` turns that
+off.
 """
 from __future__ import annotations
 
@@ -24,6 +26,8 @@ from . import paths
 DEFAULT_MODEL = paths.REPORTS / "models" / "inbetween_mix.pt"
 # motion matching's database with the k and blend weights notebook 42 chose on validation (humangen.matching)
 DEFAULT_MATCH = paths.REPORTS / "models" / "inbetween_mix_match.npz"
+# the mirror weight and strength per gap of the blend's mirror check, chosen on validation for that model and database
+DEFAULT_AGREEMENT = paths.REPORTS / "models" / "inbetween_mix_agreement.json"
 
 
 def parse_frames(specs: list[str], n_frames: int) -> list[tuple[int, int]]:
@@ -121,6 +125,25 @@ def _match_path(args) -> Path | None:
     return path
 
 
+def _agreement_path(args, match_path: Path | None) -> Path | None:
+    """The mirror check's settings: --agreement FILE, none for --agreement none, and by default the shipped file
+    when the blend uses the shipped database and the file is there."""
+    if args.agreement == "none":
+        return None
+    if match_path is None:
+        if args.agreement is not None:
+            raise ValueError("--agreement checks the blend with motion matching: it needs a --match database (or "
+                             "the default model's)")
+        return None
+    if args.agreement is None:
+        return DEFAULT_AGREEMENT if match_path == DEFAULT_MATCH and DEFAULT_AGREEMENT.exists() else None
+    path = Path(args.agreement)
+    if not path.is_file():
+        raise FileNotFoundError(f"{args.agreement}: agreement table not found (notebook 42 writes "
+                                f"{_shown(DEFAULT_AGREEMENT)}; or pass --agreement none)")
+    return path
+
+
 def _warn_long_gaps(gaps, fps: float, cfg: dict) -> None:
     """Gaps longer than the model was trained on are filled, with a warning naming them."""
     longest = int(cfg["max_gap"]) / float(cfg["fps"])
@@ -207,6 +230,8 @@ def cmd_inpaint(args) -> int:
             raise ValueError("--model and --method slerp exclude each other (SLERP uses no model)")
         if args.match not in (None, "none"):
             raise ValueError("--match and --method slerp exclude each other (SLERP uses no database)")
+        if args.agreement not in (None, "none"):
+            raise ValueError("--agreement and --method slerp exclude each other (SLERP has no blend to check)")
         out = fill_slerp(motion, gaps, root="lerp")
         used = "SLERP"
     else:
@@ -221,6 +246,7 @@ def cmd_inpaint(args) -> int:
         body = shared_body()
         on_shared = fill.config["skeleton"] == body.signature()
         match_path, blended = _match_path(args), ""
+        agreement_path = _agreement_path(args, match_path)  # before any work: --agreement needs a database
         if match_path is not None:
             from .matching import BlendFill, MatchFill, SplitFill, load, model_digest
 
@@ -236,11 +262,28 @@ def cmd_inpaint(args) -> int:
             fill = BlendFill(fill, MatchFill(db, k=k), table, root_table=info["root_table"])
             if any(p > 1 for _, p in info["split_table"]):
                 fill = SplitFill(fill, info["split_table"], fps=rate)  # the cuts on the model's frames
+            checked = []
+            if agreement_path is not None:
+                from . import agreement
+
+                settings, ameta = agreement.load(agreement_path)
+                for key, have_key in (("model", have), ("matching", agreement.file_digest(match_path))):
+                    if ameta.get(key) and ameta[key] != have_key:
+                        raise ValueError(f"{_shown(agreement_path)}: its settings were chosen for another {key} "
+                                         f"({ameta[key]}), not this one ({have_key}); rerun notebook 42 (`make "
+                                         "report`) or pass --agreement none")
+                if any(m > 0 or s > 0 for _, m, s in settings):
+                    fill = agreement.AgreementFill(fill, settings)
+                    checked = [f"{g:g} s: " + (f"mean, pull {s:g}" if m > 0 and s > 0 else "mean" if m > 0
+                                               else f"pull {s:g}") for g, m, s in settings if m > 0 or s > 0]
             straight = [f"{g:g} s: {w:g}" for g, w in info["root_table"] if w > 0]
             cut = [f"{g:g} s: {p}" for g, p in info["split_table"] if p > 1]
             blended = f", blended with motion matching ({_shown(match_path)}, k={k}" + (
                 f"; root toward the keyframes' straight line at {', '.join(straight)}" if straight else "") + (
-                f"; long gaps cut into pieces, coarse to fine, at {', '.join(cut)}" if cut else "") + ")"
+                f"; long gaps cut into pieces, coarse to fine, at {', '.join(cut)}" if cut else "") + (
+                f"; checked against its mirror image (averaged with it, pulled toward SLERP where they disagree) at "
+                f"{', '.join(checked)}"
+                if checked else "") + ")"
         try:
             extended = _at_edge(motion, gaps, rate)
             if on_shared and motion.skeleton.signature() != body.signature():
@@ -281,6 +324,9 @@ def main(argv=None) -> int:
     ip.add_argument("--match", default=None, metavar="FILE|none",
                     help=f"blend the model with motion matching from this database (default with the default model: "
                          f"{_shown(DEFAULT_MATCH)} when present; none: the model alone)")
+    ip.add_argument("--agreement", default=None, metavar="FILE|none",
+                    help=f"check the blend against its mirror image by these settings per gap (default with the "
+                         f"default database: {_shown(DEFAULT_AGREEMENT)} when present; none: no check)")
     ip.add_argument("-o", "--output", required=True, help="BVH file to write")
     ip.add_argument("--force", action="store_true", help="allow -o to be the input file (overwrites it)")
     ip.add_argument("--device", default="auto", help="auto (CUDA when present, else CPU), cpu or cuda[:N]")

@@ -368,3 +368,51 @@ def test_match_errors_are_clear(tmp_path, capsys):
         assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--match", str(other), "-o", str(out)]) == 2
         assert "chosen for another model" in capsys.readouterr().err
     assert not out.exists()
+
+
+# --- the blend's mirror check (humangen.agreement) ----------------------------------------------------------------
+
+
+def test_an_agreement_file_checks_the_blend_and_none_turns_it_off(tmp_path, capsys):
+    if not (cli.DEFAULT_MODEL.exists() and cli.DEFAULT_MATCH.exists()):
+        pytest.skip(f"{cli.DEFAULT_MATCH} is written by the paper profile's notebook 42")
+    from humangen import agreement
+
+    on = agreement.save(tmp_path / "on.json", [(0.5, 0.5, 1.0)], {"matching": agreement.file_digest(cli.DEFAULT_MATCH)})
+    outs = {}
+    for name, extra in (("on", ["--agreement", str(on)]), ("off", ["--agreement", "none"])):
+        out = tmp_path / f"{name}.bvh"
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:160", "-o", str(out)] + extra) == 0
+        said = capsys.readouterr().out
+        assert ("checked against its mirror image" in said and "0.5 s: mean, pull 1" in said) == (name == "on"), said
+        outs[name] = read_bvh(out)
+    a, b = outs["on"], outs["off"]
+    np.testing.assert_array_equal(a.lrot[:100], b.lrot[:100])  # known frames stay
+    np.testing.assert_array_equal(a.lrot[160:], b.lrot[160:])
+    assert np.isfinite(a.lrot).all() and np.abs(a.lrot[100:160] - b.lrot[100:160]).max() > 1e-5
+
+
+def test_agreement_errors_are_clear(tmp_path, capsys):
+    out = tmp_path / "o.bvh"
+    assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--method", "slerp", "--agreement", "x.json",
+                     "-o", str(out)]) == 2
+    assert "--agreement and --method slerp" in capsys.readouterr().err
+    if cli.DEFAULT_MATCH.exists() and cli.DEFAULT_MODEL.exists():
+        from humangen import agreement
+
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--agreement", str(tmp_path / "absent.json"),
+                         "-o", str(out)]) == 2
+        assert "absent.json: agreement table not found" in capsys.readouterr().err
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--match", "none", "--agreement",
+                         str(tmp_path / "a.json"), "-o", str(out)]) == 2
+        assert "needs a --match database" in capsys.readouterr().err
+        bad = tmp_path / "bad.json"
+        bad.write_text("{")
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--agreement", str(bad), "-o", str(out)]) == 2
+        assert "bad.json: not a readable agreement table" in capsys.readouterr().err
+        for key in ("model", "matching"):
+            other = agreement.save(tmp_path / f"other-{key}.json", [(1.0, 0.5, 0.0)], {key: "0" * 20})
+            assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--agreement", str(other),
+                             "-o", str(out)]) == 2
+            assert f"chosen for another {key}" in capsys.readouterr().err
+    assert not out.exists()

@@ -220,7 +220,7 @@ MATCH_KS = (4, 8)  # candidates averaged
 BLEND_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # 0: the in-betweener alone, 1: matching alone
 
 
-SETTINGS = ("ks", "weights", "pieces")
+SETTINGS = ("ks", "weights", "pieces", "strengths")
 
 
 def _matching_entries(mix: dict) -> dict:
@@ -474,17 +474,87 @@ def split_choice(rows: pd.DataFrame, pieces=SPLIT_PIECES, n_boot: int = 1000, se
     return t, [(s, int(n)) for s, n in chosen]
 
 
+# a fourth stage after the split, on the same validation placements: the blend checked against its own mirror image
+# and pulled toward SLERP where the two disagree (humangen.agreement), the strength chosen per gap; a profile's
+# mix.matching.strengths replaces the grid
+def agreement_settings(mix: dict) -> tuple[float, ...]:
+    """The pulls toward SLERP of the agreement stage's validation grid (the profile's `mix.matching.strengths`,
+    else agreement.STRENGTHS), each on the mean of the blend and its mirror image; 0 (the mean alone) is always
+    among them, and the blend as it is is always an option beside them."""
+    from ..agreement import STRENGTHS
+
+    strengths = _matching_entries(mix).get("strengths", STRENGTHS)
+    if not isinstance(strengths, (list, tuple)) or any(
+            isinstance(v, (bool, str)) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0
+            for v in strengths):
+        raise ValueError(f"mix.matching.strengths must be a list of numbers >= 0, got {strengths!r}")
+    return tuple(sorted({0.0, *map(float, strengths)}))
+
+
+def agreement_options(strengths) -> dict:
+    """option label -> (mirror weight, strength): the blend as it is, then the mean of it and its mirror image
+    pulled toward SLERP by each strength (0: not pulled)."""
+    out = {"as it is": (0.0, 0.0)}
+    for s in sorted({0.0, *strengths}):
+        out["mirror mean" if s == 0 else f"mirror mean, pull {s:g}"] = (0.5, float(s))
+    return out
+
+
+def agreement_name(option: str) -> str:
+    return BLEND if option == "as it is" else f"{BLEND}, {option}"
+
+
+def _shipped_blend(f, match: MatchFill, table, root_table=(), split_table=()):
+    blend = BlendFill(f, match, table, root_table=root_table)
+    return SplitFill(blend, split_table) if any(n > 1 for _, n in split_table) else blend  # none cut: the blend's
+
+
+def agreement_grid(inbetween: dict, match: MatchFill, table, root_table=(), split_table=(),
+                   strengths=None) -> dict:
+    """protocol -> {method: fill}: SLERP and the blend (by the three tables) with every agreement_options option
+    (agreement_name), the options sharing one pair of fills."""
+    from ..agreement import STRENGTHS, AgreementFill, MirrorPair
+
+    out = {}
+    for p, f in inbetween.items():
+        plain = Memo(_shipped_blend(f, Memo(match), table, root_table, split_table))
+        pair = MirrorPair(plain)
+        out[p] = {"SLERP": fill_slerp}
+        for option, (m, s) in agreement_options(STRENGTHS if strengths is None else strengths).items():
+            out[p][agreement_name(option)] = plain if m == s == 0 else AgreementFill(plain, [(1.0, m, s)],
+                                                                                     pair=pair)
+    return out
+
+
+def agreement_choice(rows: pd.DataFrame, strengths=None, n_boot: int = 1000, seed: int = 0):
+    """From agreement_grid's evaluation rows on the validation trials: per gap the option with the lowest mean
+    joint position error (_mean_cm). Returns (table as root_choice's, with each option's mirror weight and
+    strength; agreement table [(gap s, mirror weight, strength)])."""
+    from ..agreement import STRENGTHS
+
+    options = agreement_options(STRENGTHS if strengths is None else strengths)
+    t, chosen = _per_gap_choice(rows, list(options), agreement_name, "option", n_boot, seed)
+    at = t.columns.get_loc("option") + 1
+    t.insert(at, "mirror weight", t["option"].map(lambda o: options[o][0]))
+    t.insert(at + 1, "strength", t["option"].map(lambda o: options[o][1]))
+    return t, [(s, *options[o]) for s, o in chosen]
+
+
 def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool = True, root_table=(),
-                  split_table=()) -> dict:
+                  split_table=(), agreement_table=()) -> dict:
     """protocol -> {method: fill} for the test split: SLERP, the in-betweener (inbetween[protocol]) blended with
     matching by the tables chosen on validation ("walk-mix + matching": the blend table, then the root table, its
-    long gaps then cut by the split table), and matching alone ("motion matching")."""
+    long gaps then cut by the split table, then checked against its mirror image by the agreement table), and
+    matching alone ("motion matching")."""
+    from ..agreement import AgreementFill
+
     out = {}
     for p, f in inbetween.items():
         second = Memo(match)
-        blend = BlendFill(f, second, table, root_table=root_table)
-        cut = any(n > 1 for _, n in split_table)  # a table that cuts nothing: the blend's own rows, reused
-        out[p] = {"SLERP": fill_slerp, BLEND: SplitFill(blend, split_table) if cut else blend}
+        shipped = _shipped_blend(f, second, table, root_table, split_table)  # a table that cuts nothing: not cut
+        if any(m > 0 or s > 0 for _, m, s in agreement_table):  # one that checks nothing: the blend's rows, reused
+            shipped = AgreementFill(shipped, agreement_table)
+        out[p] = {"SLERP": fill_slerp, BLEND: shipped}
         if with_matching:
             out[p]["motion matching"] = second
     return out

@@ -257,8 +257,8 @@ def recipe_specs() -> list[Number]:
 
 def matching_specs() -> list[Number]:
     """Notebook 42's motion matching: the evidence on validation for the blend weight and the pieces chosen at 2
-    and 4 s (Tables 26a, 26c), the blend's and matching alone's ratios to SLERP at 1, 2 and 4 s per test set and
-    protocol (Table 27), and each goal's verdict and worst ratio for the blend over the seeds (Table 28)."""
+    and 4 s (Tables 26a, 26c) and for the mirror check at 1, 2 and 4 s (Table 26d), the blend's and matching
+    alone's ratios to SLERP at 1, 2 and 4 s per test set and protocol (Table 27), and each goal's verdict and worst ratio for the blend over the seeds (Table 28)."""
     from ..summaries import mix_goal_names
     from .longgaps import BLEND
 
@@ -275,6 +275,21 @@ def matching_specs() -> list[Number]:
                            f"{stage} chosen at {sec}: upper end of that ratio's interval"),
                     Number(f"matchval_{stage}_{sec}_evidence", val, row, "evidence", "text",
                            f"{stage} chosen at {sec}: the interval's verdict against the plain option")]
+    # Table 26d: the mirror check's option chosen at 1, 2 and 4 s against the blend as it is, and the pull toward
+    # SLERP at strength 1 there
+    agree = _file("table_mix_agreement_validation")
+    for seconds, sec in ((1.0, "1s"), (2.0, "2s"), (4.0, "4s")):
+        row = {"gap_s": seconds, "chosen": "True"}
+        pulled = {"gap_s": seconds, "option": "mirror mean, pull 1"}
+        out += [Number(f"agreeval_{sec}_option", agree, row, "option", "text", f"mirror check chosen at {sec}"),
+                Number(f"agreeval_{sec}_ratio", agree, row, "/ blend", ".3f",
+                       f"mirror check chosen at {sec} / the blend as it is, validation"),
+                Number(f"agreeval_{sec}_hi", agree, row, "hi", ".3f",
+                       f"mirror check chosen at {sec}: upper end of that ratio's interval"),
+                Number(f"agreeval_{sec}_evidence", agree, row, "evidence", "text",
+                       f"mirror check chosen at {sec}: the interval's verdict against the blend as it is"),
+                Number(f"agreeval_{sec}_pull", agree, pulled, "/ blend", ".3f",
+                       f"the mirror mean pulled toward SLERP at strength 1, {sec} / the blend as it is, validation")]
     match, goal = _file("table_mix_matching"), _file("table_mix_matching_goal")
     for p in PROTOCOLS:
         for ts, tag in MIX_TEST_SETS.items():

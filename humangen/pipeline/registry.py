@@ -21,7 +21,7 @@ SECTIONS = ["Data", "Models and training", "Autoencoding", "In-painting (the rep
             "The report's open questions"]
 
 _KINDS = {"figure": "figures/{key}.png", "table": "tables/{key}.csv", "rows": "tables/{key}.csv.gz",
-          "model": "models/{key}.pt", "database": "models/{key}.npz"}
+          "model": "models/{key}.pt", "database": "models/{key}.npz", "choice": "models/{key}.json"}
 
 
 class RegistryError(KeyError):
@@ -268,8 +268,15 @@ _add("table_mix_split_validation", "table", MIX, "42_walk_mix", "Coarse to fine,
      "pieces between them; 1: the gap whole), its mean joint position error (the mean of the two protocols' "
      "means), its ratio to SLERP's and to the blend's own on the same n placements, that last ratio's interval, "
      "trials and verdict as in Table 26a, and the pieces chosen per gap.", "Table 26c")
+_add("table_mix_agreement_validation", "table", MIX, "42_walk_mix", "The mirror check (humangen.agreement), "
+     "chosen after Tables 26a-26c on the same validation placements: per gap, each option (the blend as Table 26c "
+     "left it; the mean of it and the mirror image of its fill of the mirrored motion, mirror weight 0.5; that mean "
+     "moved toward SLERP's fill by min(1, strength x u), u being how far the two fills lie apart over how far their "
+     "mean lies from SLERP's), its mean joint position error (the mean of the two protocols' means), its ratio to "
+     "SLERP's and to the blend's own on the same n placements, that last ratio's interval, trials and verdict as in "
+     "Table 26a, and the option chosen per gap.", "Table 26d")
 _add("table_mix_matching", "table", MIX, "42_walk_mix", "The walk-mix model blended with motion matching by "
-     "the choice of Tables 26a-26c (walk-mix + matching) against the model alone and matching alone, on "
+     "the choice of Tables 26a-26d (walk-mix + matching) against the model alone and matching alone, on "
      "walk-mix's test split: "
      "each one's ratio to SLERP per protocol, test set and gap, the blend's paired 95% interval (lo, hi) over n "
      "placements and trials (trials resampled), its range over the {seeds} training seeds of the walk-mix model "
@@ -292,6 +299,9 @@ _add("inbetween_mix", "model", MIX, "42_walk_mix", "The in-betweener trained on 
 _add("inbetween_mix_match", "database", MIX, "42_walk_mix", "Motion matching's database (the walk-mix model's "
      "training trials, float32 quaternions and roots), with Table 26a's k and blend weights, Table 26b's root "
      "weights and Table 26c's pieces: `humangen inpaint` blends its default model with it.", role="mix_matching")
+_add("inbetween_mix_agreement", "choice", MIX, "42_walk_mix", "Table 26d's options per gap, with the model and "
+     "the matching database they were chosen for: `humangen inpaint` checks its default blend against its mirror "
+     "image by them.", role="mix_agreement")
 
 
 # --- 43_claims --------------------------------------------------------------------------------------------------

@@ -52,6 +52,12 @@ def _match_code() -> tuple:
                                            exclude=("humangen.viz", "humangen.io")).items())
 
 
+@functools.lru_cache(maxsize=None)
+def _agreement_code() -> tuple:
+    return tuple(modelstore.fingerprint_of(("humangen.agreement",), paths.ROOT,
+                                           exclude=("humangen.viz", "humangen.io")).items())
+
+
 def _weights(module) -> str:
     from ..matching import model_digest
 
@@ -60,9 +66,14 @@ def _weights(module) -> str:
 
 def fill_key(fill) -> dict | None:
     """What a fill computes with, as plain data; None for a fill of a kind this module does not know."""
+    from .. import agreement as A
     from .. import fills as F
     from .. import matching as M
 
+    if isinstance(fill, A.AgreementFill):
+        inner = fill_key(fill.fill)
+        return None if inner is None else {"agreement": inner, "table": [list(r) for r in fill.table],
+                                           "code": dict(_agreement_code())}
     if isinstance(fill, M.Memo):
         return fill_key(fill.inner)
     if isinstance(fill, M.MatchFill):
