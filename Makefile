@@ -83,6 +83,7 @@ bench: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/bench_inbetween_step.py
 	$(BIN)/python benchmarks/bench_rowcache.py
 	$(BIN)/python benchmarks/bench_matching.py
+	$(BIN)/python benchmarks/bench_agreement.py
 
 clean:
 	rm -rf build

@@ -1,11 +1,12 @@
 """A fill checked against its own mirror image, and pulled toward SLERP where the two disagree.
 
-Why (issue 19, Table 29): on a style of walking unlike anything in training (Bandai's `musical`) the in-betweener
-and its blend are worse than SLERP at 2-4 s, while on the other styles they remove a third to a half of SLERP's
-error. A fill cannot see the reference, but it can see how sure it is: the models trained with left/right
+Why (issue 19): the last round's Table 29 (the test split, by subject) found one style of walking unlike anything in
+training (Bandai's `musical`) where the in-betweener alone is worse than SLERP at 2-4 s, while on the other styles
+it removes a third to a half of SLERP's error. That finding came from the test split; what is done about it here is
+chosen on the validation trials alone, so Table 29 no longer tests it untouched. A fill cannot see the reference, but it can see how sure it is: the models trained with left/right
 mirroring, so the mirror image of the fill of the mirrored motion is a second answer to the same question. Where the
-two agree, they are kept (averaged: a small gain of its own); where they differ as much as they differ from SLERP,
-the fill knows little that SLERP does not, and is moved toward it.
+two agree, they are kept (averaged: Table 26d measures what that gains); where they differ as much as they differ
+from SLERP, the fill knows little that SLERP does not, and is moved toward it (Table 26d measures that too).
 
 AgreementFill, per gap of g missing frames:
     one = fill(motion), two = mirror(fill(mirror(motion)))          both (g, J, 3, 3) rotations and (g, 3) roots
@@ -13,9 +14,9 @@ AgreementFill, per gap of g missing frames:
     u = mean joint distance(one, two) / mean joint distance(base, SLERP's fill), over the gap's frames
     out = base moved toward SLERP's fill by min(1, s * u)
 The mirror weight m and the strength s per gap come from a table ([(gap seconds, m, s)], each interpolated in log
-gap length as the blend's weights are; m = s = 0: the fill as it is, no mirror image computed) chosen on validation
-(pipeline.longgaps.agreement_choice). Nothing here trains. `save`/`load` keep the table in a small JSON file beside
-the model.
+gap length as the blend's weights are; m = s = 0: the fill as it is, and a call whose every gap is so computes no
+mirror image) chosen on validation (pipeline.longgaps.agreement_choice). Nothing here trains. `save`/`load` keep
+the table in a small JSON file beside the model.
 """
 from __future__ import annotations
 
@@ -147,7 +148,7 @@ class AgreementFill:
                 x1, x2, xb, xs = (_positions(motion, p) for p in (p1, p2, base, ps))
                 num = np.linalg.norm(x1 - x2, axis=-1).mean()
                 den = np.linalg.norm(xb - xs, axis=-1).mean()
-                u = float(num / den) if den > 1e-9 else 0.0  # the fill is SLERP's: nothing to move
+                u = float(num / den) if den > 1e-9 else 0.0  # the mean is SLERP's: nothing to move
                 w = min(1.0, s * u)
             lrot, root_pos, trans = _toward(base, ps, w) if w > 0 else base
             out.lrot[f], out.root_pos[f] = lrot, root_pos

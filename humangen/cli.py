@@ -136,7 +136,8 @@ def _agreement_path(args, match_path: Path | None) -> Path | None:
                              "the default model's)")
         return None
     if args.agreement is None:
-        return DEFAULT_AGREEMENT if match_path == DEFAULT_MATCH and DEFAULT_AGREEMENT.exists() else None
+        shipped = match_path.resolve() == DEFAULT_MATCH.resolve()  # the default database however it is named
+        return DEFAULT_AGREEMENT if shipped and DEFAULT_AGREEMENT.exists() else None
     path = Path(args.agreement)
     if not path.is_file():
         raise FileNotFoundError(f"{args.agreement}: agreement table not found (notebook 42 writes "
@@ -267,6 +268,7 @@ def cmd_inpaint(args) -> int:
                 from . import agreement
 
                 settings, ameta = agreement.load(agreement_path)
+                # a file notebook 42 wrote names both; one of your own may name neither (then nothing is checked)
                 for key, have_key in (("model", have), ("matching", agreement.file_digest(match_path))):
                     if ameta.get(key) and ameta[key] != have_key:
                         raise ValueError(f"{_shown(agreement_path)}: its settings were chosen for another {key} "

@@ -188,3 +188,42 @@ def test_agreement_choice_takes_each_gaps_lowest_error_and_the_test_blend_uses_i
     off = L.blend_methods({"keyframes": fill_slerp}, fill_hold, [(1.0, 0.5)],
                           agreement_table=[(1.0, 0.0, 0.0)])["keyframes"]
     assert not isinstance(off[L.BLEND], A.AgreementFill)  # checks nothing: the blend as it is, its rows reused
+
+
+def test_every_gap_of_one_call_is_checked_on_its_own(walk):
+    """The evaluation fills all of a motion's placements in one call: each gap gets its own u and weight, and a
+    gap the table leaves alone keeps the fill's frames."""
+
+    def lopsided(motion, gaps, root="lerp"):
+        out = fill_hold(motion, gaps, root)
+        out.root_pos[:, 0] += np.where(np.isfinite(motion.root_pos[:, 0]), 0.0, 3.0)
+        return out
+
+    gaps = [(2, 6), (10, 40), (44, 85)]  # 0.1, 1 and 1.3 s at 30 fps (the walk is 86 frames)
+    seen = walk.copy()
+    for a, b in gaps:
+        seen.lrot[a + 1:b], seen.root_pos[a + 1:b] = np.nan, np.nan
+    f = A.AgreementFill(lopsided, [(0.1, 0.0, 0.0), (1.0, 0.5, 0.0), (1.3, 0.5, 4.0)])
+    out = f(seen, gaps)
+    plain = lopsided(seen, gaps)
+    np.testing.assert_array_equal(out.root_pos[3:6], plain.root_pos[3:6])  # 0.1 s: as it is
+    assert np.isnan(f.last[0][0]) and f.last[1] == (f.last[1][0], 0.0) and np.isnan(f.last[1][0])  # mean, no pull
+    assert f.last[2][1] > 0  # 1.3 s: pulled
+    assert not np.allclose(out.root_pos[11:40], plain.root_pos[11:40])
+    known = np.ones(walk.n_frames, bool)
+    for a, b in gaps:
+        known[a + 1:b] = False
+    np.testing.assert_array_equal(out.lrot[known], plain.lrot[known])
+
+
+def test_an_option_that_only_ties_the_blend_leaves_it_as_it_is():
+    """Every option of the mirror check costs a second fill: a tie within float noise (a mirror-symmetric blend)
+    keeps the blend as it is."""
+    from humangen.pipeline import longgaps as L
+
+    cm = {"SLERP": 10.0, L.agreement_name("as it is"): 6.0, L.agreement_name("mirror mean"): 6.0 * (1 - 1e-12),
+          L.agreement_name("mirror mean, pull 1"): 7.0}
+    rows = pd.DataFrame([{"method": m, "gap": 30, "gap_s": 1.0, "protocol": p, "pos_cm": v + d, "trial": f"t{d}",
+                          "a": 0} for m, v in cm.items() for p in ("keyframes", "context") for d in (-0.5, 0.5)])
+    table, chosen = L.agreement_choice(rows, (1.0,))
+    assert chosen == [(1.0, 0.0, 0.0)] and table.chosen.sum() == 1

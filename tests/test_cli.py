@@ -378,7 +378,11 @@ def test_an_agreement_file_checks_the_blend_and_none_turns_it_off(tmp_path, caps
         pytest.skip(f"{cli.DEFAULT_MATCH} is written by the paper profile's notebook 42")
     from humangen import agreement
 
-    on = agreement.save(tmp_path / "on.json", [(0.5, 0.5, 1.0)], {"matching": agreement.file_digest(cli.DEFAULT_MATCH)})
+    from humangen.matching import model_digest
+
+    model = model_digest(cli._trained(cli.DEFAULT_MODEL)["model"])
+    on = agreement.save(tmp_path / "on.json", [(0.5, 0.5, 1.0)],
+                        {"model": model, "matching": agreement.file_digest(cli.DEFAULT_MATCH)})
     outs = {}
     for name, extra in (("on", ["--agreement", str(on)]), ("off", ["--agreement", "none"])):
         out = tmp_path / f"{name}.bvh"

@@ -491,6 +491,9 @@ def agreement_settings(mix: dict) -> tuple[float, ...]:
     return tuple(sorted({0.0, *map(float, strengths)}))
 
 
+TIE = 1e-9  # relative: an option of the mirror check this close to the blend as it is ties it
+
+
 def agreement_options(strengths) -> dict:
     """option label -> (mirror weight, strength): the blend as it is, then the mean of it and its mirror image
     pulled toward SLERP by each strength (0: not pulled)."""
@@ -528,16 +531,23 @@ def agreement_grid(inbetween: dict, match: MatchFill, table, root_table=(), spli
 
 def agreement_choice(rows: pd.DataFrame, strengths=None, n_boot: int = 1000, seed: int = 0):
     """From agreement_grid's evaluation rows on the validation trials: per gap the option with the lowest mean
-    joint position error (_mean_cm). Returns (table as root_choice's, with each option's mirror weight and
+    joint position error (_mean_cm), the blend as it is where none is lower by more than TIE. Returns (table as root_choice's, with each option's mirror weight and
     strength; agreement table [(gap s, mirror weight, strength)])."""
     from ..agreement import STRENGTHS
 
     options = agreement_options(STRENGTHS if strengths is None else strengths)
-    t, chosen = _per_gap_choice(rows, list(options), agreement_name, "option", n_boot, seed)
+    t, _ = _per_gap_choice(rows, list(options), agreement_name, "option", n_boot, seed)
+    # every option but the blend as it is costs a second fill: one that only ties it (the float noise of a blend
+    # that is mirror-symmetric already, matching alone for one) leaves the blend as it is
+    for gap, d in t.groupby("gap"):
+        plain = d[d.option == "as it is"]
+        if not plain.empty and d.loc[d.chosen, "cm"].iloc[0] >= plain["cm"].iloc[0] * (1 - TIE):
+            t.loc[d.index, "chosen"] = t.loc[d.index, "option"] == "as it is"
     at = t.columns.get_loc("option") + 1
     t.insert(at, "mirror weight", t["option"].map(lambda o: options[o][0]))
     t.insert(at + 1, "strength", t["option"].map(lambda o: options[o][1]))
-    return t, [(s, *options[o]) for s, o in chosen]
+    chosen = t[t.chosen].sort_values("gap")
+    return t, [(float(s), *options[o]) for s, o in zip(chosen.gap_s, chosen.option)]
 
 
 def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool = True, root_table=(),
@@ -602,7 +612,8 @@ def _evidence_sentence(staged) -> str:
 
 
 def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFrame, k: int,
-                     root_val: pd.DataFrame | None = None, split_val: pd.DataFrame | None = None) -> str:
+                     root_val: pd.DataFrame | None = None, split_val: pd.DataFrame | None = None,
+                     agree_val: pd.DataFrame | None = None) -> str:
     """A paragraph from Tables 26a-28: what was chosen on validation, and what the test split says."""
     chosen = val[val.chosen].sort_values("gap")
     picks = ", ".join(f"{r.gap_s:.3g} s: {r.weight:g}" for r in chosen.itertuples())
@@ -611,11 +622,12 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
     lines = [f"Chosen on the validation trials: k = {k} candidates, blend weight per gap {picks} "
              f"(0: the in-betweener alone, 1: matching alone)."]
     staged = [("blend weight", chosen[chosen.weight > 0], "/ model")]
-    if root_val is not None:
-        staged.append(("root weight", root_val[root_val.chosen & (root_val["root weight"] > 0)], "/ blend"))
     if split_val is not None:
         staged.append(("pieces", split_val[split_val.chosen & (split_val.pieces > 1)], "/ blend"))
+    if agree_val is not None:
+        staged.append(("mirror check", agree_val[agree_val.chosen & (agree_val.option != "as it is")], "/ blend"))
     if root_val is not None:
+        staged.insert(1, ("root weight", root_val[root_val.chosen & (root_val["root weight"] > 0)], "/ blend"))
         rc = root_val[root_val.chosen].sort_values("gap")
         pulled = rc[rc["root weight"] > 0]
         if pulled.empty:
@@ -642,6 +654,20 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
                          (f"; {rest} of the {len(sc)} long gaps scored {'stays' if rest == 1 else 'stay'} whole"
                           if rest else "") +
                          "; gaps shorter than the shortest scored stay whole.")
+    if agree_val is not None:
+        ac = agree_val[agree_val.chosen].sort_values("gap")
+        on = ac[ac.option != "as it is"]
+        if on.empty:
+            lines.append("Checking the blend against its mirror image (their mean, or that mean pulled toward SLERP "
+                         "where they disagree) lowered its validation error at no gap, so the blend stays as it is "
+                         "and no second fill is computed.")
+        else:
+            rest = len(ac) - len(on)
+            lines.append("Then the blend is checked against its mirror image: " +
+                         ", ".join(f"{r.option} at {r.gap_s:.3g} s ({r['/ blend']:.3f}x the blend's own validation "
+                                   f"error)" for r in on.itertuples()) +
+                         (f"; at the other {rest} gap{'' if rest == 1 else 's'} the blend as it is" if rest else "") +
+                         "; where it is on, it doubles the fill's work.")
     lines.append(_evidence_sentence(staged))
     lines.append("On the test split, the mean over protocols and test sets (CMU 08, CMU 09, Bandai) of each ratio to "
                  "SLERP: " + "; ".join(

@@ -235,7 +235,7 @@ _add("table_mix_long_gaps", "table", MIX, "42_walk_mix", "Why long gaps fail, on
      "horizontal error in the gap (cm), the root's share of the error, and the footfalls in the gap (contacts "
      "begun: a foot joint below {threshold:g} cm over the reference's floor) against the reference's, their mean "
      "absolute difference and the share of placements with the same count; motion matching alone and its blend "
-     "with the walk-mix model (Tables 26a-26c) are the last two methods.", "Table 24")
+     "with the walk-mix model (Tables 26a-26d) are the last two methods.", "Table 24")
 _add("table_mix_recipe_validation", "table", MIX, "42_walk_mix", "Which recipe is the default, decided on the "
      "validation placements of Table 24 (the long gaps, both protocols): every training seed of the walk-mix "
      "recipe and of each ablation trained on walk-mix, its mean joint position error (cm) per gap (frames at 30 "
@@ -245,7 +245,7 @@ _add("table_mix_recipe_validation", "table", MIX, "42_walk_mix", "Which recipe i
 _add("fig23_mix_long_gaps", "figure", MIX, "42_walk_mix", "Where the error of a gap lies, on the {model} model's "
      "validation trials: mean joint position error (solid) and the root's horizontal error (dashed) against the "
      "position in the gap, SLERP grey, the model green and each ablation of Table 16, motion matching and its "
-     "blend (Tables 26a-26c) in a colour of its own; one column per gap, one row per protocol.", "Figure 23")
+     "blend (Tables 26a-26d) in a colour of its own; one column per gap, one row per protocol.", "Figure 23")
 _add("table_mix_matching_validation", "table", MIX, "42_walk_mix", "Motion matching (humangen.matching) chosen "
      "on the validation trials of Table 24 (its database: the other training trials and their mirror images): per "
      "gap and number of candidates k, each blend weight's mean joint position error (0: the "
@@ -274,7 +274,8 @@ _add("table_mix_agreement_validation", "table", MIX, "42_walk_mix", "The mirror 
      "moved toward SLERP's fill by min(1, strength x u), u being how far the two fills lie apart over how far their "
      "mean lies from SLERP's), its mean joint position error (the mean of the two protocols' means), its ratio to "
      "SLERP's and to the blend's own on the same n placements, that last ratio's interval, trials and verdict as in "
-     "Table 26a, and the option chosen per gap.", "Table 26d")
+     "Table 26a, and the option chosen per gap (the blend as it is where no option is lower: each other one costs a "
+     "second fill).", "Table 26d")
 _add("table_mix_matching", "table", MIX, "42_walk_mix", "The walk-mix model blended with motion matching by "
      "the choice of Tables 26a-26d (walk-mix + matching) against the model alone and matching alone, on "
      "walk-mix's test split: "

@@ -42,9 +42,11 @@ PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
 # 42_walk_mix from 2026-12-22's run after the walk-mix default moved to 12,000 steps: every row of the new default
 # and its seeds scored again (the model's, motion matching's blends and the coarse-to-fine stage's), the ablations'
 # rows loaded: 954 s (883 s on the run before, which scored only the matching rows; it is mostly one thread: the
-# matching search is numpy), so a run that scores every row takes longer
+# matching search is numpy), so a run that scores every row takes longer; then 2026-12-24's run scored only the
+# mirror check's rows (Table 26d's grid and the checked blend of every seed), the rest loaded: 864 s, of which a
+# warm run's 120 s is the rest, so 954 + 864 - 120 for a run that scores every row
 NOTEBOOK_S = {"00_data": 60, "10_train": 15, "20_autoencoding": 34, "30_inpainting": 77, "40_evaluation": 192,
-              "41_inbetweening": 114, "42_walk_mix": 954,
+              "41_inbetweening": 114, "42_walk_mix": 1698,
               "43_claims": 240}  # 43: an estimate until a run measures it
 BESIDE_TRAINING = ("00_data", "10_train")  # one thread each; the other notebooks run alone
 

@@ -1,0 +1,63 @@
+"""What the mirror check costs `humangen inpaint`: the default command (model, motion matching and, where Table 26d
+chose so, the mirror check) against the same command with `--agreement none`, same run, same file and gaps; prints
+each one's best wall time and the ratio.
+
+Where the check is on for a gap it fills the gap twice (the motion and its mirror image) and runs SLERP once more,
+so the ratio should lie near 2 when every gap is checked, and near 1 when the shipped file turns the check off.
+
+    .venv/bin/python benchmarks/bench_agreement.py [--repeats 3]
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from humangen import cli, paths  # noqa: E402
+
+FILE = paths.ROOT / "data" / "cmu-walk" / "08" / "08_03.bvh"  # a test subject at 120 fps
+GAPS = ("100:160", "200:320", "400:640")  # 0.5, 1 and 2 s
+
+
+def _run(extra: list[str], out: Path) -> tuple[float, str]:
+    args = ["inpaint", str(FILE), "-o", str(out)] + [a for g in GAPS for a in ("--frames", g)] + extra
+    t = time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()) as said:
+        code = cli.main(args)
+    if code != 0:
+        raise SystemExit(f"humangen inpaint {' '.join(args)} failed ({code})")
+    return time.perf_counter() - t, said.getvalue()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    if not (cli.DEFAULT_MODEL.exists() and cli.DEFAULT_MATCH.exists()):
+        raise SystemExit(f"{cli.DEFAULT_MODEL} and {cli.DEFAULT_MATCH} are written by the paper profile's notebook 42")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out.bvh"
+        _run([], out)  # warm: imports, the model and the database read once
+        best = {"default": float("inf"), "--agreement none": float("inf")}
+        said = ""
+        for _ in range(args.repeats):
+            for name, extra in (("default", []), ("--agreement none", ["--agreement", "none"])):
+                t, text = _run(extra, out)
+                best[name] = min(best[name], t)
+                said = text if name == "default" else said
+    checked = "checked against its mirror image" in said
+    print(f"humangen inpaint {FILE.name}, gaps {', '.join(GAPS)} (best of {args.repeats}):")
+    for name, t in best.items():
+        print(f"  {name:18s} {t:7.2f} s")
+    print(f"  ratio default / --agreement none: {best['default'] / best['--agreement none']:.2f}x "
+          f"(the default {'checks' if checked else 'does not check'} any of these gaps)")
+
+
+if __name__ == "__main__":
+    main()
