@@ -227,3 +227,25 @@ def test_an_option_that_only_ties_the_blend_leaves_it_as_it_is():
                           "a": 0} for m, v in cm.items() for p in ("keyframes", "context") for d in (-0.5, 0.5)])
     table, chosen = L.agreement_choice(rows, (1.0,))
     assert chosen == [(1.0, 0.0, 0.0)] and table.chosen.sum() == 1
+
+
+def test_matching_summary_names_the_gaps_the_mirror_check_changes():
+    from humangen.pipeline import longgaps as L
+
+    compare = pd.DataFrame({"protocol": ["keyframes"] * 2, "test set": ["Bandai"] * 2, "gap": [30, 120],
+                            "gap_s": [1.0, 4.0], "n": [10, 5], "trials": [3, 2], "walk-mix": [0.5, 0.9],
+                            L.BLEND: [0.45, 0.8], "motion matching": [0.6, 0.85], "blend / walk-mix": [0.9, 0.8 / 0.9]})
+    goal = pd.DataFrame({"met": [True, False]})
+    val = pd.DataFrame({"gap": [30, 120], "gap_s": [1.0, 4.0], "weight": [0.5, 0.75], "chosen": [True, True],
+                        "n": 10, "trials": 5, "/ model": [0.9, 0.8], "lo": [0.8, 0.7], "hi": [0.95, 0.9],
+                        "evidence": L.LOWER})
+    agree = pd.DataFrame({"gap": [30, 30, 120, 120], "gap_s": [1.0, 1.0, 4.0, 4.0],
+                          "option": ["as it is", "mirror mean"] * 2, "n": 10, "/ blend": [1.0, 0.99, 1.0, 1.01],
+                          "chosen": [False, True, True, False], "trials": 5, "lo": [1.0, 0.98, 1.0, 0.99],
+                          "hi": [1.0, 0.995, 1.0, 1.03], "evidence": [L.PLAIN, L.LOWER, L.PLAIN, L.UNDECIDED]})
+    text = L.matching_summary(compare, goal, val, 8, None, None, agree)
+    assert "checked against its mirror image: mirror mean at 1 s (0.990x the blend's own validation error); at the " \
+        "other 1 gap the blend as it is; where it is on, it doubles the fill's work." in text
+    assert "all 3 lie lower by the interval's upper end." in text
+    off = agree.assign(chosen=[True, False, True, False])
+    assert "lowered its validation error at no gap" in L.matching_summary(compare, goal, val, 8, None, None, off)

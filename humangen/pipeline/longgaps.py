@@ -665,7 +665,7 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
             rest = len(ac) - len(on)
             lines.append("Then the blend is checked against its mirror image: " +
                          ", ".join(f"{r.option} at {r.gap_s:.3g} s ({r['/ blend']:.3f}x the blend's own validation "
-                                   f"error)" for r in on.itertuples()) +
+                                   f"error)" for _, r in on.iterrows()) +
                          (f"; at the other {rest} gap{'' if rest == 1 else 's'} the blend as it is" if rest else "") +
                          "; where it is on, it doubles the fill's work.")
     lines.append(_evidence_sentence(staged))
