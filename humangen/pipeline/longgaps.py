@@ -604,7 +604,8 @@ def _evidence_sentence(staged) -> str:
     if not total:
         return "No choice changes the fill, so there is no evidence to weigh."
     head = ("Each choice that changes the fill is the lowest mean on the validation placements; against its stage's "
-            "plain option (the in-betweener alone, the root path as the blend has it, the gap whole) ")
+            "plain option (the in-betweener alone, the root path as the blend has it, the gap whole, the blend "
+            "unchecked) ")
     if not weak:
         return head + (f"all {total} lie" if total > 1 else "it lies") + " lower by the interval's upper end."
     return head + f"{strong} of those {total} {'lies' if strong == 1 else 'lie'} lower by the interval's upper end; " \
