@@ -3,7 +3,8 @@ chose so, the mirror check) against the same command with `--agreement none`, sa
 each one's best wall time and the ratio.
 
 Where the check is on for a gap it fills the gap twice (the motion and its mirror image) and runs SLERP once more,
-so the ratio should lie near 2 when every gap is checked, and near 1 when the shipped file turns the check off.
+so the ratio lies below 2 when every gap is checked (reading the model and the database costs the same either way),
+and near 1 when the shipped file turns the check off.
 
     .venv/bin/python benchmarks/bench_agreement.py [--repeats 3]
 """
@@ -21,8 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from humangen import cli, paths  # noqa: E402
 
-FILE = paths.ROOT / "data" / "cmu-walk" / "08" / "08_03.bvh"  # a test subject at 120 fps
-GAPS = ("100:160", "200:320", "400:640")  # 0.5, 1 and 2 s
+FILE = paths.ROOT / "data" / "bandai-walk-1" / "dataset-1_walk_musical_001.bvh"  # a test style, 268 frames at 30 fps
+GAPS = ("20:35", "50:80", "100:160", "170:260")  # 0.5, 1, 2 and 3 s
 
 
 def _run(extra: list[str], out: Path) -> tuple[float, str]:
@@ -56,7 +57,8 @@ def main() -> None:
     for name, t in best.items():
         print(f"  {name:18s} {t:7.2f} s")
     print(f"  ratio default / --agreement none: {best['default'] / best['--agreement none']:.2f}x "
-          f"(the default {'checks' if checked else 'does not check'} any of these gaps)")
+          f"(the default {'checks its blend against its mirror image' if checked else 'checks none of these gaps'}; "
+          "each run reads the model and the database anew, as the command does)")
 
 
 if __name__ == "__main__":
