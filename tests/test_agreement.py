@@ -249,3 +249,24 @@ def test_matching_summary_names_the_gaps_the_mirror_check_changes():
     assert "all 3 lie lower by the interval's upper end." in text
     off = agree.assign(chosen=[True, False, True, False])
     assert "lowered its validation error at no gap" in L.matching_summary(compare, goal, val, 8, None, None, off)
+
+
+def test_seed_choices_lists_each_seeds_tables_per_gap():
+    from humangen.pipeline import longgaps as L
+
+    val = pd.DataFrame({"gap_s": [1.0, 4.0], "chosen": [True, True], "/ model": [0.9, 0.8]})
+    root = pd.DataFrame({"gap_s": [1.0, 1.0, 4.0, 4.0], "root weight": [0.0, 0.5] * 2, "/ blend": [1.0, 1.1, 1.0, 0.9],
+                         "chosen": [True, False, False, True]})
+    split = pd.DataFrame({"gap_s": [4.0, 4.0], "pieces": [1, 4], "/ blend": [1.0, 0.85], "chosen": [False, True]})
+    agree = pd.DataFrame({"gap_s": [1.0, 4.0], "option": ["mirror mean", "as it is"], "/ blend": [0.99, 1.0],
+                          "chosen": [True, True]})
+    one = L.BlendChoice(8, [(1.0, 0.25), (4.0, 0.5)], [(1.0, 0.0), (4.0, 0.5)], [(4.0, 4)], [(1.0, 0.5, 0.0)],
+                        val, root, split, agree)
+    two = L.BlendChoice(4, [(1.0, 0.5), (4.0, 0.75)], [], [])
+    t = L.seed_choices({0: one, 1: two}).set_index(["seed", "gap_s"])
+    assert t.loc[(0, 4.0), "k"] == 8 and t.loc[(0, 4.0), "root weight"] == 0.5 and t.loc[(0, 4.0), "pieces"] == 4
+    assert t.loc[(0, 1.0), "pieces"] == 1 and t.loc[(0, 1.0), "mirror check"] == "mirror mean"
+    assert t.loc[(0, 4.0), "mirror / blend"] == 1.0 and t.loc[(0, 4.0), "pieces / blend"] == 0.85
+    # a seed whose stages' tables are not kept: its choices still shown, the ratios unknown
+    assert t.loc[(1, 4.0), "blend weight"] == 0.75 and t.loc[(1, 4.0), "k"] == 4
+    assert np.isnan(t.loc[(1, 4.0), "root / blend"])

@@ -531,8 +531,9 @@ def agreement_grid(inbetween: dict, match: MatchFill, table, root_table=(), spli
 
 def agreement_choice(rows: pd.DataFrame, strengths=None, n_boot: int = 1000, seed: int = 0):
     """From agreement_grid's evaluation rows on the validation trials: per gap the option with the lowest mean
-    joint position error (_mean_cm), the blend as it is where none is lower by more than TIE. Returns (table as root_choice's, with each option's mirror weight and
-    strength; agreement table [(gap s, mirror weight, strength)])."""
+    joint position error (_mean_cm), the blend as it is where none is lower by more than TIE. Returns (table as
+    root_choice's, with each option's mirror weight and strength; agreement table [(gap s, mirror weight,
+    strength)])."""
     from ..agreement import STRENGTHS
 
     options = agreement_options(STRENGTHS if strengths is None else strengths)
@@ -548,6 +549,86 @@ def agreement_choice(rows: pd.DataFrame, strengths=None, n_boot: int = 1000, see
     t.insert(at + 1, "strength", t["option"].map(lambda o: options[o][1]))
     chosen = t[t.chosen].sort_values("gap")
     return t, [(float(s), *options[o]) for s, o in zip(chosen.gap_s, chosen.option)]
+
+
+@dataclasses.dataclass
+class BlendChoice:
+    """What the validation stages chose for one model (k, and the blend, root, split and agreement tables), with
+    each stage's table (Tables 26a-26d; None for a stage not run)."""
+
+    k: int
+    blend: list
+    root_table: list
+    split_table: list
+    agreement_table: list = dataclasses.field(default_factory=list)
+    match_val: pd.DataFrame | None = None
+    root_val: pd.DataFrame | None = None
+    split_val: pd.DataFrame | None = None
+    agree_val: pd.DataFrame | None = None
+
+
+def choose_blend(view: Dataset, inbetween: dict, db: MotionDatabase, gaps, evaluate, mix: dict, stride_scale: float,
+                 n_boot: int, seed: int) -> BlendChoice:
+    """The first three stages for the in-betweener `inbetween` (protocol -> fill) on the view's validation trials,
+    one after the other on the same placements (evaluate(view, methods, gaps, protocol, stride_scale), e.g. the
+    notebook's run.evaluate): k and the blend weight per gap (blend_choice), the root weight per gap (root_choice),
+    then the pieces per long gap, a second and longer (split_choice); the grids from the profile's `mix`."""
+    def rows(grid, at):
+        return pd.concat([evaluate(view, grid[p], at, p, stride_scale) for p in E.PROTOCOLS], ignore_index=True)
+
+    fps = view.motions[view.test_ids[0]].fps
+    long_gaps = [g for g in gaps if g >= fps]
+    ks, weights = match_settings(mix)
+    match_val, k, blend = blend_choice(rows(match_grid(inbetween, db, "walk-mix", ks, weights), gaps), "walk-mix",
+                                       ks, weights, n_boot, seed)
+    root_val, root_table = root_choice(rows(root_grid(inbetween, MatchFill(db, k=k), blend), gaps), n_boot=n_boot,
+                                       seed=seed)
+    pieces = split_settings(mix)
+    split_val, split_table = split_choice(rows(split_grid(inbetween, MatchFill(db, k=k), blend, root_table, pieces),
+                                               long_gaps), pieces, n_boot, seed)
+    return BlendChoice(k, blend, root_table, split_table, match_val=match_val, root_val=root_val,
+                       split_val=split_val)
+
+
+def choose_agreement(view: Dataset, inbetween: dict, db: MotionDatabase, choice: BlendChoice, gaps, evaluate,
+                     mix: dict, stride_scale: float, n_boot: int, seed: int) -> BlendChoice:
+    """The fourth stage after choose_blend's three (agreement_choice, on the same placements): `choice` with its
+    agreement table and Table 26d."""
+    strengths = agreement_settings(mix)
+    grid = agreement_grid(inbetween, MatchFill(db, k=choice.k), choice.blend, choice.root_table, choice.split_table,
+                          strengths)
+    rows = pd.concat([evaluate(view, grid[p], gaps, p, stride_scale) for p in E.PROTOCOLS], ignore_index=True)
+    agree_val, table = agreement_choice(rows, strengths, n_boot, seed)
+    return dataclasses.replace(choice, agreement_table=table, agree_val=agree_val)
+
+
+def seed_choices(choices: dict) -> pd.DataFrame:
+    """choices: seed -> BlendChoice. One row per seed and gap of its blend table: k, the blend weight (0: the
+    in-betweener alone, 1: matching alone), the root weight, the pieces (1: whole) and the mirror check's option
+    (agreement_options' label) its tables hold at that gap, with each stage's error over its plain option there on
+    the validation placements (NaN where the stage's table is not at hand)."""
+    def entry(table, g, default):
+        return next((v for gg, *v in table if np.isclose(gg, g)), default)
+
+    def ratio(t, col, g):
+        if t is None:
+            return np.nan
+        r = t[t.chosen & np.isclose(t.gap_s, g)]
+        return float(r[col].iloc[0]) if len(r) else np.nan
+
+    out = []
+    for s, c in choices.items():
+        for g, w in c.blend:
+            m, st = entry(c.agreement_table, g, (0.0, 0.0))
+            option = "as it is" if m == st == 0 else "mirror mean" + (f", pull {st:g}" if st else "")
+            out.append({"seed": s, "gap_s": g, "k": c.k, "blend weight": w,
+                        "/ model": ratio(c.match_val, "/ model", g),
+                        "root weight": entry(c.root_table, g, [0.0])[0],
+                        "root / blend": ratio(c.root_val, "/ blend", g),
+                        "pieces": int(entry(c.split_table, g, [1])[0]),
+                        "pieces / blend": ratio(c.split_val, "/ blend", g),
+                        "mirror check": option, "mirror / blend": ratio(c.agree_val, "/ blend", g)})
+    return pd.DataFrame(out)
 
 
 def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool = True, root_table=(),

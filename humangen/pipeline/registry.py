@@ -276,13 +276,19 @@ _add("table_mix_agreement_validation", "table", MIX, "42_walk_mix", "The mirror 
      "SLERP's and to the blend's own on the same n placements, that last ratio's interval, trials and verdict as in "
      "Table 26a, and the option chosen per gap (the blend as it is where no option is lower: each other one costs a "
      "second fill).", "Table 26d")
+_add("table_mix_seed_choices", "table", MIX, "42_walk_mix", "What the four validation stages of Tables 26a-26d "
+     "chose for each training seed of the walk-mix model (the shipped seed's: those tables' choice; the others' "
+     "chosen the same way on the same validation placements, with the same database): per seed and gap, k, the "
+     "blend weight (0: the model alone, 1: matching alone) with its error over the model's alone (/ model), the "
+     "root weight and the pieces with their errors over the blend before them, and the mirror check's option with "
+     "its error over the blend unchecked.", "Table 26e")
 _add("table_mix_matching", "table", MIX, "42_walk_mix", "The walk-mix model blended with motion matching by "
      "the choice of Tables 26a-26d (walk-mix + matching) against the model alone and matching alone, on "
      "walk-mix's test split: "
      "each one's ratio to SLERP per protocol, test set and gap, the blend's paired 95% interval (lo, hi) over n "
      "placements and trials (trials resampled), its range over the {seeds} training seeds of the walk-mix model "
-     "(each blended the "
-     "same way), and blend / walk-mix.", "Table 27")
+     "(each blended by the tables the same four stages chose for it on the same validation trials, Table 26e), and "
+     "blend / walk-mix.", "Table 27")
 _add("table_mix_matching_goal", "table", MIX, "42_walk_mix", "The goals of Table 15 for walk-mix + "
      "matching: each goal's verdict by the verdict rules over every training seed of the walk-mix model, the "
      "deciding gap's ratio and interval upper end, and the seeds' range.", "Table 28")
