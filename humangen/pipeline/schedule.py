@@ -44,9 +44,11 @@ PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
 # rows loaded: 954 s (883 s on the run before, which scored only the matching rows; it is mostly one thread: the
 # matching search is numpy), so a run that scores every row takes longer; then 2026-12-24's run scored only the
 # mirror check's rows (Table 26d's grid and the checked blend of every seed), the rest loaded: 864 s, of which a
-# warm run's 120 s is the rest, so 954 + 864 - 120 for a run that scores every row
+# warm run's 120 s is the rest, so 954 + 864 - 120 for a run that scores every row; then the same day's run chose
+# the other two seeds' tables on validation and scored their blends with them, the rest loaded: 1,124 s, 1,001 s
+# above a warm run's 123 s, so at most 1698 + 1001
 NOTEBOOK_S = {"00_data": 60, "10_train": 15, "20_autoencoding": 34, "30_inpainting": 77, "40_evaluation": 192,
-              "41_inbetweening": 114, "42_walk_mix": 1698,
+              "41_inbetweening": 114, "42_walk_mix": 2699,
               "43_claims": 240}  # 43: an estimate until a run measures it
 BESIDE_TRAINING = ("00_data", "10_train")  # one thread each; the other notebooks run alone
 
