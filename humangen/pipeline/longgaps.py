@@ -606,7 +606,7 @@ def seed_choices(choices: dict) -> pd.DataFrame:
     """choices: seed -> BlendChoice. One row per seed and gap of its blend table: k, the blend weight (0: the
     in-betweener alone, 1: matching alone), the root weight, the pieces (1: whole) and the mirror check's option
     (agreement_options' label) its tables hold at that gap, with each stage's error over its plain option there on
-    the validation placements (NaN where the stage's table is not at hand)."""
+    the validation placements (NaN where the stage did not score that gap, or its table is not at hand)."""
     def entry(table, g, default):
         return next((v for gg, *v in table if np.isclose(gg, g)), default)
 

@@ -113,7 +113,8 @@ def block(reports: Path = paths.REPORTS) -> str:
         table_goal(reports), "",
         *(["Trained on every walking dataset (notebook 42; CMU's and Bandai Namco's held-out people at 30 fps, "
            "`reports/tables/table_mix_goal.csv`; the last column: the model blended with motion matching, "
-           "`humangen inpaint`'s default, over the same seeds, `reports/tables/table_mix_matching_goal.csv`):", "",
+           "`humangen inpaint`'s default, over the same seeds, each blended by the tables chosen for it on validation, "
+           "`reports/tables/table_mix_matching_goal.csv`):", "",
            mix, ""] if (mix := table_mix(reports)) else []),
         END])
 

@@ -281,7 +281,8 @@ _add("table_mix_seed_choices", "table", MIX, "42_walk_mix", "What the four valid
      "chosen the same way on the same validation placements, with the same database): per seed and gap, k, the "
      "blend weight (0: the model alone, 1: matching alone) with its error over the model's alone (/ model), the "
      "root weight and the pieces with their errors over the blend before them, and the mirror check's option with "
-     "its error over the blend unchecked.", "Table 26e")
+     "its error over the blend unchecked (NaN: a gap the stage does not score, the pieces' under a second). The "
+     "ratios are optimistic: the placements that chose an option also score it.", "Table 26e")
 _add("table_mix_matching", "table", MIX, "42_walk_mix", "The walk-mix model blended with motion matching by "
      "the choice of Tables 26a-26d (walk-mix + matching) against the model alone and matching alone, on "
      "walk-mix's test split: "
@@ -290,8 +291,9 @@ _add("table_mix_matching", "table", MIX, "42_walk_mix", "The walk-mix model blen
      "(each blended by the tables the same four stages chose for it on the same validation trials, Table 26e), and "
      "blend / walk-mix.", "Table 27")
 _add("table_mix_matching_goal", "table", MIX, "42_walk_mix", "The goals of Table 15 for walk-mix + "
-     "matching: each goal's verdict by the verdict rules over every training seed of the walk-mix model, the "
-     "deciding gap's ratio and interval upper end, and the seeds' range.", "Table 28")
+     "matching: each goal's verdict by the verdict rules over every training seed of the walk-mix model (each "
+     "blended by the tables chosen for it, Table 26e), the deciding gap's ratio and interval upper end, and the "
+     "seeds' range.", "Table 28")
 _add("table_mix_subjects", "table", MIX, "42_walk_mix", "Per test subject (CMU 08, CMU 09, each held-out Bandai "
      "style alone): the shipped seed of the walk-mix model and its blend with matching (walk-mix + matching), "
      "each one's mean joint position error over SLERP's per protocol and gap on the placements of Tables 14 and 27, "
