@@ -494,13 +494,19 @@ def agreement_settings(mix: dict) -> tuple[float, ...]:
 TIE = 1e-9  # relative: an option of the mirror check this close to the blend as it is ties it
 
 
-def agreement_options(strengths) -> dict:
+def agreement_label(m: float, s: float) -> str:
+    """The option of mirror weight m and strength s, as the tables name it."""
+    return "as it is" if m == s == 0 else "mirror mean" + (f", pull {s:g}" if s else "")
+
+
+def agreement_options(strengths=None) -> dict:
     """option label -> (mirror weight, strength): the blend as it is, then the mean of it and its mirror image
-    pulled toward SLERP by each strength (0: not pulled)."""
-    out = {"as it is": (0.0, 0.0)}
-    for s in sorted({0.0, *strengths}):
-        out["mirror mean" if s == 0 else f"mirror mean, pull {s:g}"] = (0.5, float(s))
-    return out
+    pulled toward SLERP by each strength (0: not pulled; None: agreement.STRENGTHS)."""
+    from ..agreement import STRENGTHS
+
+    pairs = [(0.0, 0.0)] + [(0.5, s) for s in sorted({0.0, *map(float, STRENGTHS if strengths is None else
+                                                                     strengths)})]
+    return {agreement_label(m, s): (m, s) for m, s in pairs}
 
 
 def agreement_name(option: str) -> str:
@@ -516,14 +522,14 @@ def agreement_grid(inbetween: dict, match: MatchFill, table, root_table=(), spli
                    strengths=None) -> dict:
     """protocol -> {method: fill}: SLERP and the blend (by the three tables) with every agreement_options option
     (agreement_name), the options sharing one pair of fills."""
-    from ..agreement import STRENGTHS, AgreementFill, MirrorPair
+    from ..agreement import AgreementFill, MirrorPair
 
     out = {}
     for p, f in inbetween.items():
         plain = Memo(_shipped_blend(f, Memo(match), table, root_table, split_table))
         pair = MirrorPair(plain)
         out[p] = {"SLERP": fill_slerp}
-        for option, (m, s) in agreement_options(STRENGTHS if strengths is None else strengths).items():
+        for option, (m, s) in agreement_options(strengths).items():
             out[p][agreement_name(option)] = plain if m == s == 0 else AgreementFill(plain, [(1.0, m, s)],
                                                                                      pair=pair)
     return out
@@ -534,9 +540,7 @@ def agreement_choice(rows: pd.DataFrame, strengths=None, n_boot: int = 1000, see
     joint position error (_mean_cm), the blend as it is where none is lower by more than TIE. Returns (table as
     root_choice's, with each option's mirror weight and strength; agreement table [(gap s, mirror weight,
     strength)])."""
-    from ..agreement import STRENGTHS
-
-    options = agreement_options(STRENGTHS if strengths is None else strengths)
+    options = agreement_options(strengths)
     t, _ = _per_gap_choice(rows, list(options), agreement_name, "option", n_boot, seed)
     # every option but the blend as it is costs a second fill: one that only ties it (the float noise of a blend
     # that is mirror-symmetric already, matching alone for one) leaves the blend as it is
@@ -567,6 +571,11 @@ class BlendChoice:
     agree_val: pd.DataFrame | None = None
 
 
+def _stage_rows(view: Dataset, grid: dict, gaps, evaluate, stride_scale: float) -> pd.DataFrame:
+    """A stage's validation rows: every protocol's grid (protocol -> {method: fill}) scored on the view."""
+    return pd.concat([evaluate(view, grid[p], gaps, p, stride_scale) for p in E.PROTOCOLS], ignore_index=True)
+
+
 def choose_blend(view: Dataset, inbetween: dict, db: MotionDatabase, gaps, evaluate, mix: dict, stride_scale: float,
                  n_boot: int, seed: int) -> BlendChoice:
     """The first three stages for the in-betweener `inbetween` (protocol -> fill) on the view's validation trials,
@@ -574,7 +583,7 @@ def choose_blend(view: Dataset, inbetween: dict, db: MotionDatabase, gaps, evalu
     notebook's run.evaluate): k and the blend weight per gap (blend_choice), the root weight per gap (root_choice),
     then the pieces per long gap, a second and longer (split_choice); the grids from the profile's `mix`."""
     def rows(grid, at):
-        return pd.concat([evaluate(view, grid[p], at, p, stride_scale) for p in E.PROTOCOLS], ignore_index=True)
+        return _stage_rows(view, grid, at, evaluate, stride_scale)
 
     fps = view.motions[view.test_ids[0]].fps
     long_gaps = [g for g in gaps if g >= fps]
@@ -597,8 +606,7 @@ def choose_agreement(view: Dataset, inbetween: dict, db: MotionDatabase, choice:
     strengths = agreement_settings(mix)
     grid = agreement_grid(inbetween, MatchFill(db, k=choice.k), choice.blend, choice.root_table, choice.split_table,
                           strengths)
-    rows = pd.concat([evaluate(view, grid[p], gaps, p, stride_scale) for p in E.PROTOCOLS], ignore_index=True)
-    agree_val, table = agreement_choice(rows, strengths, n_boot, seed)
+    agree_val, table = agreement_choice(_stage_rows(view, grid, gaps, evaluate, stride_scale), strengths, n_boot, seed)
     return dataclasses.replace(choice, agreement_table=table, agree_val=agree_val)
 
 
@@ -619,8 +627,7 @@ def seed_choices(choices: dict) -> pd.DataFrame:
     out = []
     for s, c in choices.items():
         for g, w in c.blend:
-            m, st = entry(c.agreement_table, g, (0.0, 0.0))
-            option = "as it is" if m == st == 0 else "mirror mean" + (f", pull {st:g}" if st else "")
+            option = agreement_label(*entry(c.agreement_table, g, (0.0, 0.0)))
             out.append({"seed": s, "gap_s": g, "k": c.k, "blend weight": w,
                         "/ model": ratio(c.match_val, "/ model", g),
                         "root weight": entry(c.root_table, g, [0.0])[0],

@@ -46,16 +46,10 @@ def _code() -> tuple:
 
 
 @functools.lru_cache(maxsize=None)
-def _match_code() -> tuple:
-    # motion matching lives outside the fills the evaluation imports; its rows follow its own code
-    return tuple(modelstore.fingerprint_of(("humangen.matching",), paths.ROOT,
-                                           exclude=("humangen.viz", "humangen.io")).items())
-
-
-@functools.lru_cache(maxsize=None)
-def _agreement_code() -> tuple:
-    return tuple(modelstore.fingerprint_of(("humangen.agreement",), paths.ROOT,
-                                           exclude=("humangen.viz", "humangen.io")).items())
+def _code_of(module: str) -> tuple:
+    # motion matching and the mirror check live outside the fills the evaluation imports; their rows follow their
+    # own code
+    return tuple(modelstore.fingerprint_of((module,), paths.ROOT, exclude=("humangen.viz", "humangen.io")).items())
 
 
 def _weights(module) -> str:
@@ -73,20 +67,20 @@ def fill_key(fill) -> dict | None:
     if isinstance(fill, A.AgreementFill):
         inner = fill_key(fill.fill)
         return None if inner is None else {"agreement": inner, "table": [list(r) for r in fill.table],
-                                           "code": dict(_agreement_code())}
+                                           "code": dict(_code_of("humangen.agreement"))}
     if isinstance(fill, M.Memo):
         return fill_key(fill.inner)
     if isinstance(fill, M.MatchFill):
-        return {**fill.key(), "code": dict(_match_code())}
+        return {**fill.key(), "code": dict(_code_of("humangen.matching"))}
     if isinstance(fill, M.BlendFill):
         parts = [fill_key(fill.first), fill_key(fill.second)]
         return None if None in parts else {"blend": parts, "table": [list(r) for r in fill.table],
                                            "root_table": [list(r) for r in fill.root_table],
-                                           "code": dict(_match_code())}
+                                           "code": dict(_code_of("humangen.matching"))}
     if isinstance(fill, M.SplitFill):
         inner = fill_key(fill.fill)
         return None if inner is None else {"split": inner, "table": [list(r) for r in fill.table],
-                                           "fps": fill.fps, "code": dict(_match_code())}
+                                           "fps": fill.fps, "code": dict(_code_of("humangen.matching"))}
     if fill in (F.fill_slerp, F.fill_hold, F.fill_lerp):
         return {"function": fill.__name__}
     if isinstance(fill, F.RetargetedFill):
