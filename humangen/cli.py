@@ -12,7 +12,8 @@ supported ones and how to train on your own data. With the default model the fil
 (humangen.matching: a real stretch of walking from the model's training trials, weighted per gap length as chosen on
 validation in notebook 42); `--match none` turns that off, `--match FILE` names another database. The blend is then
 checked against its own mirror image where notebook 42 chose so (humangen.agreement); `--agreement none` turns that
-off.
+off. Inside the blend the model is averaged with its own answer for the motion played backwards where notebook 42
+chose so (humangen.reversal); `--reversal none` turns that off.
 """
 from __future__ import annotations
 
@@ -28,6 +29,8 @@ DEFAULT_MODEL = paths.REPORTS / "models" / "inbetween_mix.pt"
 DEFAULT_MATCH = paths.REPORTS / "models" / "inbetween_mix_match.npz"
 # the mirror weight and strength per gap of the blend's mirror check, chosen on validation for that model and database
 DEFAULT_AGREEMENT = paths.REPORTS / "models" / "inbetween_mix_agreement.json"
+# the weight per gap toward the model's answer for the motion played backwards, chosen on validation likewise
+DEFAULT_REVERSAL = paths.REPORTS / "models" / "inbetween_mix_reversal.json"
 
 
 def parse_frames(specs: list[str], n_frames: int) -> list[tuple[int, int]]:
@@ -125,24 +128,35 @@ def _match_path(args) -> Path | None:
     return path
 
 
-def _agreement_path(args, match_path: Path | None) -> Path | None:
-    """The mirror check's settings: --agreement FILE, none for --agreement none, and by default the shipped file
-    when the blend uses the shipped database and the file is there."""
-    if args.agreement == "none":
+def _choice_path(value: str | None, match_path: Path | None, flag: str, default: Path, what: str) -> Path | None:
+    """A blend stage's settings file (the mirror check's, the reversal's): `--flag FILE`, none for `--flag none`,
+    and by default the shipped file when the blend uses the shipped database and the file is there."""
+    if value == "none":
         return None
     if match_path is None:
-        if args.agreement is not None:
-            raise ValueError("--agreement checks the blend with motion matching: it needs a --match database (or "
+        if value is not None:
+            raise ValueError(f"--{flag} acts on the blend with motion matching: it needs a --match database (or "
                              "the default model's)")
         return None
-    if args.agreement is None:
+    if value is None:
         shipped = match_path.resolve() == DEFAULT_MATCH.resolve()  # the default database however it is named
-        return DEFAULT_AGREEMENT if shipped and DEFAULT_AGREEMENT.exists() else None
-    path = Path(args.agreement)
+        return default if shipped and default.exists() else None
+    path = Path(value)
     if not path.is_file():
-        raise FileNotFoundError(f"{args.agreement}: agreement table not found (notebook 42 writes "
-                                f"{_shown(DEFAULT_AGREEMENT)}; or pass --agreement none)")
+        raise FileNotFoundError(f"{value}: {what} not found (notebook 42 writes {_shown(default)}; or pass "
+                                f"--{flag} none)")
     return path
+
+
+def _check_chosen_for(path: Path, meta: dict, model: str, match_path: Path, flag: str) -> None:
+    """A settings file notebook 42 wrote names the model and the database it was chosen for; one of your own may
+    name neither (then nothing is checked)."""
+    from .agreement import file_digest
+
+    for key, have in (("model", model), ("matching", file_digest(match_path))):
+        if meta.get(key) and meta[key] != have:
+            raise ValueError(f"{_shown(path)}: its settings were chosen for another {key} ({meta[key]}), not this "
+                             f"one ({have}); rerun notebook 42 (`make report`) or pass --{flag} none")
 
 
 def _warn_long_gaps(gaps, fps: float, cfg: dict) -> None:
@@ -233,6 +247,8 @@ def cmd_inpaint(args) -> int:
             raise ValueError("--match and --method slerp exclude each other (SLERP uses no database)")
         if args.agreement not in (None, "none"):
             raise ValueError("--agreement and --method slerp exclude each other (SLERP has no blend to check)")
+        if args.reversal not in (None, "none"):
+            raise ValueError("--reversal and --method slerp exclude each other (SLERP has no model to reverse)")
         out = fill_slerp(motion, gaps, root="lerp")
         used = "SLERP"
     else:
@@ -247,7 +263,9 @@ def cmd_inpaint(args) -> int:
         body = shared_body()
         on_shared = fill.config["skeleton"] == body.signature()
         match_path, blended = _match_path(args), ""
-        agreement_path = _agreement_path(args, match_path)  # before any work: --agreement needs a database
+        # before any work: --agreement and --reversal need a database
+        agreement_path = _choice_path(args.agreement, match_path, "agreement", DEFAULT_AGREEMENT, "agreement table")
+        reversal_path = _choice_path(args.reversal, match_path, "reversal", DEFAULT_REVERSAL, "reversal table")
         if match_path is not None:
             from .matching import BlendFill, MatchFill, SplitFill, load, model_digest
 
@@ -260,6 +278,15 @@ def cmd_inpaint(args) -> int:
                 raise ValueError(f"{_shown(match_path)}: its blend and root weights and pieces were chosen for "
                                  f"another model (weights {want}), not {_shown(ckpt)} ({have}); rerun notebook 42 "
                                  "(`make report`) or pass --match none")
+            reversed_at = []
+            if reversal_path is not None:
+                from . import reversal
+
+                weights, rmeta = reversal.load(reversal_path)
+                _check_chosen_for(reversal_path, rmeta, have, match_path, "reversal")
+                if any(w > 0 for _, w in weights):
+                    fill = reversal.ReversalFill(fill, weights)
+                    reversed_at = [f"{g:g} s: {w:g}" for g, w in weights if w > 0]
             fill = BlendFill(fill, MatchFill(db, k=k), table, root_table=info["root_table"])
             if any(p > 1 for _, p in info["split_table"]):
                 fill = SplitFill(fill, info["split_table"], fps=rate)  # the cuts on the model's frames
@@ -268,12 +295,7 @@ def cmd_inpaint(args) -> int:
                 from . import agreement
 
                 settings, ameta = agreement.load(agreement_path)
-                # a file notebook 42 wrote names both; one of your own may name neither (then nothing is checked)
-                for key, have_key in (("model", have), ("matching", agreement.file_digest(match_path))):
-                    if ameta.get(key) and ameta[key] != have_key:
-                        raise ValueError(f"{_shown(agreement_path)}: its settings were chosen for another {key} "
-                                         f"({ameta[key]}), not this one ({have_key}); rerun notebook 42 (`make "
-                                         "report`) or pass --agreement none")
+                _check_chosen_for(agreement_path, ameta, have, match_path, "agreement")
                 if any(m > 0 or s > 0 for _, m, s in settings):
                     fill = agreement.AgreementFill(fill, settings)
                     checked = [f"{g:g} s: " + (f"mean, pull {s:g}" if m > 0 and s > 0 else "mean" if m > 0
@@ -285,7 +307,9 @@ def cmd_inpaint(args) -> int:
                 f"; long gaps cut into pieces, coarse to fine, at {', '.join(cut)}" if cut else "") + (
                 f"; checked against its mirror image (averaged with it, pulled toward SLERP where they disagree) at "
                 f"{', '.join(checked)}"
-                if checked else "") + ")"
+                if checked else "") + (
+                f"; the model averaged with its answer for the motion played backwards at {', '.join(reversed_at)}"
+                if reversed_at else "") + ")"
         try:
             extended = _at_edge(motion, gaps, rate)
             if on_shared and motion.skeleton.signature() != body.signature():
@@ -329,6 +353,10 @@ def main(argv=None) -> int:
     ip.add_argument("--agreement", default=None, metavar="FILE|none",
                     help=f"check the blend against its mirror image by these settings per gap (default with the "
                          f"default database: {_shown(DEFAULT_AGREEMENT)} when present; none: no check)")
+    ip.add_argument("--reversal", default=None, metavar="FILE|none",
+                    help=f"average the model inside the blend with its answer for the motion played backwards by "
+                         f"these weights per gap (default with the default database: {_shown(DEFAULT_REVERSAL)} when "
+                         f"present; none: the model as it is)")
     ip.add_argument("-o", "--output", required=True, help="BVH file to write")
     ip.add_argument("--force", action="store_true", help="allow -o to be the input file (overwrites it)")
     ip.add_argument("--device", default="auto", help="auto (CUDA when present, else CPU), cpu or cuda[:N]")

@@ -370,6 +370,58 @@ def test_match_errors_are_clear(tmp_path, capsys):
     assert not out.exists()
 
 
+# --- the model inside the blend averaged with its reversed answer (humangen.reversal) -----------------------------
+
+
+def test_a_reversal_file_reverses_the_model_and_none_turns_it_off(tmp_path, capsys):
+    if not (cli.DEFAULT_MODEL.exists() and cli.DEFAULT_MATCH.exists()):
+        pytest.skip(f"{cli.DEFAULT_MATCH} is written by the paper profile's notebook 42")
+    from humangen import agreement, reversal
+    from humangen.matching import model_digest
+
+    model = model_digest(cli._trained(cli.DEFAULT_MODEL)["model"])
+    on = reversal.save(tmp_path / "on.json", [(0.5, 0.5)],
+                       {"model": model, "matching": agreement.file_digest(cli.DEFAULT_MATCH)})
+    outs = {}
+    for name, extra in (("on", ["--reversal", str(on)]), ("off", ["--reversal", "none"])):
+        out = tmp_path / f"{name}.bvh"
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:160", "--agreement", "none", "-o", str(out)]
+                        + extra) == 0
+        said = capsys.readouterr().out
+        assert ("played backwards at 0.5 s: 0.5" in said) == (name == "on"), said
+        outs[name] = read_bvh(out)
+    a, b = outs["on"], outs["off"]
+    np.testing.assert_array_equal(a.lrot[:100], b.lrot[:100])  # known frames stay
+    np.testing.assert_array_equal(a.lrot[160:], b.lrot[160:])
+    assert np.isfinite(a.lrot).all() and np.abs(a.lrot[100:160] - b.lrot[100:160]).max() > 1e-5
+
+
+def test_reversal_errors_are_clear(tmp_path, capsys):
+    out = tmp_path / "o.bvh"
+    assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--method", "slerp", "--reversal", "x.json",
+                     "-o", str(out)]) == 2
+    assert "--reversal and --method slerp" in capsys.readouterr().err
+    if cli.DEFAULT_MATCH.exists() and cli.DEFAULT_MODEL.exists():
+        from humangen import reversal
+
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--reversal", str(tmp_path / "absent.json"),
+                         "-o", str(out)]) == 2
+        assert "absent.json: reversal table not found" in capsys.readouterr().err
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--match", "none", "--reversal",
+                         str(tmp_path / "a.json"), "-o", str(out)]) == 2
+        assert "--reversal acts on the blend" in capsys.readouterr().err
+        bad = tmp_path / "bad.json"
+        bad.write_text("{")
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--reversal", str(bad), "-o", str(out)]) == 2
+        assert "bad.json: not a readable reversal table" in capsys.readouterr().err
+        for key in ("model", "matching"):
+            other = reversal.save(tmp_path / f"other-{key}.json", [(1.0, 0.5)], {key: "0" * 20})
+            assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--reversal", str(other),
+                             "-o", str(out)]) == 2
+            assert f"chosen for another {key}" in capsys.readouterr().err
+    assert not out.exists()
+
+
 # --- the blend's mirror check (humangen.agreement) ----------------------------------------------------------------
 
 

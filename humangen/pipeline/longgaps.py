@@ -220,7 +220,7 @@ MATCH_KS = (4, 8)  # candidates averaged
 BLEND_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # 0: the in-betweener alone, 1: matching alone
 
 
-SETTINGS = ("ks", "weights", "pieces", "strengths")
+SETTINGS = ("ks", "weights", "pieces", "strengths", "reversal")
 
 
 def _matching_entries(mix: dict) -> dict:
@@ -555,10 +555,60 @@ def agreement_choice(rows: pd.DataFrame, strengths=None, n_boot: int = 1000, see
     return t, [(float(s), *options[o]) for s, o in zip(chosen.gap_s, chosen.option)]
 
 
+# a fifth stage after the mirror check, on the same validation placements: the in-betweener inside the blend averaged
+# with its answer for the motion played backwards (humangen.reversal), the weight chosen per gap; a profile's
+# mix.matching.reversal replaces the grid
+def reversal_settings(mix: dict) -> tuple[float, ...]:
+    """The weights toward the reversed answer of the reversal stage's grid (the profile's `mix.matching.reversal`,
+    else reversal.WEIGHTS); 0 (the blend as it is) is always among them."""
+    from ..reversal import WEIGHTS
+
+    weights = _matching_entries(mix).get("reversal", WEIGHTS)
+    if not isinstance(weights, (list, tuple)) or any(
+            isinstance(v, (bool, str)) or not isinstance(v, (int, float)) or not 0.0 <= v <= 0.5 for v in weights):
+        raise ValueError(f"mix.matching.reversal must be a list of numbers in [0, 0.5], got {weights!r}")
+    return tuple(sorted({0.0, *map(float, weights)}))
+
+
+def reversal_name(w: float) -> str:
+    return BLEND if w == 0 else f"{BLEND}, reversed {w:g}"
+
+
+def reversal_grid(inbetween: dict, match: MatchFill, choice: "BlendChoice", weights=None) -> dict:
+    """protocol -> {method: fill}: SLERP and the blend of choice (its four tables) with the in-betweener inside it
+    moved toward its reversed answer by each weight (reversal_name; 0: the blend as it is), the options sharing one
+    matching fill."""
+    from ..reversal import ReversalFill
+
+    out = {}
+    for p, f in inbetween.items():
+        second = Memo(match)
+        out[p] = {"SLERP": fill_slerp}
+        for w in weights or reversal_settings({}):
+            model = f if w == 0 else ReversalFill(f, [(1.0, w)])
+            out[p][reversal_name(w)] = _checked_blend(model, second, choice.blend, choice.root_table,
+                                                      choice.split_table, choice.agreement_table)
+    return out
+
+
+def reversal_choice(rows: pd.DataFrame, weights=None, n_boot: int = 1000, seed: int = 0):
+    """From reversal_grid's evaluation rows on the validation trials: per gap the weight with the lowest mean joint
+    position error (_mean_cm), the blend as it is where none is lower by more than TIE (each other weight costs a
+    second fill of the in-betweener). Returns (table as root_choice's; reversal table [(gap s, weight)])."""
+    weights = weights or reversal_settings({})
+    t, _ = _per_gap_choice(rows, list(weights), reversal_name, "reversal weight", n_boot, seed)
+    for gap, d in t.groupby("gap"):
+        plain = d[d["reversal weight"] == 0]
+        if not plain.empty and d.loc[d.chosen, "cm"].iloc[0] >= plain["cm"].iloc[0] * (1 - TIE):
+            t.loc[d.index, "chosen"] = t.loc[d.index, "reversal weight"] == 0
+    chosen = t[t.chosen].sort_values("gap")
+    return t, [(float(s), float(w)) for s, w in zip(chosen.gap_s, chosen["reversal weight"])]
+
+
 @dataclasses.dataclass
 class BlendChoice:
-    """What the validation stages chose for one model (k, and the blend, root, split and agreement tables), with
-    each stage's table (Tables 26a-26d; None for a stage not run)."""
+    """What the validation stages chose for one model (k, and the blend, root, split, agreement and reversal
+    tables), with each stage's table (Tables 26a-26e; None for a stage not run)."""
 
     k: int
     blend: list
@@ -569,6 +619,8 @@ class BlendChoice:
     root_val: pd.DataFrame | None = None
     split_val: pd.DataFrame | None = None
     agree_val: pd.DataFrame | None = None
+    reversal_table: list = dataclasses.field(default_factory=list)
+    reversal_val: pd.DataFrame | None = None
 
 
 def _stage_rows(view: Dataset, grid: dict, gaps, evaluate, stride_scale: float) -> pd.DataFrame:
@@ -610,10 +662,21 @@ def choose_agreement(view: Dataset, inbetween: dict, db: MotionDatabase, choice:
     return dataclasses.replace(choice, agreement_table=table, agree_val=agree_val)
 
 
+def choose_reversal(view: Dataset, inbetween: dict, db: MotionDatabase, choice: BlendChoice, gaps, evaluate,
+                    mix: dict, stride_scale: float, n_boot: int, seed: int) -> BlendChoice:
+    """The fifth stage after choose_agreement's (reversal_choice, on the same placements): `choice` with its
+    reversal table and Table 26e."""
+    weights = reversal_settings(mix)
+    grid = reversal_grid(inbetween, MatchFill(db, k=choice.k), choice, weights)
+    reversal_val, table = reversal_choice(_stage_rows(view, grid, gaps, evaluate, stride_scale), weights, n_boot,
+                                          seed)
+    return dataclasses.replace(choice, reversal_table=table, reversal_val=reversal_val)
+
+
 def seed_choices(choices: dict) -> pd.DataFrame:
     """choices: seed -> BlendChoice. One row per seed and gap of its blend table: k, the blend weight (0: the
-    in-betweener alone, 1: matching alone), the root weight, the pieces (1: whole) and the mirror check's option
-    (agreement_options' label) its tables hold at that gap, with each stage's error over its plain option there on
+    in-betweener alone, 1: matching alone), the root weight, the pieces (1: whole), the mirror check's option
+    (agreement_options' label) and the weight toward the reversed answer its tables hold at that gap, with each stage's error over its plain option there on
     the validation placements (NaN where the stage did not score that gap, or its table is not at hand)."""
     def entry(table, g, default):
         return next((v for gg, *v in table if np.isclose(gg, g)), default)
@@ -634,25 +697,36 @@ def seed_choices(choices: dict) -> pd.DataFrame:
                         "root / blend": ratio(c.root_val, "/ blend", g),
                         "pieces": int(entry(c.split_table, g, [1])[0]),
                         "pieces / blend": ratio(c.split_val, "/ blend", g),
-                        "mirror check": option, "mirror / blend": ratio(c.agree_val, "/ blend", g)})
+                        "mirror check": option, "mirror / blend": ratio(c.agree_val, "/ blend", g),
+                        "reversal weight": entry(c.reversal_table, g, [0.0])[0],
+                        "reversed / blend": ratio(c.reversal_val, "/ blend", g)})
     return pd.DataFrame(out)
 
 
-def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool = True, root_table=(),
-                  split_table=(), agreement_table=()) -> dict:
-    """protocol -> {method: fill} for the test split: SLERP, the in-betweener (inbetween[protocol]) blended with
-    matching by the tables chosen on validation ("walk-mix + matching": the blend table, then the root table, its
-    long gaps then cut by the split table, then checked against its mirror image by the agreement table), and
-    matching alone ("motion matching")."""
+def _checked_blend(f, match, table, root_table=(), split_table=(), agreement_table=()):
     from ..agreement import AgreementFill
+
+    shipped = _shipped_blend(f, match, table, root_table, split_table)  # a table that cuts nothing: not cut
+    if any(m > 0 or s > 0 for _, m, s in agreement_table):  # one that checks nothing: the blend's rows, reused
+        shipped = AgreementFill(shipped, agreement_table)
+    return shipped
+
+
+def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool = True, root_table=(),
+                  split_table=(), agreement_table=(), reversal_table=()) -> dict:
+    """protocol -> {method: fill} for the test split: SLERP, the in-betweener (inbetween[protocol]; averaged with its
+    reversed answer by the reversal table) blended with matching by the tables chosen on validation ("walk-mix +
+    matching": the blend table, then the root table, its long gaps then cut by the split table, then checked against
+    its mirror image by the agreement table), and matching alone ("motion matching")."""
+    from ..reversal import ReversalFill
 
     out = {}
     for p, f in inbetween.items():
         second = Memo(match)
-        shipped = _shipped_blend(f, second, table, root_table, split_table)  # a table that cuts nothing: not cut
-        if any(m > 0 or s > 0 for _, m, s in agreement_table):  # one that checks nothing: the blend's rows, reused
-            shipped = AgreementFill(shipped, agreement_table)
-        out[p] = {"SLERP": fill_slerp, BLEND: shipped}
+        if any(w > 0 for _, w in reversal_table):  # one that reverses nothing: the model as it is
+            f = ReversalFill(f, reversal_table)
+        out[p] = {"SLERP": fill_slerp, BLEND: _checked_blend(f, second, table, root_table, split_table,
+                                                             agreement_table)}
         if with_matching:
             out[p]["motion matching"] = second
     return out
@@ -693,7 +767,7 @@ def _evidence_sentence(staged) -> str:
         return "No choice changes the fill, so there is no evidence to weigh."
     head = ("Each choice that changes the fill is the lowest mean on the validation placements; against its stage's "
             "plain option (the in-betweener alone, the root path as the blend has it, the gap whole, the blend "
-            "unchecked) ")
+            "unchecked, the in-betweener unreversed) ")
     if not weak:
         return head + (f"all {total} lie" if total > 1 else "it lies") + " lower by the interval's upper end."
     return head + f"{strong} of those {total} {'lies' if strong == 1 else 'lie'} lower by the interval's upper end; " \
@@ -702,7 +776,7 @@ def _evidence_sentence(staged) -> str:
 
 def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFrame, k: int,
                      root_val: pd.DataFrame | None = None, split_val: pd.DataFrame | None = None,
-                     agree_val: pd.DataFrame | None = None) -> str:
+                     agree_val: pd.DataFrame | None = None, reversal_val: pd.DataFrame | None = None) -> str:
     """A paragraph from Tables 26a-28: what was chosen on validation, and what the test split says."""
     chosen = val[val.chosen].sort_values("gap")
     picks = ", ".join(f"{r.gap_s:.3g} s: {r.weight:g}" for r in chosen.itertuples())
@@ -715,6 +789,9 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
         staged.append(("pieces", split_val[split_val.chosen & (split_val.pieces > 1)], "/ blend"))
     if agree_val is not None:
         staged.append(("mirror check", agree_val[agree_val.chosen & (agree_val.option != "as it is")], "/ blend"))
+    if reversal_val is not None:
+        staged.append(("reversal weight", reversal_val[reversal_val.chosen & (reversal_val["reversal weight"] > 0)],
+                       "/ blend"))
     if root_val is not None:
         staged.insert(1, ("root weight", root_val[root_val.chosen & (root_val["root weight"] > 0)], "/ blend"))
         rc = root_val[root_val.chosen].sort_values("gap")
@@ -757,6 +834,20 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
                                    f"error)" for _, r in on.iterrows()) +
                          (f"; at the other {rest} gap{'' if rest == 1 else 's'} the blend as it is" if rest else "") +
                          "; where it is on, it doubles the fill's work.")
+    if reversal_val is not None:
+        rv = reversal_val[reversal_val.chosen].sort_values("gap")
+        on = rv[rv["reversal weight"] > 0]
+        if on.empty:
+            lines.append("Averaging the in-betweener inside the blend with its answer for the motion played backwards "
+                         "lowered the validation error at no gap, so no reversed fill is computed.")
+        else:
+            rest = len(rv) - len(on)
+            lines.append("Last, the in-betweener inside the blend is moved toward its answer for the motion played "
+                         "backwards: " +
+                         ", ".join(f"by {r['reversal weight']:g} at {r.gap_s:.3g} s ({r['/ blend']:.3f}x the checked "
+                                   f"blend's validation error)" for _, r in on.iterrows()) +
+                         (f"; at the other {rest} gap{'' if rest == 1 else 's'} it stays as it is" if rest else "") +
+                         ".")
     lines.append(_evidence_sentence(staged))
     lines.append("On the test split, the mean over protocols and test sets (CMU 08, CMU 09, Bandai) of each ratio to "
                  "SLERP: " + "; ".join(

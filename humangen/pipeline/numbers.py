@@ -290,6 +290,19 @@ def matching_specs() -> list[Number]:
                        f"mirror check chosen at {sec}: the interval's verdict against the blend as it is"),
                 Number(f"agreeval_{sec}_pull", agree, pulled, "/ blend", ".3f",
                        f"the mirror mean pulled toward SLERP at strength 1, {sec} / the blend as it is, validation")]
+    # Table 26e: the reversal's weight chosen at 1, 2 and 4 s against the blend as it is, and the mean of the two
+    # answers (weight 0.5) there
+    rev = _file("table_mix_reversal_validation")
+    for seconds, sec in ((1.0, "1s"), (2.0, "2s"), (4.0, "4s")):
+        row = {"gap_s": seconds, "chosen": "True"}
+        mean = {"gap_s": seconds, "reversal weight": 0.5}
+        out += [Number(f"revval_{sec}_weight", rev, row, "reversal weight", ".2g", f"reversal weight chosen at {sec}"),
+                Number(f"revval_{sec}_evidence", rev, row, "evidence", "text",
+                       f"reversal chosen at {sec}: the interval's verdict against the blend as it is"),
+                Number(f"revval_{sec}_mean", rev, mean, "/ blend", ".3f",
+                       f"the mean with the reversed answer, {sec} / the blend as it is, validation"),
+                Number(f"revval_{sec}_mean_hi", rev, mean, "hi", ".3f",
+                       f"the mean with the reversed answer, {sec}: upper end of that ratio's interval")]
     match, goal = _file("table_mix_matching"), _file("table_mix_matching_goal")
     for p in PROTOCOLS:
         for ts, tag in MIX_TEST_SETS.items():

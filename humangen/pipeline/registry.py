@@ -235,7 +235,7 @@ _add("table_mix_long_gaps", "table", MIX, "42_walk_mix", "Why long gaps fail, on
      "horizontal error in the gap (cm), the root's share of the error, and the footfalls in the gap (contacts "
      "begun: a foot joint below {threshold:g} cm over the reference's floor) against the reference's, their mean "
      "absolute difference and the share of placements with the same count; motion matching alone and its blend "
-     "with the walk-mix model (Tables 26a-26d) are the last two methods.", "Table 24")
+     "with the walk-mix model (Tables 26a-26e) are the last two methods.", "Table 24")
 _add("table_mix_recipe_validation", "table", MIX, "42_walk_mix", "Which recipe is the default, decided on the "
      "validation placements of Table 24 (the long gaps, both protocols): every training seed of the walk-mix "
      "recipe and of each ablation trained on walk-mix, its mean joint position error (cm) per gap (frames at 30 "
@@ -245,7 +245,7 @@ _add("table_mix_recipe_validation", "table", MIX, "42_walk_mix", "Which recipe i
 _add("fig23_mix_long_gaps", "figure", MIX, "42_walk_mix", "Where the error of a gap lies, on the {model} model's "
      "validation trials: mean joint position error (solid) and the root's horizontal error (dashed) against the "
      "position in the gap, SLERP grey, the model green and each ablation of Table 16, motion matching and its "
-     "blend (Tables 26a-26d) in a colour of its own; one column per gap, one row per protocol.", "Figure 23")
+     "blend (Tables 26a-26e) in a colour of its own; one column per gap, one row per protocol.", "Figure 23")
 _add("table_mix_matching_validation", "table", MIX, "42_walk_mix", "Motion matching (humangen.matching) chosen "
      "on the validation trials of Table 24 (its database: the other training trials and their mirror images): per "
      "gap and number of candidates k, each blend weight's mean joint position error (0: the "
@@ -276,23 +276,31 @@ _add("table_mix_agreement_validation", "table", MIX, "42_walk_mix", "The mirror 
      "SLERP's and to the blend's own on the same n placements, that last ratio's interval, trials and verdict as in "
      "Table 26a, and the option chosen per gap (the blend as it is where no option is lower: each other one costs a "
      "second fill).", "Table 26d")
-_add("table_mix_seed_choices", "table", MIX, "42_walk_mix", "What the four validation stages of Tables 26a-26d "
+_add("table_mix_reversal_validation", "table", MIX, "42_walk_mix", "The reversal (humangen.reversal), chosen "
+     "after Tables 26a-26d on the same validation placements: per gap, each weight by which the walk-mix model "
+     "inside the blend is moved toward its own answer for the motion played backwards (0: the blend as Table 26d "
+     "left it; 0.5: the mean of the two answers), its mean joint position error (the mean of the two protocols' "
+     "means), its ratio to SLERP's and to the blend's own on the same n placements, that last ratio's interval, "
+     "trials and verdict as in Table 26a, and the weight chosen per gap (0 where no weight is lower: each other one "
+     "costs a second fill of the model).", "Table 26e")
+_add("table_mix_seed_choices", "table", MIX, "42_walk_mix", "What the five validation stages of Tables 26a-26e "
      "chose for each training seed of the walk-mix model (the shipped seed's: those tables' choice; the others' "
      "chosen the same way on the same validation placements, with the same database): per seed and gap, k, the "
      "blend weight (0: the model alone, 1: matching alone) with its error over the model's alone (/ model), the "
-     "root weight and the pieces with their errors over the blend before them, and the mirror check's option with "
-     "its error over the blend unchecked (NaN: a gap the stage does not score, the pieces' under a second). The "
-     "ratios are optimistic: the placements that chose an option also score it.", "Table 26e")
+     "root weight and the pieces with their errors over the blend before them, the mirror check's option with its "
+     "error over the blend unchecked, and the reversal weight with its error over the blend unreversed (NaN: a gap "
+     "the stage does not score, the pieces' under a second). The ratios are optimistic: the placements that chose "
+     "an option also score it.", "Table 26f")
 _add("table_mix_matching", "table", MIX, "42_walk_mix", "The walk-mix model blended with motion matching by "
-     "the choice of Tables 26a-26d (walk-mix + matching) against the model alone and matching alone, on "
+     "the choice of Tables 26a-26e (walk-mix + matching) against the model alone and matching alone, on "
      "walk-mix's test split: "
      "each one's ratio to SLERP per protocol, test set and gap, the blend's paired 95% interval (lo, hi) over n "
      "placements and trials (trials resampled), its range over the {seeds} training seeds of the walk-mix model "
-     "(each blended by the tables the same four stages chose for it on the same validation trials, Table 26e), and "
+     "(each blended by the tables the same five stages chose for it on the same validation trials, Table 26f), and "
      "blend / walk-mix.", "Table 27")
 _add("table_mix_matching_goal", "table", MIX, "42_walk_mix", "The goals of Table 15 for walk-mix + "
      "matching: each goal's verdict by the verdict rules over every training seed of the walk-mix model (each "
-     "blended by the tables chosen for it, Table 26e), the deciding gap's ratio and interval upper end, and the "
+     "blended by the tables chosen for it, Table 26f), the deciding gap's ratio and interval upper end, and the "
      "seeds' range.", "Table 28")
 _add("table_mix_subjects", "table", MIX, "42_walk_mix", "Per test subject (CMU 08, CMU 09, each held-out Bandai "
      "style alone): the shipped seed of the walk-mix model and its blend with matching (walk-mix + matching), "
@@ -311,6 +319,9 @@ _add("inbetween_mix_match", "database", MIX, "42_walk_mix", "Motion matching's d
 _add("inbetween_mix_agreement", "choice", MIX, "42_walk_mix", "Table 26d's options per gap, with the model and "
      "the matching database they were chosen for: `humangen inpaint` checks its default blend against its mirror "
      "image by them.", role="mix_agreement")
+_add("inbetween_mix_reversal", "choice", MIX, "42_walk_mix", "Table 26e's weights per gap, with the model and "
+     "the matching database they were chosen for: `humangen inpaint` averages its default model with its answer "
+     "for the motion played backwards by them.", role="mix_reversal")
 
 
 # --- 43_claims --------------------------------------------------------------------------------------------------

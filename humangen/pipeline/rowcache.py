@@ -47,7 +47,7 @@ def _code() -> tuple:
 
 @functools.lru_cache(maxsize=None)
 def _code_of(module: str) -> tuple:
-    # motion matching and the mirror check live outside the fills the evaluation imports; their rows follow their
+    # motion matching, the mirror check and the reversal live outside the fills the evaluation imports; their rows follow their
     # own code
     return tuple(modelstore.fingerprint_of((module,), paths.ROOT, exclude=("humangen.viz", "humangen.io")).items())
 
@@ -63,7 +63,12 @@ def fill_key(fill) -> dict | None:
     from .. import agreement as A
     from .. import fills as F
     from .. import matching as M
+    from .. import reversal as R
 
+    if isinstance(fill, R.ReversalFill):
+        inner = fill_key(fill.fill)
+        return None if inner is None else {"reversal": inner, "table": [list(r) for r in fill.table],
+                                           "code": dict(_code_of("humangen.reversal"))}
     if isinstance(fill, A.AgreementFill):
         inner = fill_key(fill.fill)
         return None if inner is None else {"agreement": inner, "table": [list(r) for r in fill.table],
