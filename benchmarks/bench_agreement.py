@@ -1,10 +1,11 @@
-"""What the mirror check costs `humangen inpaint`: the default command (model, motion matching and, where Table 26d
-chose so, the mirror check) against the same command with `--agreement none`, same run, same file and gaps; prints
-each one's best wall time and the ratio.
+"""What the blend's last two stages cost `humangen inpaint`: the default command (model, motion matching and, where
+Tables 26d and 26e chose so, the mirror check and the reversal) against the same command with `--agreement none`
+and with `--reversal none`, same run, same file and gaps; prints each one's best wall time and the ratios.
 
 Where the check is on for a gap it fills the gap twice (the motion and its mirror image) and runs SLERP once more,
-so the ratio lies below 2 when every gap is checked (reading the model and the database costs the same either way),
-and near 1 when the shipped file turns the check off.
+so its ratio lies below 2 when every gap is checked (reading the model and the database costs the same either way),
+and near 1 when the shipped file turns the check off. The reversal runs the model alone a second time (not motion
+matching), so its ratio lies nearer 1.
 
     .venv/bin/python benchmarks/bench_agreement.py [--repeats 3]
 """
@@ -45,20 +46,24 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out.bvh"
         _run([], out)  # warm: imports, the model and the database read once
-        best = {"default": float("inf"), "--agreement none": float("inf")}
+        runs = {"default": [], "--agreement none": ["--agreement", "none"], "--reversal none": ["--reversal", "none"]}
+        best = {name: float("inf") for name in runs}
         said = ""
         for _ in range(args.repeats):
-            for name, extra in (("default", []), ("--agreement none", ["--agreement", "none"])):
+            for name, extra in runs.items():
                 t, text = _run(extra, out)
                 best[name] = min(best[name], t)
                 said = text if name == "default" else said
     checked = "checked against its mirror image" in said
-    print(f"humangen inpaint {FILE.name}, gaps {', '.join(GAPS)} (best of {args.repeats}):")
+    reversed_ = "played backwards" in said
+    print(f"humangen inpaint {FILE.name}, gaps {', '.join(GAPS)} (best of {args.repeats}; each run reads the model "
+          "and the database anew, as the command does):")
     for name, t in best.items():
         print(f"  {name:18s} {t:7.2f} s")
     print(f"  ratio default / --agreement none: {best['default'] / best['--agreement none']:.2f}x "
-          f"(the default {'checks its blend against its mirror image' if checked else 'checks none of these gaps'}; "
-          "each run reads the model and the database anew, as the command does)")
+          f"(the default {'checks its blend against its mirror image' if checked else 'checks none of these gaps'})")
+    print(f"  ratio default / --reversal none: {best['default'] / best['--reversal none']:.2f}x "
+          f"(the default {'reverses the model at some of these gaps' if reversed_ else 'reverses none of these gaps'})")
 
 
 if __name__ == "__main__":

@@ -266,6 +266,9 @@ def cmd_inpaint(args) -> int:
         # before any work: --agreement and --reversal need a database
         agreement_path = _choice_path(args.agreement, match_path, "agreement", DEFAULT_AGREEMENT, "agreement table")
         reversal_path = _choice_path(args.reversal, match_path, "reversal", DEFAULT_REVERSAL, "reversal table")
+        if args.reversal is None and reversal_path is not None and (
+                agreement_path is None or agreement_path.resolve() != DEFAULT_AGREEMENT.resolve()):
+            reversal_path = None  # the shipped weights were chosen on top of the shipped mirror check only
         if match_path is not None:
             from .matching import BlendFill, MatchFill, SplitFill, load, model_digest
 
@@ -278,28 +281,45 @@ def cmd_inpaint(args) -> int:
                 raise ValueError(f"{_shown(match_path)}: its blend and root weights and pieces were chosen for "
                                  f"another model (weights {want}), not {_shown(ckpt)} ({have}); rerun notebook 42 "
                                  "(`make report`) or pass --match none")
-            reversed_at = []
-            if reversal_path is not None:
-                from . import reversal
-
-                weights, rmeta = reversal.load(reversal_path)
-                _check_chosen_for(reversal_path, rmeta, have, match_path, "reversal")
-                if any(w > 0 for _, w in weights):
-                    fill = reversal.ReversalFill(fill, weights)
-                    reversed_at = [f"{g:g} s: {w:g}" for g, w in weights if w > 0]
-            fill = BlendFill(fill, MatchFill(db, k=k), table, root_table=info["root_table"])
-            if any(p > 1 for _, p in info["split_table"]):
-                fill = SplitFill(fill, info["split_table"], fps=rate)  # the cuts on the model's frames
-            checked = []
+            settings, checked = [], []
             if agreement_path is not None:
                 from . import agreement
 
                 settings, ameta = agreement.load(agreement_path)
                 _check_chosen_for(agreement_path, ameta, have, match_path, "agreement")
-                if any(m > 0 or s > 0 for _, m, s in settings):
-                    fill = agreement.AgreementFill(fill, settings)
-                    checked = [f"{g:g} s: " + (f"mean, pull {s:g}" if m > 0 and s > 0 else "mean" if m > 0
-                                               else f"pull {s:g}") for g, m, s in settings if m > 0 or s > 0]
+                settings = settings if any(m > 0 or s > 0 for _, m, s in settings) else []  # none: no second fill
+                checked = [f"{g:g} s: " + (f"mean, pull {s:g}" if m > 0 and s > 0 else "mean" if m > 0
+                                           else f"pull {s:g}") for g, m, s in settings if m > 0 or s > 0]
+            weights, reversed_at = [], []
+            if reversal_path is not None:
+                from . import reversal
+                from .agreement import file_digest
+
+                weights, rmeta = reversal.load(reversal_path)
+                _check_chosen_for(reversal_path, rmeta, have, match_path, "reversal")
+                used_check = file_digest(agreement_path) if agreement_path is not None else "none"
+                if rmeta.get("agreement") and rmeta["agreement"] != used_check:  # chosen on top of another check
+                    raise ValueError(f"{_shown(reversal_path)}: its weights were chosen with another mirror check "
+                                     f"({rmeta['agreement']}), not this one ({used_check}); pass the --agreement "
+                                     "file it was chosen with, or --reversal none")
+                reversed_at = [f"{g:g} s: {w:g}" for g, w in weights if w > 0]
+            match = MatchFill(db, k=k)
+
+            def checked_blend(model):  # as pipeline.longgaps.reversed_blend builds it
+                f = BlendFill(model, match, table, root_table=info["root_table"])
+                if any(p > 1 for _, p in info["split_table"]):
+                    f = SplitFill(f, info["split_table"], fps=rate)  # the cuts on the model's frames
+                if settings:
+                    from .agreement import AgreementFill
+
+                    f = AgreementFill(f, settings)
+                return f
+
+            inbetween = fill
+            fill = checked_blend(inbetween)
+            if reversed_at:  # per gap, the blend around the model as it is or around its mean with the reversed
+                fill = reversal.PerGap({0.0: fill, **{w: checked_blend(reversal.ReversalFill(inbetween, w, rate=rate))
+                                                      for w in sorted({w for _, w in weights if w > 0})}}, weights)
             straight = [f"{g:g} s: {w:g}" for g, w in info["root_table"] if w > 0]
             cut = [f"{g:g} s: {p}" for g, p in info["split_table"] if p > 1]
             blended = f", blended with motion matching ({_shown(match_path)}, k={k}" + (
@@ -308,7 +328,8 @@ def cmd_inpaint(args) -> int:
                 f"; checked against its mirror image (averaged with it, pulled toward SLERP where they disagree) at "
                 f"{', '.join(checked)}"
                 if checked else "") + (
-                f"; the model averaged with its answer for the motion played backwards at {', '.join(reversed_at)}"
+                f"; the model averaged with its answer for the motion played backwards (its frames after each gap "
+                f"hidden) at {', '.join(reversed_at)}, the nearest length's choice per gap"
                 if reversed_at else "") + ")"
         try:
             extended = _at_edge(motion, gaps, rate)

@@ -388,7 +388,7 @@ def test_a_reversal_file_reverses_the_model_and_none_turns_it_off(tmp_path, caps
         assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:160", "--agreement", "none", "-o", str(out)]
                         + extra) == 0
         said = capsys.readouterr().out
-        assert ("played backwards at 0.5 s: 0.5" in said) == (name == "on"), said
+        assert ("played backwards (its frames after each gap hidden) at 0.5 s: 0.5" in said) == (name == "on"), said
         outs[name] = read_bvh(out)
     a, b = outs["on"], outs["off"]
     np.testing.assert_array_equal(a.lrot[:100], b.lrot[:100])  # known frames stay
@@ -419,6 +419,11 @@ def test_reversal_errors_are_clear(tmp_path, capsys):
             assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--reversal", str(other),
                              "-o", str(out)]) == 2
             assert f"chosen for another {key}" in capsys.readouterr().err
+        # weights chosen on top of one mirror check, used with another (here: none)
+        other = reversal.save(tmp_path / "other-check.json", [(1.0, 0.5)], {"agreement": "0" * 20})
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "10:20", "--reversal", str(other), "--agreement",
+                         "none", "-o", str(out)]) == 2
+        assert "chosen with another mirror check" in capsys.readouterr().err
     assert not out.exists()
 
 

@@ -576,8 +576,9 @@ def reversal_name(w: float) -> str:
 
 def reversal_grid(inbetween: dict, match: MatchFill, choice: "BlendChoice", weights=None) -> dict:
     """protocol -> {method: fill}: SLERP and the blend of choice (its four tables) with the in-betweener inside it
-    moved toward its reversed answer by each weight (reversal_name; 0: the blend as it is), the options sharing one
-    matching fill."""
+    moved toward its reversed answer by each weight at every length, cut pieces included (reversal_name; 0: the
+    blend as it is), the options sharing one matching fill: each option is what reversed_blend ships for a gap
+    whose entry is that weight."""
     from ..reversal import ReversalFill
 
     out = {}
@@ -585,16 +586,16 @@ def reversal_grid(inbetween: dict, match: MatchFill, choice: "BlendChoice", weig
         second = Memo(match)
         out[p] = {"SLERP": fill_slerp}
         for w in weights or reversal_settings({}):
-            model = f if w == 0 else ReversalFill(f, [(1.0, w)])
-            out[p][reversal_name(w)] = _checked_blend(model, second, choice.blend, choice.root_table,
-                                                      choice.split_table, choice.agreement_table)
+            out[p][reversal_name(w)] = _checked_blend(f if w == 0 else ReversalFill(f, w), second, choice.blend,
+                                                      choice.root_table, choice.split_table, choice.agreement_table)
     return out
 
 
 def reversal_choice(rows: pd.DataFrame, weights=None, n_boot: int = 1000, seed: int = 0):
     """From reversal_grid's evaluation rows on the validation trials: per gap the weight with the lowest mean joint
     position error (_mean_cm), the blend as it is where none is lower by more than TIE (each other weight costs a
-    second fill of the in-betweener). Returns (table as root_choice's; reversal table [(gap s, weight)])."""
+    second fill of the in-betweener). Returns (table as root_choice's; reversal table [(gap s, weight)]: per gap
+    length the option to ship, the nearest entry's, reversal.PerGap)."""
     weights = weights or reversal_settings({})
     t, _ = _per_gap_choice(rows, list(weights), reversal_name, "reversal weight", n_boot, seed)
     for gap, d in t.groupby("gap"):
@@ -712,21 +713,32 @@ def _checked_blend(f, match, table, root_table=(), split_table=(), agreement_tab
     return shipped
 
 
+def reversed_blend(f, match, table, root_table=(), split_table=(), agreement_table=(), reversal_table=()):
+    """The checked blend around the in-betweener f, and per gap the option of the reversal table (reversal.PerGap:
+    the blend around ReversalFill(f, w) where its entry is w > 0); a table that reverses nothing: the blend as it
+    is. `humangen inpaint` builds the same."""
+    from ..reversal import PerGap, ReversalFill
+
+    plain = _checked_blend(f, match, table, root_table, split_table, agreement_table)
+    weights = sorted({w for _, w in reversal_table if w > 0})
+    if not weights:
+        return plain
+    return PerGap({0.0: plain, **{w: _checked_blend(ReversalFill(f, w), match, table, root_table, split_table,
+                                                    agreement_table) for w in weights}}, reversal_table)
+
+
 def blend_methods(inbetween: dict, match: MatchFill, table, with_matching: bool = True, root_table=(),
                   split_table=(), agreement_table=(), reversal_table=()) -> dict:
-    """protocol -> {method: fill} for the test split: SLERP, the in-betweener (inbetween[protocol]; averaged with its
-    reversed answer by the reversal table) blended with matching by the tables chosen on validation ("walk-mix +
-    matching": the blend table, then the root table, its long gaps then cut by the split table, then checked against
-    its mirror image by the agreement table), and matching alone ("motion matching")."""
-    from ..reversal import ReversalFill
-
+    """protocol -> {method: fill} for the test split: SLERP, the in-betweener (inbetween[protocol]) blended with
+    matching by the tables chosen on validation ("walk-mix + matching": the blend table, then the root table, its
+    long gaps then cut by the split table, then checked against its mirror image by the agreement table, and per gap
+    the in-betweener inside it averaged with its reversed answer or not by the reversal table: reversed_blend), and
+    matching alone ("motion matching")."""
     out = {}
     for p, f in inbetween.items():
         second = Memo(match)
-        if any(w > 0 for _, w in reversal_table):  # one that reverses nothing: the model as it is
-            f = ReversalFill(f, reversal_table)
-        out[p] = {"SLERP": fill_slerp, BLEND: _checked_blend(f, second, table, root_table, split_table,
-                                                             agreement_table)}
+        out[p] = {"SLERP": fill_slerp, BLEND: reversed_blend(f, second, table, root_table, split_table,
+                                                             agreement_table, reversal_table)}
         if with_matching:
             out[p]["motion matching"] = second
     return out

@@ -67,8 +67,12 @@ def fill_key(fill) -> dict | None:
 
     if isinstance(fill, R.ReversalFill):
         inner = fill_key(fill.fill)
-        return None if inner is None else {"reversal": inner, "table": [list(r) for r in fill.table],
+        return None if inner is None else {"reversal": inner, "weight": fill.weight, "rate": fill.rate,
                                            "code": dict(_code_of("humangen.reversal"))}
+    if isinstance(fill, R.PerGap):
+        parts = {repr(w): fill_key(f) for w, f in fill.fills.items()}
+        return None if None in parts.values() else {"per_gap": parts, "table": [list(r) for r in fill.table],
+                                                    "code": dict(_code_of("humangen.reversal"))}
     if isinstance(fill, A.AgreementFill):
         inner = fill_key(fill.fill)
         return None if inner is None else {"agreement": inner, "table": [list(r) for r in fill.table],
