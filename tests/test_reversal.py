@@ -230,6 +230,6 @@ def test_seed_choices_and_the_summary_name_the_reversal():
                             "blend / walk-mix": [0.65 / 0.7]})
     goal = pd.DataFrame({"met": [False, True]})
     text = longgaps.matching_summary(compare, goal, val, 8, reversal_val=rev)
-    assert "played backwards: by 0.5 at 2 s (0.980x" in text and "the reversal weight at 2 s" in text
+    assert "played backwards: by 0.5 at 2 s (0.980x the blend" in text and "the reversal weight at 2 s" in text
     off = rev.assign(chosen=rev["reversal weight"] == 0)
     assert "no reversed fill is computed" in longgaps.matching_summary(compare, goal, val, 8, reversal_val=off)

@@ -677,8 +677,8 @@ def choose_reversal(view: Dataset, inbetween: dict, db: MotionDatabase, choice: 
 def seed_choices(choices: dict) -> pd.DataFrame:
     """choices: seed -> BlendChoice. One row per seed and gap of its blend table: k, the blend weight (0: the
     in-betweener alone, 1: matching alone), the root weight, the pieces (1: whole), the mirror check's option
-    (agreement_options' label) and the weight toward the reversed answer its tables hold at that gap, with each stage's error over its plain option there on
-    the validation placements (NaN where the stage did not score that gap, or its table is not at hand)."""
+    (agreement_options' label) and the weight toward the reversed answer its tables hold at that gap, with each
+    stage's error over its plain option there on the validation placements (NaN where the stage did not score that gap, or its table is not at hand)."""
     def entry(table, g, default):
         return next((v for gg, *v in table if np.isclose(gg, g)), default)
 
@@ -856,10 +856,10 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
             rest = len(rv) - len(on)
             lines.append("Last, the in-betweener inside the blend is moved toward its answer for the motion played "
                          "backwards: " +
-                         ", ".join(f"by {r['reversal weight']:g} at {r.gap_s:.3g} s ({r['/ blend']:.3f}x the checked "
-                                   f"blend's validation error)" for _, r in on.iterrows()) +
+                         ", ".join(f"by {r['reversal weight']:g} at {r.gap_s:.3g} s ({r['/ blend']:.3f}x the "
+                                   f"blend's own validation error)" for _, r in on.iterrows()) +
                          (f"; at the other {rest} gap{'' if rest == 1 else 's'} it stays as it is" if rest else "") +
-                         ".")
+                         "; each gap takes the option of the nearest length scored, its cut pieces included.")
     lines.append(_evidence_sentence(staged))
     lines.append("On the test split, the mean over protocols and test sets (CMU 08, CMU 09, Bandai) of each ratio to "
                  "SLERP: " + "; ".join(

@@ -10,7 +10,8 @@ A complete pipeline run removes the rows it neither read nor wrote (stale: anoth
 HUMANGEN_ROWS_REFRESH=1 (what `make reproduce` sets) every method is scored again and its rows replaced.
 
 The material: the method's name and what its fill computes with (`fill_key`: the network's weights and config for
-a model, the function's name for SLERP, hold and lerp, and the body for a retargeted fill), the dataset's content
+a model, the function's name for SLERP, hold and lerp, the body for a retargeted fill, and for motion matching, the
+mirror check and the reversal their tables with the fills inside and their own module's code), the dataset's content
 (modelstore.data_hash) and test trials, the gaps, protocol and stride, and `code`: the syntax-tree hashes of the
 evaluation, the fills and everything they import (the readers and retargeting included). A change to any of them
 is another digest: the rows are computed again, never reused stale. A method whose fill is none of the kinds known
@@ -47,8 +48,8 @@ def _code() -> tuple:
 
 @functools.lru_cache(maxsize=None)
 def _code_of(module: str) -> tuple:
-    # motion matching, the mirror check and the reversal live outside the fills the evaluation imports; their rows follow their
-    # own code
+    # motion matching, the mirror check and the reversal live outside the fills the evaluation imports; their rows
+    # follow their own code
     return tuple(modelstore.fingerprint_of((module,), paths.ROOT, exclude=("humangen.viz", "humangen.io")).items())
 
 
