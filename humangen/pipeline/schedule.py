@@ -46,9 +46,10 @@ PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
 # mirror check's rows (Table 26d's grid and the checked blend of every seed), the rest loaded: 864 s, of which a
 # warm run's 120 s is the rest, so 954 + 864 - 120 for a run that scores every row; then the same day's run chose
 # the other two seeds' tables on validation and scored their blends with them, the rest loaded: 1,124 s, 1,001 s
-# above a warm run's 123 s, so at most 1698 + 1001
+# above a warm run's 123 s, so at most 1698 + 1001; then the reversal (Table 26e's grid for every seed and the
+# blends it changed), the rest loaded: 1,057 s, 934 s above a warm run's, so at most 2699 + 934
 NOTEBOOK_S = {"00_data": 60, "10_train": 15, "20_autoencoding": 34, "30_inpainting": 77, "40_evaluation": 192,
-              "41_inbetweening": 114, "42_walk_mix": 2699,
+              "41_inbetweening": 114, "42_walk_mix": 3633,
               "43_claims": 240}  # 43: an estimate until a run measures it
 BESIDE_TRAINING = ("00_data", "10_train")  # one thread each; the other notebooks run alone
 
