@@ -1,6 +1,7 @@
 """What the blend's last two stages cost `humangen inpaint`: the default command (model, motion matching and, where
-Tables 26d and 26e chose so, the mirror check and the reversal) against the same command with `--agreement none`
-and with `--reversal none`, same run, same file and gaps; prints each one's best wall time and the ratios.
+Tables 26d and 26e chose so, the mirror check and the reversal) against the same command with `--reversal none`
+(the mirror check alone) and with `--agreement none` (neither: the shipped reversal was chosen on top of the shipped
+check, so it goes with it), same run, same file and gaps; prints each one's best wall time and the ratios.
 
 Where the check is on for a gap it fills the gap twice (the motion and its mirror image) and runs SLERP once more,
 so its ratio lies below 2 when every gap is checked (reading the model and the database costs the same either way),
@@ -46,7 +47,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out.bvh"
         _run([], out)  # warm: imports, the model and the database read once
-        runs = {"default": [], "--agreement none": ["--agreement", "none"], "--reversal none": ["--reversal", "none"]}
+        # the shipped reversal was chosen on top of the shipped mirror check: --agreement none turns both off
+        runs = {"default": [], "--reversal none": ["--reversal", "none"], "--agreement none": ["--agreement", "none"]}
         best = {name: float("inf") for name in runs}
         said = ""
         for _ in range(args.repeats):
@@ -60,11 +62,11 @@ def main() -> None:
           "and the database anew, as the command does):")
     for name, t in best.items():
         print(f"  {name:18s} {t:7.2f} s")
-    print(f"  ratio default / --agreement none: {best['default'] / best['--agreement none']:.2f}x "
-          f"(the default {'checks its blend against its mirror image' if checked else 'checks none of these gaps'})")
+    print(f"  ratio --reversal none / --agreement none: {best['--reversal none'] / best['--agreement none']:.2f}x "
+          f"(the mirror check: the default {'checks its blend' if checked else 'checks none of these gaps'})")
     print(f"  ratio default / --reversal none: {best['default'] / best['--reversal none']:.2f}x "
-          f"(the default {'reverses the model at some of these gaps' if reversed_ else 'reverses none of these gaps'})")
-
+          f"(the reversal: the default {'reverses the model at some of these gaps' if reversed_ else 'reverses none'})")
+    print(f"  ratio default / --agreement none: {best['default'] / best['--agreement none']:.2f}x (both stages)")
 
 if __name__ == "__main__":
     main()
