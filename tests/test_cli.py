@@ -477,3 +477,39 @@ def test_agreement_errors_are_clear(tmp_path, capsys):
                              "-o", str(out)]) == 2
             assert f"chosen for another {key}" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_default_fill_is_the_pipelines_shipped_blend(tmp_path, capsys):
+    """`humangen inpaint`'s default on a file on the shared body is the blend notebook 42 scores on the test split
+    (pipeline.longgaps.blend_methods with the shipped files' tables: model, matching, root path, pieces, mirror
+    check, reversal), to the BVH file's precision."""
+    from humangen import agreement, matching, reversal
+    from humangen.fills import InbetweenFill
+    from humangen.io.bvh import write_bvh
+    from humangen.pipeline import longgaps
+    from humangen.retarget import retarget, shared_body
+
+    files = (cli.DEFAULT_MODEL, cli.DEFAULT_MATCH, cli.DEFAULT_AGREEMENT, cli.DEFAULT_REVERSAL)
+    if not all(f.exists() for f in files):
+        pytest.skip("the shipped files are written by the paper profile's notebook 42")
+    body = shared_body()
+    walk = retarget(read_bvh(DATA / "bandai-walk-1" / "dataset-1_walk_musical_001.bvh"), body)
+    src = write_bvh(walk, tmp_path / "shared.bvh")
+    out = tmp_path / "out.bvh"
+    frames = ["20:35", "100:160"]  # 0.5 s and 2 s at 30 fps: the second reversed, both mirror-checked, 2 s cut
+    assert cli.main(["inpaint", str(src), "-o", str(out)] + [a for f in frames for a in ("--frames", f)]) == 0
+    said = capsys.readouterr().out
+    assert "played backwards" in said and "checked against its mirror image" in said, said
+    got = read_bvh(out)
+    motion = read_bvh(src)
+    db, k, table, info = matching.load(cli.DEFAULT_MATCH, body)
+    atable, _ = agreement.load(cli.DEFAULT_AGREEMENT)
+    rtable, _ = reversal.load(cli.DEFAULT_REVERSAL)
+    fill = longgaps.blend_methods({"cli": InbetweenFill.from_checkpoint(cli.DEFAULT_MODEL)}, matching.MatchFill(db, k),
+                                  table, with_matching=False, root_table=info["root_table"],
+                                  split_table=info["split_table"], agreement_table=atable,
+                                  reversal_table=rtable)["cli"][longgaps.BLEND]
+    want = fill(motion, [(19, 35), (99, 160)])
+    for a, b in ((19, 35), (99, 160)):
+        g, w = got.positions()[a + 1:b], want.positions()[a + 1:b]
+        assert np.abs(g - w).max() < 1e-3, (a, b, np.abs(g - w).max())  # cm: the file's six decimals
