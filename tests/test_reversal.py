@@ -9,26 +9,9 @@ import pytest
 from humangen import evaluation as E
 from humangen import reversal as R
 from humangen.fills import fill_hold, fill_slerp
-from humangen.motion import resample
 from humangen.pipeline import longgaps, rowcache
 
-
-@pytest.fixture(scope="module")
-def walk(cmu):
-    return resample(cmu.motions[cmu.train_ids[0]], 30.0)
-
-
-def _gap(m, a=20, b=50, context=1):
-    return E.visible(m, E.Window("t", a, b, context)), [(a, b)]
-
-
-class Counted:
-    def __init__(self, fill):
-        self.fill, self.calls = fill, 0
-
-    def __call__(self, motion, gaps, root="lerp"):
-        self.calls += 1
-        return self.fill(motion, gaps, root)
+from test_agreement import Counted, _gap, walk  # noqa: F401 (walk: the fixture)
 
 
 def test_reverse_is_an_involution_and_its_gaps_are_the_same_frames(walk):

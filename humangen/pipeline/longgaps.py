@@ -483,15 +483,29 @@ def agreement_settings(mix: dict) -> tuple[float, ...]:
     among them, and the blend as it is is always an option beside them."""
     from ..agreement import STRENGTHS
 
-    strengths = _matching_entries(mix).get("strengths", STRENGTHS)
-    if not isinstance(strengths, (list, tuple)) or any(
-            isinstance(v, (bool, str)) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0
-            for v in strengths):
-        raise ValueError(f"mix.matching.strengths must be a list of numbers >= 0, got {strengths!r}")
-    return tuple(sorted({0.0, *map(float, strengths)}))
+    return _number_grid(mix, "strengths", STRENGTHS, np.inf, "numbers >= 0")
 
 
-TIE = 1e-9  # relative: an option of the mirror check this close to the blend as it is ties it
+def _number_grid(mix: dict, key: str, default, top: float, what: str) -> tuple[float, ...]:
+    """The profile's `mix.matching.<key>` (else default): finite numbers in [0, top], with 0 added, sorted."""
+    values = _matching_entries(mix).get(key, default)
+    if not isinstance(values, (list, tuple)) or any(
+            isinstance(v, (bool, str)) or not isinstance(v, (int, float)) or not np.isfinite(v) or not 0 <= v <= top
+            for v in values):
+        raise ValueError(f"mix.matching.{key} must be a list of {what}, got {values!r}")
+    return tuple(sorted({0.0, *map(float, values)}))
+
+
+TIE = 1e-9  # relative: an option of a stage that costs a second fill this close to the blend as it is ties it
+
+
+def _plain_on_tie(t: pd.DataFrame, column: str, plain) -> None:
+    """Where _per_gap_choice's chosen option only ties (within TIE) the option `plain` of `column`, choose plain:
+    every other one costs a second fill (the float noise of a fill that is symmetric already is no gain)."""
+    for _, d in t.groupby("gap"):
+        base = d[d[column] == plain]
+        if not base.empty and d.loc[d.chosen, "cm"].iloc[0] >= base["cm"].iloc[0] * (1 - TIE):
+            t.loc[d.index, "chosen"] = t.loc[d.index, column] == plain
 
 
 def agreement_label(m: float, s: float) -> str:
@@ -542,12 +556,7 @@ def agreement_choice(rows: pd.DataFrame, strengths=None, n_boot: int = 1000, see
     strength)])."""
     options = agreement_options(strengths)
     t, _ = _per_gap_choice(rows, list(options), agreement_name, "option", n_boot, seed)
-    # every option but the blend as it is costs a second fill: one that only ties it (the float noise of a blend
-    # that is mirror-symmetric already, matching alone for one) leaves the blend as it is
-    for gap, d in t.groupby("gap"):
-        plain = d[d.option == "as it is"]
-        if not plain.empty and d.loc[d.chosen, "cm"].iloc[0] >= plain["cm"].iloc[0] * (1 - TIE):
-            t.loc[d.index, "chosen"] = t.loc[d.index, "option"] == "as it is"
+    _plain_on_tie(t, "option", "as it is")  # a blend mirror-symmetric already (matching alone) only ties
     at = t.columns.get_loc("option") + 1
     t.insert(at, "mirror weight", t["option"].map(lambda o: options[o][0]))
     t.insert(at + 1, "strength", t["option"].map(lambda o: options[o][1]))
@@ -563,11 +572,7 @@ def reversal_settings(mix: dict) -> tuple[float, ...]:
     else reversal.WEIGHTS); 0 (the blend as it is) is always among them."""
     from ..reversal import WEIGHTS
 
-    weights = _matching_entries(mix).get("reversal", WEIGHTS)
-    if not isinstance(weights, (list, tuple)) or any(
-            isinstance(v, (bool, str)) or not isinstance(v, (int, float)) or not 0.0 <= v <= 0.5 for v in weights):
-        raise ValueError(f"mix.matching.reversal must be a list of numbers in [0, 0.5], got {weights!r}")
-    return tuple(sorted({0.0, *map(float, weights)}))
+    return _number_grid(mix, "reversal", WEIGHTS, 0.5, "numbers in [0, 0.5]")
 
 
 def reversal_name(w: float) -> str:
@@ -598,10 +603,7 @@ def reversal_choice(rows: pd.DataFrame, weights=None, n_boot: int = 1000, seed: 
     length the option to ship, the nearest entry's, reversal.PerGap)."""
     weights = weights or reversal_settings({})
     t, _ = _per_gap_choice(rows, list(weights), reversal_name, "reversal weight", n_boot, seed)
-    for gap, d in t.groupby("gap"):
-        plain = d[d["reversal weight"] == 0]
-        if not plain.empty and d.loc[d.chosen, "cm"].iloc[0] >= plain["cm"].iloc[0] * (1 - TIE):
-            t.loc[d.index, "chosen"] = t.loc[d.index, "reversal weight"] == 0
+    _plain_on_tie(t, "reversal weight", 0.0)
     chosen = t[t.chosen].sort_values("gap")
     return t, [(float(s), float(w)) for s, w in zip(chosen.gap_s, chosen["reversal weight"])]
 
@@ -678,7 +680,8 @@ def seed_choices(choices: dict) -> pd.DataFrame:
     """choices: seed -> BlendChoice. One row per seed and gap of its blend table: k, the blend weight (0: the
     in-betweener alone, 1: matching alone), the root weight, the pieces (1: whole), the mirror check's option
     (agreement_options' label) and the weight toward the reversed answer its tables hold at that gap, with each
-    stage's error over its plain option there on the validation placements (NaN where the stage did not score that gap, or its table is not at hand)."""
+    stage's error over its plain option there on the validation placements (NaN where the stage did not score that
+    gap, or its table is not at hand)."""
     def entry(table, g, default):
         return next((v for gg, *v in table if np.isclose(gg, g)), default)
 
