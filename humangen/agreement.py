@@ -20,13 +20,11 @@ the table in a small JSON file beside the model.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from . import rotations as rot
-from .atomic import write_text
+from . import choicefile, rotations as rot
 from .fills import check_gaps, fill_slerp
 from .motion import Motion, mirror_motion
 from .skeleton import forward_kinematics, lateral_axis, mirror_permutation
@@ -69,7 +67,7 @@ def _check_table(table) -> list[tuple[float, float, float]]:
     return table
 
 
-def _toward(a, b, w: float) -> tuple:
+def toward(a, b, w: float) -> tuple:
     """(lrot (n, J, 3, 3), root (n, 3), translations (n, J, 3) or None) of a moved toward b by w: rotations
     SLERPed, translations lerped."""
     (la, ra, ta), (lb, rb, tb) = a, b
@@ -78,12 +76,12 @@ def _toward(a, b, w: float) -> tuple:
     return lrot, (1 - w) * ra + w * rb, None if ta is None else (1 - w) * ta + w * tb
 
 
-def _frames(m: Motion, f: slice) -> tuple:
+def frames(m: Motion, f: slice) -> tuple:
     return m.lrot[f], m.root_pos[f], None if m.joint_trans is None else m.joint_trans[f]
 
 
 def _positions(m: Motion, parts) -> np.ndarray:
-    """(n, J, 3) joint positions of _frames' parts."""
+    """(n, J, 3) joint positions of frames' parts."""
     return forward_kinematics(m.skeleton, *parts)[1]
 
 
@@ -141,8 +139,8 @@ class AgreementFill:
             if b - a < 2 or (m <= 0 and s <= 0):
                 continue
             f = slice(a + 1, b)
-            p1, p2, ps = _frames(one, f), _frames(two, f), _frames(slerp, f)
-            base = _toward(p1, p2, m) if m > 0 else p1
+            p1, p2, ps = frames(one, f), frames(two, f), frames(slerp, f)
+            base = toward(p1, p2, m) if m > 0 else p1
             u, w = np.nan, 0.0
             if s > 0:
                 x1, x2, xb, xs = (_positions(motion, p) for p in (p1, p2, base, ps))
@@ -150,7 +148,7 @@ class AgreementFill:
                 den = np.linalg.norm(xb - xs, axis=-1).mean()
                 u = float(num / den) if den > 1e-9 else 0.0  # the mean is SLERP's: nothing to move
                 w = min(1.0, s * u)
-            lrot, root_pos, trans = _toward(base, ps, w) if w > 0 else base
+            lrot, root_pos, trans = toward(base, ps, w) if w > 0 else base
             out.lrot[f], out.root_pos[f] = lrot, root_pos
             if trans is not None:
                 out.joint_trans[f] = trans
@@ -158,40 +156,12 @@ class AgreementFill:
         return out
 
 
-def file_digest(path) -> str:
-    """sha256 of a file's bytes: the agreement file records the matching database its strengths were chosen with."""
-    import hashlib
-
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def save(path, table, meta: dict | None = None) -> Path:
     """Write the strength table and `meta` (e.g. the model and matching file it was chosen for) as JSON,
     atomically."""
-    info = {"format": FORMAT, "table": [[float(g), float(m), float(s)] for g, m, s in _check_table(table)],
-            "meta": dict(meta or {})}
-    path = Path(path)
-    write_text(path, json.dumps(info, indent=1, default=str) + "\n")
-    return path
+    return choicefile.save(path, FORMAT, _check_table(table), meta)
 
 
 def load(path) -> tuple[list[tuple[float, float, float]], dict]:
     """(table, meta) from save's file; a missing, unreadable or malformed one is an error naming it."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: agreement table not found")
-    try:
-        info = json.loads(path.read_text())
-    except (OSError, ValueError, UnicodeDecodeError) as e:
-        raise ValueError(f"{path}: not a readable agreement table ({type(e).__name__}: {e})") from None
-    if not isinstance(info, dict) or info.get("format") != FORMAT:
-        raise ValueError(f"{path}: not an agreement table (format "
-                         f"{info.get('format') if isinstance(info, dict) else None!r}, expected {FORMAT!r})")
-    try:
-        table = _check_table(info.get("table"))
-    except ValueError as e:
-        raise ValueError(f"{path}: {e}") from None
-    meta = info.get("meta", {})
-    if not isinstance(meta, dict):
-        raise ValueError(f"{path}: its meta must be a mapping, got {type(meta).__name__}")
-    return table, meta
+    return choicefile.load(path, FORMAT, "agreement table", _check_table)

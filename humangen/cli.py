@@ -151,7 +151,7 @@ def _choice_path(value: str | None, match_path: Path | None, flag: str, default:
 def _check_chosen_for(path: Path, meta: dict, model: str, match_path: Path, flag: str) -> None:
     """A settings file notebook 42 wrote names the model and the database it was chosen for; one of your own may
     name neither (then nothing is checked)."""
-    from .agreement import file_digest
+    from .choicefile import file_digest
 
     for key, have in (("model", model), ("matching", file_digest(match_path))):
         if meta.get(key) and meta[key] != have:
@@ -293,7 +293,7 @@ def cmd_inpaint(args) -> int:
             weights, reversed_at = [], []
             if reversal_path is not None:
                 from . import reversal
-                from .agreement import file_digest
+                from .choicefile import file_digest
 
                 weights, rmeta = reversal.load(reversal_path)
                 _check_chosen_for(reversal_path, rmeta, have, match_path, "reversal")

@@ -22,13 +22,12 @@ keep the table ([(gap seconds, w)]) in a small JSON file beside the model.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from .agreement import _frames, _toward
-from .atomic import write_text
+from . import choicefile
+from .agreement import frames, toward
 from .fills import check_gaps
 from .motion import Motion
 
@@ -105,7 +104,7 @@ class ReversalFill:
             # one gap per reversed call: what lies after b is the forward fill's unknown, and another gap's frames
             two = reverse(self.fill(reverse(_known_up_to(motion, b + margin)), reverse_gaps(n, [(a, b)]), root))
             f = slice(a + 1, b)
-            lrot, root_pos, trans = _toward(_frames(one, f), _frames(two, f), self.weight)
+            lrot, root_pos, trans = toward(frames(one, f), frames(two, f), self.weight)
             out.lrot[f], out.root_pos[f] = lrot, root_pos
             if trans is not None:
                 out.joint_trans[f] = trans
@@ -155,30 +154,9 @@ class PerGap:
 def save(path, table, meta: dict | None = None) -> Path:
     """Write the weight table and `meta` (e.g. the model and matching file it was chosen for) as JSON,
     atomically."""
-    info = {"format": FORMAT, "table": [[float(g), float(w)] for g, w in _check_table(table)],
-            "meta": dict(meta or {})}
-    path = Path(path)
-    write_text(path, json.dumps(info, indent=1, default=str) + "\n")
-    return path
+    return choicefile.save(path, FORMAT, _check_table(table), meta)
 
 
 def load(path) -> tuple[list[tuple[float, float]], dict]:
     """(table, meta) from save's file; a missing, unreadable or malformed one is an error naming it."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: reversal table not found")
-    try:
-        info = json.loads(path.read_text())
-    except (OSError, ValueError, UnicodeDecodeError) as e:
-        raise ValueError(f"{path}: not a readable reversal table ({type(e).__name__}: {e})") from None
-    if not isinstance(info, dict) or info.get("format") != FORMAT:
-        raise ValueError(f"{path}: not a reversal table (format "
-                         f"{info.get('format') if isinstance(info, dict) else None!r}, expected {FORMAT!r})")
-    try:
-        table = _check_table(info.get("table"))
-    except ValueError as e:
-        raise ValueError(f"{path}: {e}") from None
-    meta = info.get("meta", {})
-    if not isinstance(meta, dict):
-        raise ValueError(f"{path}: its meta must be a mapping, got {type(meta).__name__}")
-    return table, meta
+    return choicefile.load(path, FORMAT, "reversal table", _check_table)

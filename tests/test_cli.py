@@ -4,7 +4,7 @@ import sys
 import numpy as np
 import pytest
 
-from humangen import cli
+from humangen import choicefile, cli
 from humangen.io.bvh import read_bvh
 from humangen.paths import DATA, ROOT
 
@@ -376,12 +376,12 @@ def test_match_errors_are_clear(tmp_path, capsys):
 def test_a_reversal_file_reverses_the_model_and_none_turns_it_off(tmp_path, capsys):
     if not (cli.DEFAULT_MODEL.exists() and cli.DEFAULT_MATCH.exists()):
         pytest.skip(f"{cli.DEFAULT_MATCH} is written by the paper profile's notebook 42")
-    from humangen import agreement, reversal
+    from humangen import reversal
     from humangen.matching import model_digest
 
     model = model_digest(cli._trained(cli.DEFAULT_MODEL)["model"])
     on = reversal.save(tmp_path / "on.json", [(0.5, 0.5)],
-                       {"model": model, "matching": agreement.file_digest(cli.DEFAULT_MATCH)})
+                       {"model": model, "matching": choicefile.file_digest(cli.DEFAULT_MATCH)})
     outs = {}
     for name, extra in (("on", ["--reversal", str(on)]), ("off", ["--reversal", "none"])):
         out = tmp_path / f"{name}.bvh"
@@ -439,7 +439,7 @@ def test_an_agreement_file_checks_the_blend_and_none_turns_it_off(tmp_path, caps
 
     model = model_digest(cli._trained(cli.DEFAULT_MODEL)["model"])
     on = agreement.save(tmp_path / "on.json", [(0.5, 0.5, 1.0)],
-                        {"model": model, "matching": agreement.file_digest(cli.DEFAULT_MATCH)})
+                        {"model": model, "matching": choicefile.file_digest(cli.DEFAULT_MATCH)})
     outs = {}
     for name, extra in (("on", ["--agreement", str(on)]), ("off", ["--agreement", "none"])):
         out = tmp_path / f"{name}.bvh"

@@ -453,6 +453,24 @@ def test_matching_summary_says_which_gaps_pull_the_root_and_by_how_much():
     assert "straight line" not in L.matching_summary(compare, goal, val, 8)
 
 
+def test_matching_summary_says_when_k_lies_at_the_grids_edge():
+    from humangen.pipeline import longgaps as L
+
+    compare = pd.DataFrame({"protocol": ["keyframes"], "test set": ["Bandai"], "gap": [30], "gap_s": [1.0], "n": [10],
+                            "trials": [3], "walk-mix": [0.5], L.BLEND: [0.45], "motion matching": [0.6],
+                            "blend / walk-mix": [0.9]})
+    goal = pd.DataFrame({"met": [False]})
+    val = pd.DataFrame({"gap": [30] * 3, "gap_s": [1.0] * 3, "k": [4, 8, 16], "weight": [0.5] * 3,
+                        "chosen": [False, True, False], "n": [49] * 3, "trials": [6] * 3, "/ model": [0.9] * 3,
+                        "lo": [0.85] * 3, "hi": [0.95] * 3, "evidence": [L.LOWER] * 3})
+    inside = L.matching_summary(compare, goal, val, 8)
+    assert "k = 8 candidates (of 4, 8, 16)," in inside and "beyond" not in inside
+    assert "k = 16 candidates (of 4, 8, 16; the largest the grid holds, so one beyond it might be lower)," in \
+        L.matching_summary(compare, goal, val, 16)
+    assert "the smallest the grid holds" in L.matching_summary(compare, goal, val, 4)
+    assert "k = 8 candidates, blend" in L.matching_summary(compare, goal, val[val.k == 8], 8)  # a grid of one k
+
+
 # --- coarse to fine (SplitFill) -------------------------------------------------------------------------------------
 
 

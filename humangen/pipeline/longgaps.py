@@ -216,7 +216,7 @@ def recipe_summary(table: pd.DataFrame, default: str) -> str:
 # --- motion matching (humangen.matching): chosen on the validation trials ------------------------------------------
 
 BLEND = "walk-mix + matching"
-MATCH_KS = (4, 8)  # candidates averaged
+MATCH_KS = (4, 8, 16, 32)  # candidates averaged (8 was the largest of (4, 8) and every seed chose it: issue 19)
 BLEND_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # 0: the in-betweener alone, 1: matching alone
 
 
@@ -797,8 +797,13 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
     picks = ", ".join(f"{r.gap_s:.3g} s: {r.weight:g}" for r in chosen.itertuples())
     cells = compare[compare["test set"] != "CMU"].dropna(subset=["blend / walk-mix"])  # CMU pools CMU 08 and 09
     c = cells.groupby("gap_s")[["walk-mix", BLEND, "motion matching", "blend / walk-mix"]].mean()
-    lines = [f"Chosen on the validation trials: k = {k} candidates, blend weight per gap {picks} "
-             f"(0: the in-betweener alone, 1: matching alone)."]
+    # a k at the grid's edge says the grid may be too small: (4, 8) had every seed at 8
+    ks = sorted(int(v) for v in val.k.unique()) if "k" in val else [k]
+    edge = ("" if len(ks) < 2 or min(ks) < k < max(ks) else
+            f"; the {'largest' if k == max(ks) else 'smallest'} the grid holds, so one beyond it might be lower")
+    grid = f" (of {', '.join(map(str, ks))}{edge})" if len(ks) > 1 else ""
+    lines = [f"Chosen on the validation trials: k = {k} candidates{grid}, blend weight per gap {picks} (0: the "
+             f"in-betweener alone, 1: matching alone)."]
     staged = [("blend weight", chosen[chosen.weight > 0], "/ model")]
     if split_val is not None:
         staged.append(("pieces", split_val[split_val.chosen & (split_val.pieces > 1)], "/ blend"))
