@@ -464,11 +464,13 @@ def test_matching_summary_says_when_k_lies_at_the_grids_edge():
                         "chosen": [False, True, False], "n": [49] * 3, "trials": [6] * 3, "/ model": [0.9] * 3,
                         "lo": [0.85] * 3, "hi": [0.95] * 3, "evidence": [L.LOWER] * 3})
     inside = L.matching_summary(compare, goal, val, 8)
-    assert "k = 8 candidates (of 4, 8, 16)," in inside and "beyond" not in inside
-    assert "k = 16 candidates (of 4, 8, 16; the largest the grid holds, so one beyond it might be lower)," in \
-        L.matching_summary(compare, goal, val, 16)
-    assert "the smallest the grid holds" in L.matching_summary(compare, goal, val, 4)
+    assert "k = 8 candidates (grid: 4, 8, 16), blend" in inside and "might score lower" not in inside
+    assert "k = 16 candidates (grid: 4, 8, 16; the largest the grid holds, so a larger k might score lower), " \
+        "blend" in L.matching_summary(compare, goal, val, 16)
+    assert "k = 4 candidates (grid: 4, 8, 16; the smallest the grid holds, so a smaller k might score lower), " \
+        "blend" in L.matching_summary(compare, goal, val, 4)
     assert "k = 8 candidates, blend" in L.matching_summary(compare, goal, val[val.k == 8], 8)  # a grid of one k
+    assert "k = 12 candidates, blend" in L.matching_summary(compare, goal, val, 12)  # not the grid's: no claim
 
 
 # --- coarse to fine (SplitFill) -------------------------------------------------------------------------------------

@@ -799,9 +799,10 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
     c = cells.groupby("gap_s")[["walk-mix", BLEND, "motion matching", "blend / walk-mix"]].mean()
     # a k at the grid's edge says the grid may be too small: (4, 8) had every seed at 8
     ks = sorted(int(v) for v in val.k.unique()) if "k" in val else [k]
-    edge = ("" if len(ks) < 2 or min(ks) < k < max(ks) else
-            f"; the {'largest' if k == max(ks) else 'smallest'} the grid holds, so one beyond it might be lower")
-    grid = f" (of {', '.join(map(str, ks))}{edge})" if len(ks) > 1 else ""
+    edge = ("" if min(ks) < k < max(ks) else
+            "; the largest the grid holds, so a larger k might score lower" if k == max(ks) else
+            "; the smallest the grid holds, so a smaller k might score lower")
+    grid = f" (grid: {', '.join(map(str, ks))}{edge})" if len(ks) > 1 and k in ks else ""
     lines = [f"Chosen on the validation trials: k = {k} candidates{grid}, blend weight per gap {picks} (0: the "
              f"in-betweener alone, 1: matching alone)."]
     staged = [("blend weight", chosen[chosen.weight > 0], "/ model")]

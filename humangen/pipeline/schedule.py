@@ -47,9 +47,12 @@ PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
 # warm run's 120 s is the rest, so 954 + 864 - 120 for a run that scores every row; then the same day's run chose
 # the other two seeds' tables on validation and scored their blends with them, the rest loaded: 1,124 s, 1,001 s
 # above a warm run's 123 s, so at most 1698 + 1001; then the reversal (Table 26e's grid for every seed and the
-# blends it changed), the rest loaded: 1,057 s, 934 s above a warm run's, so at most 2699 + 934
+# blends it changed), the rest loaded: 1,057 s, 934 s above a warm run's, so at most 2699 + 934. That sum fell
+# short: the same day's run after matching's k grid grew to 4-32 scored every matching row, stage and seed again
+# (only the models' own rows and the ablations' loaded) in 3,862 s; the models' rows add about the 71 s by which
+# the 954 s run exceeded the 883 s one
 NOTEBOOK_S = {"00_data": 60, "10_train": 15, "20_autoencoding": 34, "30_inpainting": 77, "40_evaluation": 192,
-              "41_inbetweening": 114, "42_walk_mix": 3633,
+              "41_inbetweening": 114, "42_walk_mix": 3862 + 71,
               "43_claims": 240}  # 43: an estimate until a run measures it
 BESIDE_TRAINING = ("00_data", "10_train")  # one thread each; the other notebooks run alone
 
