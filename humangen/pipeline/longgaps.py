@@ -789,6 +789,11 @@ def _evidence_sentence(staged) -> str:
         "not backed: " + "; ".join(weak) + "."
 
 
+def _at_the_other(rest: int, what: str) -> str:
+    """A stage sentence's tail for the gaps its choice leaves as they are (none: nothing)."""
+    return f"; at the other {rest} gap{'' if rest == 1 else 's'} {what}" if rest else ""
+
+
 def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFrame, k: int,
                      root_val: pd.DataFrame | None = None, split_val: pd.DataFrame | None = None,
                      agree_val: pd.DataFrame | None = None, reversal_val: pd.DataFrame | None = None) -> str:
@@ -825,7 +830,7 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
             lines.append("Then the blend's horizontal root path is pulled toward the keyframes' straight line by " +
                          ", ".join(f"{r['root weight']:g} at {r['gap_s']:.3g} s ({r['/ blend']:.3f}x the blend's own "
                                    f"validation error)" for _, r in pulled.iterrows()) +
-                         (f"; at the other {rest} gap{'' if rest == 1 else 's'} it stays as it is" if rest else "") + ".")
+                         _at_the_other(rest, "it stays as it is") + ".")
     if split_val is not None:
         sc = split_val[split_val.chosen].sort_values("gap")
         cut = sc[sc.pieces > 1]
@@ -853,7 +858,7 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
             lines.append("Then the blend is checked against its mirror image: " +
                          ", ".join(f"{r.option} at {r.gap_s:.3g} s ({r['/ blend']:.3f}x the blend's own validation "
                                    f"error)" for _, r in on.iterrows()) +
-                         (f"; at the other {rest} gap{'' if rest == 1 else 's'} the blend as it is" if rest else "") +
+                         _at_the_other(rest, "the blend as it is") +
                          "; where it is on, it doubles the fill's work.")
     if reversal_val is not None:
         rv = reversal_val[reversal_val.chosen].sort_values("gap")
@@ -867,7 +872,7 @@ def matching_summary(compare: pd.DataFrame, goal: pd.DataFrame, val: pd.DataFram
                          "backwards: " +
                          ", ".join(f"by {r['reversal weight']:g} at {r.gap_s:.3g} s ({r['/ blend']:.3f}x the "
                                    f"blend's own validation error)" for _, r in on.iterrows()) +
-                         (f"; at the other {rest} gap{'' if rest == 1 else 's'} it stays as it is" if rest else "") +
+                         _at_the_other(rest, "it stays as it is") +
                          "; each gap takes the option of the nearest length scored, its cut pieces included.")
     lines.append(_evidence_sentence(staged))
     lines.append("On the test split, the mean over protocols and test sets (CMU 08, CMU 09, Bandai) of each ratio to "
