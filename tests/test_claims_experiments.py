@@ -92,16 +92,18 @@ def test_an_ablation_replaces_the_default_only_when_all_its_seeds_lie_below_all_
     sn = longgaps.seed_name
     means = {sn("walk-mix", 0): 9.3, sn("walk-mix", 1): 9.0, sn("walk-mix", 2): 9.4,
              sn("low", 0): 8.9, sn("low", 1): 8.8,  # every seed below every default seed
-             sn("beats-shipped", 0): 9.1,  # below the shipped seed 0, not below seed 1: no effect
+             sn("beats-shipped", 0): 9.1, sn("beats-shipped", 1): 9.2,  # below seed 0, not seed 1: no effect
              sn("straddles", 0): 8.5, sn("straddles", 1): 9.6,
-             sn("high", 0): 9.5, sn("two", 0): 1.0}
-    seeds = {"walk-mix": [0, 1, 2], "low": [0, 1], "beats-shipped": [0], "straddles": [0, 1], "high": [0],
-             "two": [0]}
+             sn("high", 0): 9.5, sn("high", 1): 9.6, sn("two", 0): 1.0, sn("lone", 0): 1.0}
+    seeds = {"walk-mix": [0, 1, 2], "low": [0, 1], "beats-shipped": [0, 1], "straddles": [0, 1], "high": [0, 1],
+             "two": [0], "lone": [0]}
     t = longgaps.recipe_table(_recipe_summary(means), "walk-mix", seeds, changes={"two": ["steps", "hp.max_tokens"]})
     v = t.groupby("model", sort=False).verdict.first()
-    assert v["low"].startswith("below every seed") and v["high"].startswith("above every seed")
+    assert v["low"] == "below every seed of walk-mix: becomes the default"
+    assert v["high"].startswith("above every seed")
     assert v["beats-shipped"].startswith("overlaps") and v["straddles"].startswith("overlaps")
     assert v["two"] == "changes 2 entries: not judged" and v["walk-mix"] == "the default recipe"
+    assert v["lone"] == "one seed of lone: too few to decide"  # below every default seed, but one training
     assert t[t.model == "two"].changes.iloc[0] == "steps; hp.max_tokens" and t[t.model == "low"].changes.iloc[0] == ""
     row = t[(t.model == "low") & (t.seed == 1)].iloc[0]
     assert row["mean cm"] == pytest.approx(9.3) and row["60 context (n=3)"] == pytest.approx(9.8)
@@ -111,6 +113,39 @@ def test_an_ablation_replaces_the_default_only_when_all_its_seeds_lie_below_all_
     assert kept.endswith("So walk-mix's recipe stays the default.")
     one = longgaps.recipe_table(_recipe_summary(means), "walk-mix", {"walk-mix": [0], "low": [0, 1]})
     assert one.verdict.iloc[-1].startswith("one seed of walk-mix: too few")  # no seed range, nothing decided
+
+
+def test_an_ablation_two_entries_from_the_default_is_judged_against_the_seeded_ablation_one_entry_from_it():
+    sn = longgaps.seed_name
+    means = {sn("walk-mix", 0): 9.0, sn("walk-mix", 1): 9.1, sn("short", 0): 9.4, sn("short", 1): 9.5,
+             sn("short+x", 0): 9.2, sn("short+x", 1): 9.3,  # below every seed of short, above walk-mix's
+             sn("short+y", 0): 9.45, sn("short+y", 1): 9.7}
+    seeds = {"walk-mix": [0, 1], "short": [0, 1], "short+x": [0, 1], "short+y": [0, 1]}
+    changes = {"short": ["steps"], "short+x": ["x"], "short+y": ["y"]}
+    against = {"short+x": "short", "short+y": "short"}
+    t = longgaps.recipe_table(_recipe_summary(means), "walk-mix", seeds, changes, against)
+    v = t.groupby("model", sort=False).verdict.first()
+    assert v["short+x"] == "below every seed of short: helps there (not yet tried on walk-mix)"
+    assert v["short+y"] == "overlaps the seeds of short: no effect"
+    assert v["short"].startswith("above every seed of walk-mix")
+    assert t.groupby("model", sort=False)["judged against"].first().tolist() == ["", "walk-mix", "short", "short"]
+    text = longgaps.recipe_summary(t, "walk-mix")
+    assert "So walk-mix's recipe stays the default. short+x helps on the recipe of short: the change is worth " \
+           "training on walk-mix's recipe" in text
+    with pytest.raises(ValueError, match="no seeds of"):
+        longgaps.recipe_table(_recipe_summary(means), "walk-mix", seeds, changes, {"short+x": "long"})
+
+
+def test_recipe_bases_pick_the_seeded_ablation_one_entry_apart():
+    prof = resolve("paper")
+    prof["mix"]["ablations"] = {"steps6k": {"steps": 6000}, "tokens64": {"steps": 6000, "hp": {"max_tokens": 64}},
+                                "wide": {"steps": 6000, "arch": {"d_model": 256}, "hp": {"max_tokens": 64}}}
+    changes, against = longgaps.recipe_bases(prof, {"STEPS6K": [0, 1], "TOKENS64": [0]}, str.upper)
+    assert changes["STEPS6K"] == ["steps 12000 -> 6000"] and "STEPS6K" not in against
+    assert changes["TOKENS64"] == ['hp null -> {"max_tokens": 64}'] and against["TOKENS64"] == "STEPS6K"
+    # one entry from tokens64 alone, which has one seed: not judged
+    assert "WIDE" not in against and len(changes["WIDE"]) == 3
+    assert longgaps.recipe_bases(prof, {"steps6k": [0]})[1] == {}  # no recipe with seeds to judge by
 
 
 def test_the_recipe_rule_refuses_missing_duplicate_and_unpaired_cells():
@@ -194,3 +229,44 @@ def test_the_vqvae_is_a_claims_target_of_its_own_that_stales_no_other_model():
     assert {"humangen/training/vqvae.py", "humangen/models/vqvae.py"} <= set(vq)
     assert not {"humangen/training/vqvae.py", "humangen/models/vqvae.py"} & set(pose)
     assert "humangen/models/vqvae.py" not in modelstore.fingerprint("inbetween")
+
+
+def _history(steps: int, train0: float, val0: float, flat_from: int) -> dict:
+    """A training history: long-gap batches (g_hi 120) every other step whose pos_cm falls linearly, short ones
+    (g_hi 8) at 1 cm, and a validation every 100 steps that falls until flat_from and stays flat after."""
+    rows = []
+    for s in range(1, steps + 1):
+        long = s % 2 == 0
+        row = {"step": s, "pos_cm": train0 * (1 - 0.5 * s / steps) if long else 1.0, "g_hi": 120 if long else 8}
+        if s % 100 == 0:
+            v = val0 * (1 - 0.2 * min(s, flat_from) / flat_from)
+            row.update({"val_keyframes_g32": 9.0, "val_context_g32": 9.0, "val_keyframes_g64": v, "val_context_g64": v})
+        rows.append(row)
+    return {"history": rows}
+
+
+def test_fit_curve_shows_training_error_falling_where_validation_is_flat():
+    cks = {"m": {0: _history(1200, 10.0, 0.8, 600), 1: _history(1200, 12.0, 0.6, 600)}}
+    c = longgaps.fit_curve(cks, blocks=6)
+    assert c.steps.tolist() == [200, 400, 600, 800, 1000, 1200] and c.block.tolist() == [1, 2, 3, 4, 5, 6]
+    assert (c.seeds == 2).all()
+    assert (c["long gaps from"] == 90).all() and (c["val gap"] == 64).all()  # the longest gap both protocols share
+    # steps 1001-1200 of the long batches: pos_cm = train0 (1 - s / 2400), s even; mean over both seeds
+    s = np.arange(1002, 1201, 2)
+    assert c["train cm, long gaps"].iloc[-1] == pytest.approx(np.mean([t * (1 - s / 2400) for t in (10.0, 12.0)]))
+    last = c.iloc[-1]
+    assert last["val keyframes"] == pytest.approx(0.7 * 0.8) and last["val keyframes, seed max"] == pytest.approx(0.64)
+    assert last["val context, seed min"] == pytest.approx(0.48)
+    text = longgaps.fit_summary(c, "m")
+    assert text.startswith("From step 600 to step 1,200 (2 seeds), the training error of m on gaps of 90 frames or more")
+    assert "(+0% on average)" in text and "keyframes 0.560 to 0.560" in text
+    assert longgaps.fit_summary(c[c.steps == 200], "m") == "m: one block of steps with both errors, nothing to compare."
+    # validation every 100 steps: in blocks of 50 steps every other block carries the last one forward
+    fine = longgaps.fit_curve({"m": {0: _history(300, 10.0, 0.8, 600)}}, blocks=6)
+    assert fine.steps.tolist() == [100, 150, 200, 250, 300]  # no validation in the first block yet
+    assert fine["val keyframes"].tolist() == pytest.approx([0.8 * (1 - 0.2 * s / 600) for s in (100, 100, 200, 200, 300)])
+    with pytest.raises(ValueError, match="no training history"):
+        longgaps.fit_curve({"m": {0: {"history": []}}})
+    no_val = {"history": [{"step": 1, "pos_cm": 1.0, "g_hi": 4, "val_keyframes_g4": 1.0}]}
+    with pytest.raises(ValueError, match="share no validated gap"):
+        longgaps.fit_curve({"m": {0: no_val}})

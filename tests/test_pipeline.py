@@ -253,6 +253,14 @@ def test_select_keeps_named_steps_and_drops_needs_on_the_rest():
     assert set(next(s for s in steps if s.name == "30_inpainting").needs) <= {s.name for s in steps}
 
 
+def test_select_reads_train_followed_by_targets_as_those_trainings():
+    plan = schedule.plan(profiles.resolve("smoke"), 16184)
+    # the shell splits `--only train vae` into two words: that is the vae's training, not every training
+    assert [s.name for s in schedule.select(plan, ["train", "vae"])] == ["train vae"]
+    assert {s.name for s in schedule.select(plan, ["train", "vae", "30_inpainting"])} == {"train vae", "30_inpainting"}
+    assert len(schedule.select(plan, ["train"])) == sum(s.kind == "train" for s in plan)
+
+
 def test_step_environment_pins_threads():
     steps = {s.name: s for s in schedule.plan(profiles.resolve("paper"), 16184)}
     env = runner.step_env(steps["train vae"])

@@ -5,6 +5,8 @@ so what it finds may steer the next model without touching the test split.
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -135,31 +137,58 @@ def seed_name(model: str, seed: int) -> str:
     return f"{model}, seed {seed}"
 
 
-def recipe_changes(prof: dict, ablation: str) -> list[str]:
-    """The entries in which a walk-mix ablation's recipe differs from the default's ("steps 12000 -> 6000")."""
+def recipe_changes(prof: dict, ablation: str, against: str | None = None) -> list[str]:
+    """The entries in which a walk-mix ablation's recipe differs from the default's ("steps 12000 -> 6000"), or
+    from another ablation's (against)."""
     from .modelstore import differences
     from .profiles import mix_recipe
 
-    (_, a0, h0), (_, a1, h1) = mix_recipe(prof), mix_recipe(prof, ablation)
+    (_, a0, h0), (_, a1, h1) = mix_recipe(prof, against), mix_recipe(prof, ablation)
     return differences({"dataset_args": a0, **h0}, {"dataset_args": a1, **h1})
 
 
-def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict | None = None) -> pd.DataFrame:
+def recipe_bases(prof: dict, seeds: dict, label=lambda a: a) -> tuple[dict, dict]:
+    """What recipe_table judges each walk-mix ablation against: (changes, against), both keyed by model name
+    (label(ablation)). An ablation is judged against the default's recipe, with the entries it changes there, when
+    it changes at most one of them; else against the first ablation with two seeds or more in `seeds` (model ->
+    seeds) that lies one entry from it (against[model], changes[model] that entry), so that a change tried on the
+    cheaper 6,000-step recipe is judged against that recipe's seeds; else it stays unjudged against the default."""
+    from .profiles import mix_ablations
+
+    seeded = [a for a in mix_ablations(prof) if len(seeds.get(label(a), ())) > 1]
+    changes, against = {}, {}
+    for a in mix_ablations(prof):
+        changes[label(a)] = recipe_changes(prof, a)
+        if len(changes[label(a)]) > 1:
+            for b in seeded:
+                if b != a and len(one := recipe_changes(prof, a, b)) == 1:
+                    changes[label(a)], against[label(a)] = one, label(b)
+                    break
+    return changes, against
+
+
+def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict | None = None,
+                 against: dict | None = None) -> pd.DataFrame:
     """The rule a recipe becomes the default by, on the validation trials, from long_gap_tables' summary.
 
     seeds: model -> its training seeds, each scored as the method seed_name(model, seed); the default's and each
-    ablation's. changes: model -> the entries its recipe changes (recipe_changes). One row per model and seed: the
-    mean joint position error per gap and protocol (the header gives each cell's placements, the same for every
-    model), their mean (every gap and protocol weighted alike), what its recipe changes, and its model's verdict:
-    an ablation that changes one entry replaces the default only when all its seeds lie below all the default's
-    (ranges apart: a lead inside the spread that training randomness alone gives is no effect); one that changes
-    more is not judged against it (the change it would credit is not one thing); with one seed of the default
-    nothing is decided."""
+    ablation's. changes: model -> the entries its recipe changes against the recipe it is judged against: the
+    default's, or against[model]'s (recipe_bases gives both). One row per model and seed: the mean joint position error per gap
+    and protocol (the header gives each cell's placements, the same for every model), their mean (every gap and
+    protocol weighted alike), what its recipe changes, and its model's verdict: an ablation that changes one entry
+    of the default replaces it only when all its seeds lie below all the default's (ranges apart: a lead inside the
+    spread that training randomness alone gives is no effect); one judged against another ablation's seeds the same
+    way helps there, which says nothing yet of the default's recipe; one that changes more is not judged (the change
+    it would credit is not one thing); with one seed on either side nothing is decided."""
     d = summary[summary.method != "SLERP"]
     names = {(m, k): seed_name(m, k) for m, ks in seeds.items() for k in ks}
     missing = sorted(set(names.values()) - set(d.method))
     if missing or default not in seeds:
         raise ValueError(f"recipe_table: the summary has no rows for {missing or default}")
+    against = against or {}
+    if set(against.values()) - set(seeds):
+        raise ValueError(f"recipe_table: no seeds of {sorted(set(against.values()) - set(seeds))}, which an "
+                         "ablation is judged against")
     d = d[d.method.isin(set(names.values()))]
     try:
         wide = d.pivot(index="method", columns=["gap", "protocol"], values="joint error cm")
@@ -174,25 +203,28 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
     cells = [f"{g} {p} (n={int(n[(g, p)].iloc[0])})" for g, p in wide.columns]
     mean = wide.mean(axis=1)
     rng = {m: (min(mean[names[m, k]] for k in ks), max(mean[names[m, k]] for k in ks)) for m, ks in seeds.items()}
-    lo, hi = rng[default]
     rows = []
     for (m, k), method in names.items():
         changed = (changes or {}).get(m, [])
+        base = against.get(m, default)
+        lo, hi = rng[base]
+        # verdicts are quoted in the book, whose typography curls an apostrophe: none in them
         if m == default:
-            # verdicts are quoted in the book, whose typography curls an apostrophe: none in them
             verdict = "the default recipe"
-        elif len(seeds[default]) < 2:
-            verdict = f"one seed of {default}: too few to decide"
         elif len(changed) > 1:
             verdict = f"changes {len(changed)} entries: not judged"
+        elif len(seeds[base]) < 2 or len(seeds[m]) < 2:
+            verdict = f"one seed of {base if len(seeds[base]) < 2 else m}: too few to decide"
         elif rng[m][1] < lo:
-            verdict = f"below every seed of {default}: becomes the default"
+            verdict = (f"below every seed of {base}: becomes the default" if base == default else
+                       f"below every seed of {base}: helps there (not yet tried on {default})")
         elif rng[m][0] > hi:
-            verdict = f"above every seed of {default}"
+            verdict = f"above every seed of {base}"
         else:
-            verdict = f"overlaps the seeds of {default}: no effect"
+            verdict = f"overlaps the seeds of {base}: no effect"
         rows.append({"model": m, "seed": k, **dict(zip(cells, wide.loc[method])), "mean cm": mean[method],
-                     "changes": "; ".join(changed), "verdict": verdict})
+                     "changes": "; ".join(changed), "judged against": base if m != default else "",
+                     "verdict": verdict})
     return pd.DataFrame(rows)
 
 
@@ -207,10 +239,82 @@ def recipe_summary(table: pd.DataFrame, default: str) -> str:
     head = f"On the validation trials, over the long gaps and both protocols, {default} scores {span(mine)}"
     if not parts:
         return head + "; no ablation to compare."
-    won = table[table.verdict.str.startswith("below")].model.unique()
+    won = table[table.verdict.str.endswith("becomes the default")].model.unique()
     tail = (f" So the recipe of {' or '.join(won)} should replace {default}'s." if len(won) else
             f" So {default}'s recipe stays the default.")
+    helps = table[table.verdict.str.contains("helps there")].groupby("model", sort=False)["judged against"].first()
+    if len(helps):
+        tail += (" " + "; ".join(f"{m} helps on the recipe of {b}" for m, b in helps.items()) +
+                 f": the change is worth training on {default}'s recipe, with its seeds, before it may replace it.")
     return head + "; " + "; ".join(parts) + "." + tail
+
+
+def _history(ck: dict) -> pd.DataFrame:
+    h = ck.get("history")
+    return h if isinstance(h, pd.DataFrame) else pd.DataFrame(h or {})
+
+
+def fit_curve(checkpoints: dict, blocks: int = 6, long_share: float = 0.75) -> pd.DataFrame:
+    """Does a recipe lack optimiser steps or data? From the training histories alone (nothing is scored):
+    checkpoints model -> {seed: checkpoint}. Per model, its steps cut into `blocks` equal blocks; per block, over
+    its seeds, the mean training error (cm, the position loss's pos_cm) on the batches whose gaps reach long_share of
+    the longest gap trained or more, and the ratio to SLERP per protocol that the training's own validation (the
+    validation trials) measured last by the block's end, at the longest gap it measures (the seeds' mean and range).
+    A block without both (no long-gap batch, no validation yet) is left out for that seed."""
+    rows = []
+    for model, cks in checkpoints.items():
+        hs = {seed: _history(ck) for seed, ck in cks.items()}
+        for seed, h in hs.items():
+            if h.empty or not {"step", "pos_cm", "g_hi"} <= set(h.columns):
+                raise ValueError(f"fit_curve: {model} seed {seed} has no training history with pos_cm and g_hi")
+        gaps = [int(m[1]) for m in (re.fullmatch(rf"val_{next(iter(E.PROTOCOLS))}_g(\d+)", c) for c in hs[next(iter(hs))])
+                if m]
+        gap = max((g for g in gaps if all(f"val_{p}_g{g}" in h for p in E.PROTOCOLS for h in hs.values())),
+                  default=None)
+        if gap is None:
+            raise ValueError(f"fit_curve: {model}'s histories share no validated gap of both protocols")
+        cols = [f"val_{p}_g{gap}" for p in E.PROTOCOLS]
+        last = max(int(h.step.max()) for h in hs.values())
+        every = max(1, -(-last // blocks))
+        per_seed = []
+        for seed, h in hs.items():
+            h = h.assign(block=(h.step - 1) // every + 1)
+            train = h[h.g_hi >= long_share * h.g_hi.max()].groupby("block").pos_cm.mean()
+            # the validation measured last by the block's end (a block may hold none of its own)
+            val = h.dropna(subset=cols).groupby("block")[cols].last().reindex(range(1, blocks + 1)).ffill()
+            per_seed.append(pd.concat([train.rename("train"), val], axis=1, join="inner").dropna().assign(seed=seed))
+        d = pd.concat(per_seed).reset_index(names="block")
+        long_from = int(math.ceil(long_share * max(h.g_hi.max() for h in hs.values())))
+        for b, g in d.groupby("block"):
+            row = {"model": model, "block": int(b), "steps": min(int(b) * every, last), "seeds": int(g.seed.nunique()),
+                   "long gaps from": long_from, "train cm, long gaps": g.train.mean(), "val gap": gap}
+            for p, c in zip(E.PROTOCOLS, cols):
+                row.update({f"val {p}": g[c].mean(), f"val {p}, seed min": g[c].min(),
+                            f"val {p}, seed max": g[c].max()})
+            rows.append(row)
+    columns = ["model", "block", "steps", "seeds", "long gaps from", "train cm, long gaps", "val gap",
+               *(f"val {p}{x}" for p in E.PROTOCOLS for x in ("", ", seed min", ", seed max"))]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def fit_summary(curve: pd.DataFrame, model: str) -> str:
+    """One sentence from fit_curve for one model: how its training error on long gaps and its validation ratios
+    move over the second half of its steps (from the block that ends at half its steps, or the one after)."""
+    t = curve[curve.model == model].set_index("steps")
+    if len(t) < 2:
+        return f"{model}: {'one block' if len(t) else 'no block'} of steps with both errors, nothing to compare."
+    since = t.index[t.index >= t.index.max() / 2].min()
+    since = since if since < t.index.max() else t.index[-2]
+    a, b = t.loc[since], t.iloc[-1]
+    vals = [f"val {p}" for p in E.PROTOCOLS]
+    moves = ", ".join(f"{c.removeprefix('val ')} {a[c]:.3f} to {b[c]:.3f}" for c in vals)
+    gain = np.mean([b[c] / a[c] - 1 for c in vals])
+    seeds = f"{int(b.seeds)} seed{'s' if b.seeds > 1 else ''}"
+    return (f"From step {since:,} to step {int(t.index.max()):,} ({seeds}), the training error of {model} on "
+            f"gaps of {int(b['long gaps from'])} frames or more falls from {a['train cm, long gaps']:.2f} to "
+            f"{b['train cm, long gaps']:.2f} cm ({b['train cm, long gaps'] / a['train cm, long gaps'] - 1:+.0%}); on "
+            f"the validation trials its ratio to SLERP at {int(b['val gap'])} frames moves {moves} ({gain:+.0%} on "
+            "average).")
 
 
 # --- motion matching (humangen.matching): chosen on the validation trials ------------------------------------------

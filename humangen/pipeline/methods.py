@@ -43,7 +43,8 @@ CALIBRATIONS = (("", "per gap", "cal", "trained", True),
                 (", uncalibrated", "none", "raw", "trained", False))
 # the profile's mix.ablations -> the model's name in notebook 42's tables
 ABLATION_LABELS = {"cmu": "CMU only, 30 fps", "small": "walk-mix, small network",
-                   "tokens64": "walk-mix, 64 tokens, 6,000 steps", "steps6k": "walk-mix, 6,000 steps"}
+                   "tokens64": "walk-mix, 64 tokens, 6,000 steps", "steps6k": "walk-mix, 6,000 steps",
+                   "dropout3": "walk-mix, dropout 0.3, 6,000 steps", "tempo": "walk-mix, wider tempo, 6,000 steps"}
 
 
 def ablation_label(ablation: str) -> str:

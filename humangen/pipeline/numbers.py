@@ -194,7 +194,8 @@ MIX_MODELS = {"walk-mix": "mix", "CMU only": "cmu"}  # notebook 42's model names
 # Table 16's rows: model and calibration names -> the numbers' name parts (abl_<model>_<calibration>_<set>_<protocol>)
 # (the profile's ablation cmu is "cmu30" here: "cmu" is notebook 41's CMU-only model)
 ABLATION_MODELS = {**MIX_MODELS, ablation_label("small"): "small", ablation_label("cmu"): "cmu30",
-                   ablation_label("tokens64"): "tokens64", ablation_label("steps6k"): "steps6k"}
+                   ablation_label("tokens64"): "tokens64", ablation_label("steps6k"): "steps6k",
+                   ablation_label("dropout3"): "dropout3", ablation_label("tempo"): "tempo"}
 ABLATION_CALIBRATIONS = {label: short for _, label, short, *_ in CALIBRATIONS}
 MIX_TEST_SETS = {"CMU": "cmu", "CMU 08": "cmu08", "CMU 09": "cmu09", "Bandai": "bandai"}
 
@@ -237,21 +238,37 @@ def mix_specs() -> list[Number]:
                 out.append(Number(f"abl_{ms}_{cs}_{tag}_{p}", ablation, {"model": model, "calibration": cal},
                                   f"{p}, {ts}", ".3f",
                                   f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= {MIX_ABLATION_FROM_S:g} s"))
-    return out + recipe_specs() + matching_specs()
+    return out + recipe_specs() + fit_specs() + matching_specs()
 
 
 def recipe_specs() -> list[Number]:
     """Notebook 42's Table 24b: the mean validation error over the long gaps of each seed of the walk-mix recipe and
-    of the 6,000-step one (the paper profile's seeds), and each walk-mix ablation's verdict against the default."""
+    of each seeded ablation (the paper profile's seeds), and each walk-mix ablation's verdict against the recipe it
+    is judged against."""
     recipe = _file("table_mix_recipe_validation")
     out = [Number(f"recipe_{short}_seed{s}_cm", recipe, {"model": model, "seed": s}, "mean cm", ".2f",
                   f"{model}, seed {s}: mean validation error over the long gaps (cm)")
-           for model, short in (("walk-mix", "mix"), (ablation_label("steps6k"), "steps6k")) for s in (0, 1, 2)]
-    for a in ("steps6k", "tokens64", "small"):  # the ablations trained on walk-mix itself
+           for model, short in (("walk-mix", "mix"), *((ablation_label(a), a) for a in ("steps6k", "dropout3", "tempo")))
+           for s in (0, 1, 2)]
+    for a in ("steps6k", "tokens64", "small", "dropout3", "tempo"):  # the ablations trained on walk-mix itself
         out += [Number(f"recipe_{a}_cm", recipe, {"model": ablation_label(a), "seed": 0}, "mean cm", ".2f",
                        f"{ablation_label(a)}, seed 0: mean validation error over the long gaps (cm)"),
                 Number(f"recipe_{a}_verdict", recipe, {"model": ablation_label(a), "seed": 0}, "verdict", "text",
                        f"{ablation_label(a)}: against walk-mix's seeds on validation")]
+    return out
+
+
+def fit_specs() -> list[Number]:
+    """Notebook 42's Table 24c for the default recipe: its steps, training error on the longest gaps and validation
+    ratios at the block that ends half way through its steps and at its last (fit_curve's six blocks)."""
+    fit, out = _file("table_mix_fit"), []
+    for b, at in ((3, "half"), (6, "last")):
+        row = {"model": "walk-mix", "block": b}
+        out += [Number(f"fit_mix_steps_{at}", fit, row, "steps", "d", f"walk-mix: optimiser steps, block {b}"),
+                Number(f"fit_mix_train_{at}", fit, row, "train cm, long gaps", ".2f",
+                       f"walk-mix: training error on the longest gaps (cm), block {b}")]
+        out += [Number(f"fit_mix_val_{p}_{at}", fit, row, f"val {p}", ".3f",
+                       f"walk-mix: validation ratio to SLERP, {p}, block {b}") for p in PROTOCOLS]
     return out
 
 

@@ -136,10 +136,14 @@ def drop(steps: list[Step], names) -> list[Step]:
 
 
 def select(steps: list[Step], only: list[str] | None) -> list[Step]:
-    """The steps named by `only` (step names, notebook names, or "train" for every training); needs on steps left
-    out are dropped (a notebook trains a missing model itself)."""
+    """The steps named by `only` (step names, notebook names, training targets, or "train" for every training);
+    needs on steps left out are dropped (a notebook trains a missing model itself). "train" followed by targets
+    (`--only train vae`, as the shell splits "train vae") names those trainings, not every one."""
     if not only:
         return steps
+    only = set(only)
+    if "train" in only and only & {s.target for s in steps if s.kind == "train"}:
+        only.discard("train")
     kept = [s for s in steps if s.name in only or s.target in only or s.kind in only]
     names = {s.name for s in kept}
     return [Step(s.name, s.kind, s.target, s.cores, s.cost_s, tuple(n for n in s.needs if n in names), s.model)

@@ -12,7 +12,8 @@ notebook_cores: 0
 # all for each (a plain list, [1, 2], gives both headline models the same). A walk-mix ablation may be named too: the
 # 6,000-step recipe, the default before, keeps its three seeds, so Table 24b judges the two recipes seed range against
 # seed range
-seeds: {inbetween: [1, 2], inbetween_mix: [1, 2], inbetween_mix_steps6k: [1, 2]}
+seeds: {inbetween: [1, 2], inbetween_mix: [1, 2], inbetween_mix_steps6k: [1, 2], inbetween_mix_dropout3: [1, 2],
+        inbetween_mix_tempo: [1, 2]}
 models:
   ae_large: {epochs: 400, batch_size: 128, lr: 1.0e-5}
   ae_small: {epochs: 400, batch_size: 8, lr: 1.0e-5}
@@ -49,9 +50,17 @@ mix:
   # twice the optimiser steps. Twice the steps (12,000) became the default: its one training's mean validation
   # error over the long gaps lay below every seed of the 6,000-step recipe, and Table 24b now holds both recipes'
   # three seeds apart. The 6,000-step recipe is the ablation; the 64-token one stays as trained, on 6,000 steps.
+  # Two more, chosen before any was scored, against what the default's training history shows: its training error on
+  # gaps of 90-120 frames keeps falling (8.5 cm at step 6,000, 6.9 cm at 12,000) while its validation error at 64
+  # frames stays flat from about step 4,000 (people it never saw: the variance of a small dataset, not a lack of
+  # steps). Each regularises one way, on the 6,000-step recipe, so each is judged against that ablation's seeds
+  # (one entry apart): dropout 0.3 instead of 0.1, and wider tempo augmentation (every trial also at 0.7x and 1.4x
+  # speed: new people walk at cadences the training people did not, and a long gap's step count follows the cadence).
   ablations:
     steps6k: {steps: 6000}
     tokens64: {steps: 6000, hp: {max_tokens: 64}}
+    dropout3: {steps: 6000, arch: {dropout: 0.3}}
+    tempo: {steps: 6000, hp: {speeds: [0.7, 0.85, 1.0, 1.18, 1.4]}}
 # claims (notebook 43): the 2020 report's claims that its tables cannot decide, each with an experiment. Sweeps of the
 # VAE's training: the base recipe (a tenth of the paper VAE's optimiser steps, at a 10x learning rate) with one entry
 # replaced per setting; every setting trained once into the store (about 40 minutes of one core in all here).
