@@ -77,6 +77,7 @@ def toward(a, b, w: float) -> tuple:
 
 
 def frames(m: Motion, f: slice) -> tuple:
+    """The parts toward() moves, of m's frames f: (lrot, root, translations or None)."""
     return m.lrot[f], m.root_pos[f], None if m.joint_trans is None else m.joint_trans[f]
 
 

@@ -370,25 +370,33 @@ def test_match_errors_are_clear(tmp_path, capsys):
     assert not out.exists()
 
 
-# --- the model inside the blend averaged with its reversed answer (humangen.reversal) -----------------------------
+# --- the blend's choice files: the reversed answer (humangen.reversal) and the mirror check (humangen.agreement) ---
 
 
-def test_a_reversal_file_reverses_the_model_and_none_turns_it_off(tmp_path, capsys):
+@pytest.mark.parametrize("option, table, extra, said_on", [
+    # the model inside the blend averaged with its reversed answer (the mirror check off, so only this acts)
+    ("reversal", [(0.5, 0.5)], ["--agreement", "none"],
+     ("played backwards (its frames after each gap hidden) at 0.5 s: 0.5",)),
+    ("agreement", [(0.5, 0.5, 1.0)], [], ("checked against its mirror image", "0.5 s: mean, pull 1")),
+])
+def test_a_choice_file_changes_the_gap_frames_and_none_turns_it_off(option, table, extra, said_on, tmp_path, capsys):
     if not (cli.DEFAULT_MODEL.exists() and cli.DEFAULT_MATCH.exists()):
         pytest.skip(f"{cli.DEFAULT_MATCH} is written by the paper profile's notebook 42")
-    from humangen import reversal
+    import importlib
+
     from humangen.matching import model_digest
 
+    module = importlib.import_module(f"humangen.{option}")
     model = model_digest(cli._trained(cli.DEFAULT_MODEL)["model"])
-    on = reversal.save(tmp_path / "on.json", [(0.5, 0.5)],
-                       {"model": model, "matching": choicefile.file_digest(cli.DEFAULT_MATCH)})
+    on = module.save(tmp_path / "on.json", table,
+                     {"model": model, "matching": choicefile.file_digest(cli.DEFAULT_MATCH)})
     outs = {}
-    for name, extra in (("on", ["--reversal", str(on)]), ("off", ["--reversal", "none"])):
+    for name, choice in (("on", str(on)), ("off", "none")):
         out = tmp_path / f"{name}.bvh"
-        assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:160", "--agreement", "none", "-o", str(out)]
+        assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:160", f"--{option}", choice, "-o", str(out)]
                         + extra) == 0
         said = capsys.readouterr().out
-        assert ("played backwards (its frames after each gap hidden) at 0.5 s: 0.5" in said) == (name == "on"), said
+        assert all(t in said for t in said_on) == (name == "on"), said
         outs[name] = read_bvh(out)
     a, b = outs["on"], outs["off"]
     np.testing.assert_array_equal(a.lrot[:100], b.lrot[:100])  # known frames stay
@@ -425,32 +433,6 @@ def test_reversal_errors_are_clear(tmp_path, capsys):
                          "none", "-o", str(out)]) == 2
         assert "chosen with another mirror check" in capsys.readouterr().err
     assert not out.exists()
-
-
-# --- the blend's mirror check (humangen.agreement) ----------------------------------------------------------------
-
-
-def test_an_agreement_file_checks_the_blend_and_none_turns_it_off(tmp_path, capsys):
-    if not (cli.DEFAULT_MODEL.exists() and cli.DEFAULT_MATCH.exists()):
-        pytest.skip(f"{cli.DEFAULT_MATCH} is written by the paper profile's notebook 42")
-    from humangen import agreement
-
-    from humangen.matching import model_digest
-
-    model = model_digest(cli._trained(cli.DEFAULT_MODEL)["model"])
-    on = agreement.save(tmp_path / "on.json", [(0.5, 0.5, 1.0)],
-                        {"model": model, "matching": choicefile.file_digest(cli.DEFAULT_MATCH)})
-    outs = {}
-    for name, extra in (("on", ["--agreement", str(on)]), ("off", ["--agreement", "none"])):
-        out = tmp_path / f"{name}.bvh"
-        assert cli.main(["inpaint", str(SHIPPED), "--frames", "100:160", "-o", str(out)] + extra) == 0
-        said = capsys.readouterr().out
-        assert ("checked against its mirror image" in said and "0.5 s: mean, pull 1" in said) == (name == "on"), said
-        outs[name] = read_bvh(out)
-    a, b = outs["on"], outs["off"]
-    np.testing.assert_array_equal(a.lrot[:100], b.lrot[:100])  # known frames stay
-    np.testing.assert_array_equal(a.lrot[160:], b.lrot[160:])
-    assert np.isfinite(a.lrot).all() and np.abs(a.lrot[100:160] - b.lrot[100:160]).max() > 1e-5
 
 
 def test_agreement_errors_are_clear(tmp_path, capsys):
