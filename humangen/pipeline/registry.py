@@ -240,8 +240,11 @@ _add("table_mix_recipe_validation", "table", MIX, "42_walk_mix", "Which recipe i
      "validation placements of Table 24 (the long gaps, both protocols): every training seed of the walk-mix "
      "recipe and of each ablation trained on walk-mix, its mean joint position error (cm) per gap (frames at 30 "
      "fps) and protocol (n: the placements), their mean (each gap and protocol alike), the entries its recipe "
-     "changes, and the verdict: an ablation that changes one entry replaces the default only when all its seeds' "
-     "means lie below all the default's (a lead inside the seeds' range is training randomness).", "Table 24b")
+     "changes against the recipe it is judged against, that recipe, and the verdict: an ablation that changes one "
+     "entry replaces the default only when all its seeds' means lie below all the default's (a lead inside the "
+     "seeds' range is training randomness); one that changes more is judged so against an ablation with seeds one "
+     "entry from it, which says the change helps on that recipe only; one training on either side decides "
+     "nothing.", "Table 24b")
 _add("table_mix_fit", "table", MIX, "42_walk_mix", "Does a recipe lack optimiser steps or data? From each "
      "recipe's training histories alone (the seeds of Table 24b): per block of a sixth of its steps, over its "
      "seeds, the mean training error (cm) on the batches of the longest gaps (from the frames given), and the ratio "
