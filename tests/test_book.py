@@ -252,6 +252,15 @@ def test_table_block_formats_cells():
     assert "**1.50**" in best and "**2.00**" not in best
 
 
+def test_an_empty_table_keeps_its_label_on_a_note(tmp_path):
+    a = next(x for x in registry.ARTIFACTS if x.key == "table_mix_fit")
+    (tmp_path / "tables").mkdir()
+    (tmp_path / "tables" / "fit.csv").write_text("model,steps\n")  # a header, no rows (a smoke run's Table 24c)
+    md = book.artefact_block(a, {"file": "tables/fit.csv", "caption": "Table 24c: why."}, tmp_path, tmp_path, "..")
+    assert md.startswith("(table_mix_fit)=\n:::{admonition} Table 24c: why.") and "has no rows" in md
+    assert "list-table" not in md
+
+
 def test_replace_dir_swaps_whole_folders(tmp_path):
     dest = tmp_path / "book"
     dest.mkdir()

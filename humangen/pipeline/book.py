@@ -186,6 +186,9 @@ def artefact_block(a: registry.Artifact, e: dict, out: Path, src: Path, rel_out:
         return "\n".join(parts)
     if a.kind == "table" and (out / e["file"]).exists():
         df = pd.read_csv(out / e["file"], dtype=str, keep_default_na=False)
+        if df.empty:  # a list-table needs rows: the label goes on a note instead
+            return (f"({a.key})=\n:::{{admonition}} {_escape(caption)}\nThis run's table has no rows. {made_by} CSV: "
+                    f"{_link(rel_out + '/' + e['file'], Path(e['file']).name)}\n:::\n")
         note, limit = "", HISTORY_ROWS if a.role == "history" else MAX_ROWS
         if len(df) > limit:
             note = (f"The first and last {limit // 2} of {len(df):,d} rows; all of them in "
