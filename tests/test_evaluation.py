@@ -167,7 +167,9 @@ def test_notebook42_method_names_split_back_into_model_and_calibration():
         with pytest.raises(ValueError, match="ends like a calibration"):
             methods.ablation_label(bad)
     # the book's numbers name every model and calibration notebook 42 writes into Table 16
-    named = [methods.ablation_label(a) for a in ("tokens64", "steps6k")]  # the paper profile's, with their numbers
+    from humangen.pipeline.profiles import mix_ablations, resolve
+
+    named = [methods.ablation_label(a) for a in mix_ablations(resolve("paper"))]  # the paper profile's, numbered
     assert set(numbers.ABLATION_MODELS) == {"walk-mix", "CMU only", *labels[:2], *named}
     assert set(numbers.ABLATION_CALIBRATIONS) == {label for _, label, *_ in methods.CALIBRATIONS}
 
