@@ -258,13 +258,14 @@ def test_fit_curve_shows_training_error_falling_where_validation_is_flat():
     assert last["val keyframes"] == pytest.approx(0.7 * 0.8) and last["val keyframes, seed max"] == pytest.approx(0.64)
     assert last["val context, seed min"] == pytest.approx(0.48)
     text = longgaps.fit_summary(c, "m")
-    assert text.startswith("From step 600 to step 1,200 (2 seeds), the training error of m on gaps of 90 frames or more")
+    assert text.startswith("From step 600 to step 1,200 (2 seeds), the training error of m on gaps of 90 frames")
     assert "(+0% on average)" in text and "keyframes 0.560 to 0.560" in text
     assert longgaps.fit_summary(c[c.steps == 200], "m") == "m: one block of steps with both errors, nothing to compare."
     # validation every 100 steps: in blocks of 50 steps every other block carries the last one forward
     fine = longgaps.fit_curve({"m": {0: _history(300, 10.0, 0.8, 600)}}, blocks=6)
     assert fine.steps.tolist() == [100, 150, 200, 250, 300]  # no validation in the first block yet
-    assert fine["val keyframes"].tolist() == pytest.approx([0.8 * (1 - 0.2 * s / 600) for s in (100, 100, 200, 200, 300)])
+    at = (100, 100, 200, 200, 300)  # the step of the last validation by each block's end
+    assert fine["val keyframes"].tolist() == pytest.approx([0.8 * (1 - 0.2 * s / 600) for s in at])
     with pytest.raises(ValueError, match="no training history"):
         longgaps.fit_curve({"m": {0: {"history": []}}})
     no_val = {"history": [{"step": 1, "pos_cm": 1.0, "g_hi": 4, "val_keyframes_g4": 1.0}]}

@@ -172,6 +172,11 @@ def test_notebook42_method_names_split_back_into_model_and_calibration():
     named = [methods.ablation_label(a) for a in mix_ablations(resolve("paper"))]  # the paper profile's, numbered
     assert set(numbers.ABLATION_MODELS) == {"walk-mix", "CMU only", *labels[:2], *named}
     assert set(numbers.ABLATION_CALIBRATIONS) == {label for _, label, *_ in methods.CALIBRATIONS}
+    # Table 24b's numbers quote three seeds of each ablation the paper profile trains with seeds
+    from humangen.pipeline.profiles import mix_target, seeds_of
+
+    prof = resolve("paper")
+    assert [a for a in mix_ablations(prof) if len(seeds_of(prof, mix_target(a))) == 3] == list(numbers.SEEDED_ABLATIONS)
 
 
 def test_subject_ratios_split_the_pooled_test_sets_and_say_where_a_fill_loses():

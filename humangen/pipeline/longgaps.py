@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 
 import numpy as np
 import pandas as pd
@@ -173,13 +172,14 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
 
     seeds: model -> its training seeds, each scored as the method seed_name(model, seed); the default's and each
     ablation's. changes: model -> the entries its recipe changes against the recipe it is judged against: the
-    default's, or against[model]'s (recipe_bases gives both). One row per model and seed: the mean joint position error per gap
-    and protocol (the header gives each cell's placements, the same for every model), their mean (every gap and
-    protocol weighted alike), what its recipe changes, and its model's verdict: an ablation that changes one entry
-    of the default replaces it only when all its seeds lie below all the default's (ranges apart: a lead inside the
-    spread that training randomness alone gives is no effect); one judged against another ablation's seeds the same
-    way helps there, which says nothing yet of the default's recipe; one that changes more is not judged (the change
-    it would credit is not one thing); with one seed on either side nothing is decided."""
+    default's, or against[model]'s (recipe_bases gives both). One row per model and seed: the mean joint position
+    error per gap and protocol (the header gives each cell's placements, the same for every model), their mean
+    (every gap and protocol weighted alike), what its recipe changes, the recipe it is judged against, and its
+    model's verdict: an ablation that changes one entry of the default replaces it only when all its seeds lie below
+    all the default's (ranges apart: a lead inside the spread that training randomness alone gives is no effect);
+    one judged against another ablation's seeds the same way helps there, which says nothing yet of the default's
+    recipe; one that changes more is not judged (the change it would credit is not one thing); with one seed on
+    either side nothing is decided."""
     d = summary[summary.method != "SLERP"]
     names = {(m, k): seed_name(m, k) for m, ks in seeds.items() for k in ks}
     missing = sorted(set(names.values()) - set(d.method))
@@ -267,27 +267,29 @@ def fit_curve(checkpoints: dict, blocks: int = 6, long_share: float = 0.75) -> p
         for seed, h in hs.items():
             if h.empty or not {"step", "pos_cm", "g_hi"} <= set(h.columns):
                 raise ValueError(f"fit_curve: {model} seed {seed} has no training history with pos_cm and g_hi")
-        gaps = [int(m[1]) for m in (re.fullmatch(rf"val_{next(iter(E.PROTOCOLS))}_g(\d+)", c) for c in hs[next(iter(hs))])
-                if m]
-        gap = max((g for g in gaps if all(f"val_{p}_g{g}" in h for p in E.PROTOCOLS for h in hs.values())),
-                  default=None)
+        shared = set.intersection(*(set(h.columns) for h in hs.values()))
+        first = next(iter(E.PROTOCOLS))
+        gaps = [int(c.rsplit("_g", 1)[1]) for c in shared if c.startswith(f"val_{first}_g")]
+        gap = max((g for g in gaps if all(f"val_{p}_g{g}" in shared for p in E.PROTOCOLS)), default=None)
         if gap is None:
             raise ValueError(f"fit_curve: {model}'s histories share no validated gap of both protocols")
         cols = [f"val_{p}_g{gap}" for p in E.PROTOCOLS]
         last = max(int(h.step.max()) for h in hs.values())
         every = max(1, -(-last // blocks))
+        long_from = int(math.ceil(long_share * max(h.g_hi.max() for h in hs.values())))
         per_seed = []
         for seed, h in hs.items():
             h = h.assign(block=(h.step - 1) // every + 1)
-            train = h[h.g_hi >= long_share * h.g_hi.max()].groupby("block").pos_cm.mean()
+            train = h[h.g_hi >= long_from].groupby("block").pos_cm.mean()
             # the validation measured last by the block's end (a block may hold none of its own)
             val = h.dropna(subset=cols).groupby("block")[cols].last().reindex(range(1, blocks + 1)).ffill()
-            per_seed.append(pd.concat([train.rename("train"), val], axis=1, join="inner").dropna().assign(seed=seed))
+            both = pd.concat([train.rename("train"), val], axis=1, join="inner").dropna()
+            per_seed.append(both.assign(seed=seed))
         d = pd.concat(per_seed).reset_index(names="block")
-        long_from = int(math.ceil(long_share * max(h.g_hi.max() for h in hs.values())))
         for b, g in d.groupby("block"):
-            row = {"model": model, "block": int(b), "steps": min(int(b) * every, last), "seeds": int(g.seed.nunique()),
-                   "long gaps from": long_from, "train cm, long gaps": g.train.mean(), "val gap": gap}
+            row = {"model": model, "block": int(b), "steps": min(int(b) * every, last),
+                   "seeds": int(g.seed.nunique()), "long gaps from": long_from, "train cm, long gaps": g.train.mean(),
+                   "val gap": gap}
             for p, c in zip(E.PROTOCOLS, cols):
                 row.update({f"val {p}": g[c].mean(), f"val {p}, seed min": g[c].min(),
                             f"val {p}, seed max": g[c].max()})

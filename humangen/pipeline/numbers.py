@@ -241,6 +241,9 @@ def mix_specs() -> list[Number]:
     return out + recipe_specs() + fit_specs() + matching_specs()
 
 
+SEEDED_ABLATIONS = ("steps6k", "dropout3", "tempo")  # the paper profile's walk-mix ablations with three seeds
+
+
 def recipe_specs() -> list[Number]:
     """Notebook 42's Table 24b: the mean validation error over the long gaps of each seed of the walk-mix recipe and
     of each seeded ablation (the paper profile's seeds), and each walk-mix ablation's verdict against the recipe it
@@ -248,7 +251,7 @@ def recipe_specs() -> list[Number]:
     recipe = _file("table_mix_recipe_validation")
     out = [Number(f"recipe_{short}_seed{s}_cm", recipe, {"model": model, "seed": s}, "mean cm", ".2f",
                   f"{model}, seed {s}: mean validation error over the long gaps (cm)")
-           for model, short in (("walk-mix", "mix"), *((ablation_label(a), a) for a in ("steps6k", "dropout3", "tempo")))
+           for model, short in (("walk-mix", "mix"), *((ablation_label(a), a) for a in SEEDED_ABLATIONS))
            for s in (0, 1, 2)]
     for a in ("steps6k", "tokens64", "small", "dropout3", "tempo"):  # the ablations trained on walk-mix itself
         out += [Number(f"recipe_{a}_cm", recipe, {"model": ablation_label(a), "seed": 0}, "mean cm", ".2f",

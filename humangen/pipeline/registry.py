@@ -249,8 +249,8 @@ _add("table_mix_fit", "table", MIX, "42_walk_mix", "Does a recipe lack optimiser
      "recipe's training histories alone (the seeds of Table 24b): per block of a sixth of its steps, over its "
      "seeds, the mean training error (cm) on the batches of the longest gaps (from the frames given), and the ratio "
      "to SLERP on the validation trials at the longest gap the training validates (frames), per protocol, as "
-     "measured last in the block: the seeds' mean and range. Training error that keeps falling where validation "
-     "stays flat is variance, which more steps do not cure.", "Table 24c")
+     "measured last by the block's end: the seeds' mean and range. Where the training error keeps falling and "
+     "the validation ratio stays flat, more steps do not help.", "Table 24c")
 _add("fig23_mix_long_gaps", "figure", MIX, "42_walk_mix", "Where the error of a gap lies, on the {model} model's "
      "validation trials: mean joint position error (solid) and the root's horizontal error (dashed) against the "
      "position in the gap, SLERP grey, the model green and each ablation of Table 16, motion matching and its "

@@ -52,8 +52,8 @@ mix:
   # three seeds apart. The 6,000-step recipe is the ablation; the 64-token one stays as trained, on 6,000 steps.
   # Two more, chosen before any was scored, against what the default's training history shows: its training error on
   # gaps of 90-120 frames keeps falling (8.5 cm at step 6,000, 6.9 cm at 12,000) while its validation error at 64
-  # frames stays flat from about step 4,000 (people it never saw: the variance of a small dataset, not a lack of
-  # steps). Each regularises one way, on the 6,000-step recipe, so each is judged against that ablation's seeds
+  # frames stays flat from about step 4,000 (people it never saw: it looked like the variance of a small dataset,
+  # not a lack of steps; Table 24c). Each regularises one way, on the 6,000-step recipe, so each is judged against that ablation's seeds
   # (one entry apart): dropout 0.3 instead of 0.1, and wider tempo augmentation (every trial also at 0.7x and 1.4x
   # speed: new people walk at cadences the training people did not, and a long gap's step count follows the cadence).
   ablations:
