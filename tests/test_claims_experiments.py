@@ -258,7 +258,8 @@ def test_fit_curve_shows_training_error_falling_where_validation_is_flat():
     assert last["val keyframes"] == pytest.approx(0.7 * 0.8) and last["val keyframes, seed max"] == pytest.approx(0.64)
     assert last["val context, seed min"] == pytest.approx(0.48)
     text = longgaps.fit_summary(c, "m")
-    assert text.startswith("From step 600 to step 1,200 (2 seeds), the training error of m on gaps of 90 frames")
+    assert text.startswith("From step 600 to step 1,200 (2 seeds), the training error of m on the batches whose "
+                           "longest gap reaches 90 frames goes from")
     assert "(+0% on average)" in text and "keyframes 0.560 to 0.560" in text
     assert longgaps.fit_summary(c[c.steps == 200], "m") == "m: one block of steps with both errors, nothing to compare."
     # validation every 100 steps: in blocks of 50 steps every other block carries the last one forward

@@ -259,6 +259,11 @@ def test_select_reads_train_followed_by_targets_as_those_trainings():
     assert [s.name for s in schedule.select(plan, ["train", "vae"])] == ["train vae"]
     assert {s.name for s in schedule.select(plan, ["train", "vae", "30_inpainting"])} == {"train vae", "30_inpainting"}
     assert len(schedule.select(plan, ["train"])) == sum(s.kind == "train" for s in plan)
+    # the vae stored: its training is dropped from the steps, yet "train vae" still names it, not every training
+    stored = schedule.drop(plan, {"train vae"})
+    assert schedule.select(stored, ["train", "vae"], known=plan) == []
+    with pytest.raises(profiles.ProfileError, match="nothing in the plan is named vea"):
+        schedule.select(stored, ["train", "vea"], known=plan)  # a typo is refused, not read as every training
 
 
 def test_step_environment_pins_threads():

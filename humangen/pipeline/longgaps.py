@@ -235,7 +235,8 @@ def recipe_summary(table: pd.DataFrame, default: str) -> str:
         return (f"{lo:.3f} cm (1 seed)" if len(t) == 1 else f"{lo:.3f} to {hi:.3f} cm ({len(t)} seeds)")
 
     mine = table[table.model == default]
-    parts = [f"{m} {span(t)}: {t.verdict.iloc[0]}" for m, t in table[table.model != default].groupby("model", sort=False)]
+    others = table[table.model != default].groupby("model", sort=False)
+    parts = [f"{m} {span(t)}: {t.verdict.iloc[0]}" for m, t in others]
     head = f"On the validation trials, over the long gaps and both protocols, {default} scores {span(mine)}"
     if not parts:
         return head + "; no ablation to compare."
@@ -257,10 +258,11 @@ def _history(ck: dict) -> pd.DataFrame:
 def fit_curve(checkpoints: dict, blocks: int = 6, long_share: float = 0.75) -> pd.DataFrame:
     """Does a recipe lack optimiser steps or data? From the training histories alone (nothing is scored):
     checkpoints model -> {seed: checkpoint}. Per model, its steps cut into `blocks` equal blocks; per block, over
-    its seeds, the mean training error (cm, the position loss's pos_cm) on the batches whose gaps reach long_share of
-    the longest gap trained or more, and the ratio to SLERP per protocol that the training's own validation (the
-    validation trials) measured last by the block's end, at the longest gap it measures (the seeds' mean and range).
-    A block without both (no long-gap batch, no validation yet) is left out for that seed."""
+    its seeds, the mean training error (cm, the position loss's pos_cm) on the batches whose longest gap (g_hi)
+    reaches long_share of the longest gap trained (a batch's gaps run from band x g_hi up), and the ratio to SLERP
+    per protocol that the training's own validation (the validation trials) measured last by the block's end, at the
+    longest gap it measures (the seeds' mean and range). A block without both (no long-gap batch, no validation yet)
+    is left out for that seed."""
     rows = []
     for model, cks in checkpoints.items():
         hs = {seed: _history(ck) for seed, ck in cks.items()}
@@ -312,11 +314,11 @@ def fit_summary(curve: pd.DataFrame, model: str) -> str:
     moves = ", ".join(f"{c.removeprefix('val ')} {a[c]:.3f} to {b[c]:.3f}" for c in vals)
     gain = np.mean([b[c] / a[c] - 1 for c in vals])
     seeds = f"{int(b.seeds)} seed{'s' if b.seeds > 1 else ''}"
-    return (f"From step {since:,} to step {int(t.index.max()):,} ({seeds}), the training error of {model} on "
-            f"gaps of {int(b['long gaps from'])} frames or more falls from {a['train cm, long gaps']:.2f} to "
-            f"{b['train cm, long gaps']:.2f} cm ({b['train cm, long gaps'] / a['train cm, long gaps'] - 1:+.0%}); on "
-            f"the validation trials its ratio to SLERP at {int(b['val gap'])} frames moves {moves} ({gain:+.0%} on "
-            "average).")
+    tr = "train cm, long gaps"
+    return (f"From step {since:,} to step {int(t.index.max()):,} ({seeds}), the training error of {model} on the "
+            f"batches whose longest gap reaches {int(b['long gaps from'])} frames goes from {a[tr]:.2f} to "
+            f"{b[tr]:.2f} cm ({b[tr] / a[tr] - 1:+.0%}); on the validation trials its ratio to SLERP at "
+            f"{int(b['val gap'])} frames goes {moves} ({gain:+.0%} on average).")
 
 
 # --- motion matching (humangen.matching): chosen on the validation trials ------------------------------------------

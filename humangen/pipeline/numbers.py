@@ -195,7 +195,8 @@ MIX_MODELS = {"walk-mix": "mix", "CMU only": "cmu"}  # notebook 42's model names
 # (the profile's ablation cmu is "cmu30" here: "cmu" is notebook 41's CMU-only model)
 ABLATION_MODELS = {**MIX_MODELS, ablation_label("small"): "small", ablation_label("cmu"): "cmu30",
                    ablation_label("tokens64"): "tokens64", ablation_label("steps6k"): "steps6k",
-                   ablation_label("dropout3"): "dropout3", ablation_label("tempo"): "tempo"}
+                   ablation_label("dropout3"): "dropout3", ablation_label("tempo"): "tempo",
+                   ablation_label("uniform"): "uniform", ablation_label("subjects"): "subjects"}
 ABLATION_CALIBRATIONS = {label: short for _, label, short, *_ in CALIBRATIONS}
 MIX_TEST_SETS = {"CMU": "cmu", "CMU 08": "cmu08", "CMU 09": "cmu09", "Bandai": "bandai"}
 
@@ -241,7 +242,8 @@ def mix_specs() -> list[Number]:
     return out + recipe_specs() + fit_specs() + matching_specs()
 
 
-SEEDED_ABLATIONS = ("steps6k", "dropout3", "tempo")  # the paper profile's walk-mix ablations with three seeds
+# the paper profile's walk-mix ablations trained with three seeds
+SEEDED_ABLATIONS = ("steps6k", "dropout3", "tempo", "uniform", "subjects")
 
 
 def recipe_specs() -> list[Number]:
@@ -253,7 +255,7 @@ def recipe_specs() -> list[Number]:
                   f"{model}, seed {s}: mean validation error over the long gaps (cm)")
            for model, short in (("walk-mix", "mix"), *((ablation_label(a), a) for a in SEEDED_ABLATIONS))
            for s in (0, 1, 2)]
-    for a in ("steps6k", "tokens64", "small", "dropout3", "tempo"):  # the ablations trained on walk-mix itself
+    for a in ("tokens64", "small", *SEEDED_ABLATIONS):  # the ablations trained on walk-mix itself
         out += [Number(f"recipe_{a}_cm", recipe, {"model": ablation_label(a), "seed": 0}, "mean cm", ".2f",
                        f"{ablation_label(a)}, seed 0: mean validation error over the long gaps (cm)"),
                 Number(f"recipe_{a}_verdict", recipe, {"model": ablation_label(a), "seed": 0}, "verdict", "text",

@@ -242,12 +242,12 @@ _add("table_mix_recipe_validation", "table", MIX, "42_walk_mix", "Which recipe i
      "fps) and protocol (n: the placements), their mean (each gap and protocol alike), the entries its recipe "
      "changes against the recipe it is judged against, that recipe, and the verdict: an ablation that changes one "
      "entry replaces the default only when all its seeds' means lie below all the default's (a lead inside the "
-     "seeds' range is training randomness); one that changes more is judged so against an ablation with seeds one "
-     "entry from it, which says the change helps on that recipe only; one training on either side decides "
+     "seeds' range is training randomness); one that changes more is judged the same way against an ablation with "
+     "seeds one entry from it, and its verdict speaks of that recipe only; one training on either side decides "
      "nothing.", "Table 24b")
 _add("table_mix_fit", "table", MIX, "42_walk_mix", "Does a recipe lack optimiser steps or data? From each "
      "recipe's training histories alone (the seeds of Table 24b): per block of a sixth of its steps, over its "
-     "seeds, the mean training error (cm) on the batches of the longest gaps (from the frames given), and the ratio "
+     "seeds, the mean training error (cm) on the batches whose longest gap reaches the frames given, and the ratio "
      "to SLERP on the validation trials at the longest gap the training validates (frames), per protocol, as "
      "measured last by the block's end: the seeds' mean and range. Where the training error keeps falling and "
      "the validation ratio stays flat, more steps do not help.", "Table 24c")

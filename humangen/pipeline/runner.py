@@ -233,9 +233,10 @@ def run(profile: str, out: str | None = None, only: list[str] | None = None, cor
     steps = schedule.plan(prof, len(ds.split_features("train")))
     retrain = _retrain_set(prof, ["all"] if reproduce else retrain)
     status = store_plan(prof, retrain) if prof.get("store") else None
+    plan = steps
     if status is not None:  # stored models are loaded by the notebooks: no training step for them
         steps = schedule.drop(steps, {f"train {s['target']}" for s in status if s["action"] == "load"})
-    steps = schedule.select(steps, only)
+    steps = schedule.select(steps, only, known=plan)
     out_path = make_out_dir(prof["out_dir"])
     print(f"humangen pipeline, profile {prof['name']}: {len(steps)} steps into {relative(out_path)}")
     print(schedule.format_plan(schedule.simulate(steps, cores), cores), flush=True)

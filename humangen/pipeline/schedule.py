@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .profiles import mix_ablation_of, mix_ablations, mix_recipe, mix_target, seed_of, seed_targets
+from .profiles import ProfileError, mix_ablation_of, mix_ablations, mix_recipe, mix_target, seed_of, seed_targets
 
 # Seconds per training sample (optimiser steps x batch size), two trainings at a time on this project's 2-core
 # machine: the pose models from the paper profile's runs recorded in reports/timings.txt (2026-12-15: one `make
@@ -25,7 +25,8 @@ from .profiles import mix_ablation_of, mix_ablations, mix_recipe, mix_target, se
 # steps6k ablation, its 64-token ablation's 1,112 s for 6,000 steps of 32 windows, each less the process start),
 # walk-mix's 12,000-step recipe from its two seeds trained side by side (2026-12-22: 1,918 and 1,929 s: its steps
 # cost more than the 6,000-step recipe's). The small-network ablation is from 2026-12-15's code (no profile trains
-# it now).
+# it now). The regularisation and batch ablations from their third seeds, trained two side by side (2026-12-24:
+# dropout 763 s beside tempo's 771 s; uniform gaps 957 s beside people alike's 853 s).
 SECONDS_PER_SAMPLE = {
     "vae": 3289 / (700 * 2023 * 8),  # 700 epochs of 2,023 steps of 8 poses
     "ae_small": 1980 / (400 * 2023 * 8),
@@ -35,6 +36,10 @@ SECONDS_PER_SAMPLE = {
     "inbetween_mix_steps6k": 828 / (6000 * 32),
     "inbetween_mix_tokens64": 1107 / (6000 * 32),
     "inbetween_mix_small": 1236 / (6000 * 32),
+    "inbetween_mix_dropout3": 763 / (6000 * 32),
+    "inbetween_mix_tempo": 771 / (6000 * 32),
+    "inbetween_mix_uniform": 957 / (6000 * 32),
+    "inbetween_mix_subjects": 853 / (6000 * 32),
     "vqvae": 26 / (2023 * 8),  # an epoch of 2,023 steps of 8 poses (autograd, one thread)
 }
 PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache
@@ -135,14 +140,21 @@ def drop(steps: list[Step], names) -> list[Step]:
             for s in steps if s.name not in names]
 
 
-def select(steps: list[Step], only: list[str] | None) -> list[Step]:
+def select(steps: list[Step], only: list[str] | None, known: list[Step] | None = None) -> list[Step]:
     """The steps named by `only` (step names, notebook names, training targets, or "train" for every training);
-    needs on steps left out are dropped (a notebook trains a missing model itself). "train" followed by targets
-    (`--only train vae`, as the shell splits "train vae") names those trainings, not every one."""
+    needs on steps left out are dropped (a notebook trains a missing model itself). "train" beside targets
+    (`--only train vae`, as the shell splits "train vae") names those trainings, not every one. known: the whole
+    plan, before the trainings of stored models were dropped from `steps` (default: steps); a word that names
+    nothing in it is refused."""
     if not only:
         return steps
+    known = steps if known is None else known
     only = set(only)
-    if "train" in only and only & {s.target for s in steps if s.kind == "train"}:
+    unknown = sorted(w for w in only if not any(w in (s.name, s.target, s.kind) for s in known))
+    if unknown:
+        raise ProfileError(f"--only: nothing in the plan is named {', '.join(unknown)} (the notebooks, e.g. "
+                           "30_inpainting; the trainings, e.g. vae or \"train vae\"; or train, every training)")
+    if "train" in only and only & {s.target for s in known if s.kind == "train"}:
         only.discard("train")
     kept = [s for s in steps if s.name in only or s.target in only or s.kind in only]
     names = {s.name for s in kept}

@@ -13,7 +13,7 @@ notebook_cores: 0
 # 6,000-step recipe, the default before, keeps its three seeds, so Table 24b judges the two recipes seed range against
 # seed range
 seeds: {inbetween: [1, 2], inbetween_mix: [1, 2], inbetween_mix_steps6k: [1, 2], inbetween_mix_dropout3: [1, 2],
-        inbetween_mix_tempo: [1, 2]}
+        inbetween_mix_tempo: [1, 2], inbetween_mix_uniform: [1, 2], inbetween_mix_subjects: [1, 2]}
 models:
   ae_large: {epochs: 400, batch_size: 128, lr: 1.0e-5}
   ae_small: {epochs: 400, batch_size: 8, lr: 1.0e-5}
@@ -50,10 +50,10 @@ mix:
   # twice the optimiser steps. Twice the steps (12,000) became the default: its one training's mean validation
   # error over the long gaps lay below every seed of the 6,000-step recipe, and Table 24b now holds both recipes'
   # three seeds apart. The 6,000-step recipe is the ablation; the 64-token one stays as trained, on 6,000 steps.
-  # Two more, chosen before any was scored, against what the default's training history shows: its training error on
-  # gaps of 90-120 frames keeps falling (8.5 cm at step 6,000, 6.9 cm at 12,000) while its validation error at 64
-  # frames stays flat from about step 4,000 (people it never saw: it looked like the variance of a small dataset,
-  # not a lack of steps; Table 24c). Each regularises one way, on the 6,000-step recipe, so each is judged against that ablation's seeds
+  # Two more, chosen before any was scored, against what the default's training history shows (Table 24c): its
+  # training error on the batches of the longest gaps keeps falling to the last step while its validation error at
+  # 64 frames stays about flat over the second half (people it never saw: it looked like the variance of a small
+  # dataset, not a lack of steps). Each regularises one way, on the 6,000-step recipe, so each is judged against that ablation's seeds
   # (one entry apart): dropout 0.3 instead of 0.1, and wider tempo augmentation (every trial also at 0.7x and 1.4x
   # speed: new people walk at cadences the training people did not, and a long gap's step count follows the cadence).
   ablations:
@@ -61,6 +61,12 @@ mix:
     tokens64: {steps: 6000, hp: {max_tokens: 64}}
     dropout3: {steps: 6000, arch: {dropout: 0.3}}
     tempo: {steps: 6000, hp: {speeds: [0.7, 0.85, 1.0, 1.18, 1.4]}}
+  # Two more on the same footing, chosen after those two had been scored (both lay above the 6,000-step seeds) and
+  # before these were: gap lengths drawn uniformly in every batch (p_uniform 1 instead of 0.6: long gaps as often as
+  # short ones, a candidate of issue 19), and every training person weighted alike (subject_power 1 instead of 0.5:
+  # the validation people are new people, and a person with many frames weighs less).
+    uniform: {steps: 6000, hp: {p_uniform: 1.0}}
+    subjects: {steps: 6000, hp: {subject_power: 1.0}}
 # claims (notebook 43): the 2020 report's claims that its tables cannot decide, each with an experiment. Sweeps of the
 # VAE's training: the base recipe (a tenth of the paper VAE's optimiser steps, at a 10x learning rate) with one entry
 # replaced per setting; every setting trained once into the store (about 40 minutes of one core in all here).
