@@ -21,6 +21,7 @@ from ..datasets import Dataset
 from ..features import Normalizer
 from ..fills import LatentFill, fill_slerp
 from . import rowcache
+from .tables import history_frame
 
 SWEEPS = ("lr", "batch_size", "epochs", "norm", "data")
 NORMS = ("shared", "all", "none")  # the dataset's own (training split); train + test (the leak); none
@@ -187,7 +188,7 @@ def sweep_table(specs: dict, checkpoints: dict, datasets: dict, views: dict, gap
     for t, spec in specs.items():
         ck, ds = checkpoints[t], datasets[t]
         diverged = not all(bool(torch.isfinite(v).all()) for v in ck["model"].values())
-        h = ck["history"] if isinstance(ck.get("history"), pd.DataFrame) else pd.DataFrame(ck.get("history") or {})
+        h = history_frame(ck)
         mse = ("train_mse", "test_mse") if "train_mse" in h else ("train_loss", "test_loss")
         row = {"target": t, "sweep": spec["sweep"], "setting": spec["setting"], "data": spec["data"],
                "norm": spec["norm"], "epochs": spec["hp"]["epochs"], "batch_size": spec["hp"]["batch_size"],

@@ -14,6 +14,7 @@ from .. import evaluation as E
 from ..datasets import Dataset
 from ..fills import fill_slerp
 from ..matching import BlendFill, MatchFill, Memo, MotionDatabase, SplitFill
+from .tables import history_frame
 
 
 def validation_view(ds: Dataset, val_ids) -> Dataset:
@@ -250,11 +251,6 @@ def recipe_summary(table: pd.DataFrame, default: str) -> str:
     return head + "; " + "; ".join(parts) + "." + tail
 
 
-def _history(ck: dict) -> pd.DataFrame:
-    h = ck.get("history")
-    return h if isinstance(h, pd.DataFrame) else pd.DataFrame(h or {})
-
-
 def fit_curve(checkpoints: dict, blocks: int = 6, long_share: float = 0.75) -> pd.DataFrame:
     """Does a recipe lack optimiser steps or data? From the training histories alone (nothing is scored):
     checkpoints model -> {seed: checkpoint}. Per model, its steps cut into `blocks` equal blocks; per block, over
@@ -265,7 +261,7 @@ def fit_curve(checkpoints: dict, blocks: int = 6, long_share: float = 0.75) -> p
     is left out for that seed."""
     rows = []
     for model, cks in checkpoints.items():
-        hs = {seed: _history(ck) for seed, ck in cks.items()}
+        hs = {seed: history_frame(ck) for seed, ck in cks.items()}
         for seed, h in hs.items():
             if h.empty or not {"step", "pos_cm", "g_hi"} <= set(h.columns):
                 raise ValueError(f"fit_curve: {model} seed {seed} has no training history with pos_cm and g_hi")

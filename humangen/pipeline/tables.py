@@ -24,6 +24,12 @@ def normalisation_table(ds: Dataset) -> pd.DataFrame:
     return pd.DataFrame(cols, index=pd.Index([f"r{r}" for r in range(3)], name="row"))
 
 
+def history_frame(ck: dict) -> pd.DataFrame:
+    """A checkpoint's training history as a DataFrame, as stored (a frame, or a list of row dicts) or empty."""
+    h = ck.get("history")
+    return h if isinstance(h, pd.DataFrame) else pd.DataFrame(h or {})
+
+
 def history(ck: dict) -> pd.DataFrame:
     """The per-epoch losses of a pose checkpoint (epoch times left out: they are not results)."""
     h = pd.DataFrame(ck["history"])
