@@ -4,6 +4,7 @@ import pandas as pd
 import pytest
 import torch
 
+from humangen import evaluation as E
 from humangen.datasets import load_dataset
 from humangen.features import Normalizer
 from humangen.pipeline import claims, longgaps, modelstore
@@ -72,6 +73,20 @@ def test_the_validation_view_reads_no_test_trial():
     assert not set(view.motions) & set(mix.test_ids)
     with pytest.raises(ValueError, match="none of the validation trials"):
         longgaps.validation_view(mix, mix.test_ids)  # a test trial is never a validation one
+
+
+def test_validation_sets_count_each_sets_placements_and_their_share():
+    mix = load_dataset("walk-mix", sources=["cmu"])
+    val = [t.id for t in mix.spec.trials if t.subject in ("06", "07")]
+    view = longgaps.validation_view(mix, val)
+    t = longgaps.validation_sets(view, [30, 60]).set_index("test set")
+    assert set(t.index) == {"CMU 06", "CMU 07"}
+    assert t["trials"].sum() == len(val)
+    for cell in ("30 keyframes", "60 context"):
+        g, p = cell.split()
+        total = sum(1 for _ in longgaps._placements(view, int(g), E.PROTOCOLS[p]))
+        assert t[cell].sum() == total > 0
+        assert t[f"{cell} share"].sum() == pytest.approx(1.0)
 
 
 def test_footfalls_count_contacts_begun():

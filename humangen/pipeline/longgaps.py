@@ -37,6 +37,25 @@ def _placements(view: Dataset, gap: int, context: int):
             yield t, a, a + gap + 1
 
 
+def validation_sets(view: Dataset, gaps) -> pd.DataFrame:
+    """Who the validation placements of Tables 24 and 24b belong to: per test set (tables.test_set: each CMU
+    subject alone, Bandai's styles together) its scored trials and, per gap (frames) and protocol, its placements
+    and their share of that cell's. No fill is run."""
+    from .tables import test_set
+
+    subject = {t.id: t.subject for t in view.spec.trials}
+    sets = {t: test_set(subject[t]) for t in view.test_ids}
+    rows = {s: {"test set": s, "trials": sum(v == s for v in sets.values())} for s in dict.fromkeys(sets.values())}
+    for g in gaps:
+        for p, context in E.PROTOCOLS.items():
+            placed = [sets[t] for t, _, _ in _placements(view, g, context)]
+            for s, r in rows.items():
+                n = placed.count(s)
+                r[f"{g} {p}"] = n
+                r[f"{g} {p} share"] = n / len(placed) if placed else np.nan
+    return pd.DataFrame(list(rows.values()))
+
+
 def _footfalls(h: np.ndarray, threshold: float) -> int:
     """Contacts begun in a stretch of foot heights (T, feet): a frame below threshold after one above it."""
     down = h < threshold
@@ -251,7 +270,10 @@ def recipe_summary(table: pd.DataFrame, default: str) -> str:
     return head + "; " + "; ".join(parts) + "." + tail
 
 
-def fit_curve(checkpoints: dict, blocks: int = 6, long_share: float = 0.75) -> pd.DataFrame:
+FIT_BLOCKS = 6  # Table 24c's blocks per training: an even count, so one ends half way through the steps
+
+
+def fit_curve(checkpoints: dict, blocks: int = FIT_BLOCKS, long_share: float = 0.75) -> pd.DataFrame:
     """Does a recipe lack optimiser steps or data? From the training histories alone (nothing is scored):
     checkpoints model -> {seed: checkpoint}. Per model, its steps cut into `blocks` equal blocks; per block, over
     its seeds, the mean training error (cm, the position loss's pos_cm) on the batches whose longest gap (g_hi)

@@ -45,7 +45,8 @@ CALIBRATIONS = (("", "per gap", "cal", "trained", True),
 ABLATION_LABELS = {"cmu": "CMU only, 30 fps", "small": "walk-mix, small network",
                    "tokens64": "walk-mix, 64 tokens, 6,000 steps", "steps6k": "walk-mix, 6,000 steps",
                    "dropout3": "walk-mix, dropout 0.3, 6,000 steps", "tempo": "walk-mix, wider tempo, 6,000 steps",
-                   "uniform": "walk-mix, uniform gaps, 6,000 steps", "subjects": "walk-mix, people alike, 6,000 steps"}
+                   "uniform": "walk-mix, uniform gaps, 6,000 steps", "subjects": "walk-mix, people alike, 6,000 steps",
+                   "subjects12k": "walk-mix, people alike"}
 
 
 def ablation_label(ablation: str) -> str:

@@ -196,7 +196,8 @@ MIX_MODELS = {"walk-mix": "mix", "CMU only": "cmu"}  # notebook 42's model names
 ABLATION_MODELS = {**MIX_MODELS, ablation_label("small"): "small", ablation_label("cmu"): "cmu30",
                    ablation_label("tokens64"): "tokens64", ablation_label("steps6k"): "steps6k",
                    ablation_label("dropout3"): "dropout3", ablation_label("tempo"): "tempo",
-                   ablation_label("uniform"): "uniform", ablation_label("subjects"): "subjects"}
+                   ablation_label("uniform"): "uniform", ablation_label("subjects"): "subjects",
+                   ablation_label("subjects12k"): "subjects12k"}
 ABLATION_CALIBRATIONS = {label: short for _, label, short, *_ in CALIBRATIONS}
 MIX_TEST_SETS = {"CMU": "cmu", "CMU 08": "cmu08", "CMU 09": "cmu09", "Bandai": "bandai"}
 
@@ -239,11 +240,11 @@ def mix_specs() -> list[Number]:
                 out.append(Number(f"abl_{ms}_{cs}_{tag}_{p}", ablation, {"model": model, "calibration": cal},
                                   f"{p}, {ts}", ".3f",
                                   f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= {MIX_ABLATION_FROM_S:g} s"))
-    return out + recipe_specs() + fit_specs() + matching_specs()
+    return out + recipe_specs() + valset_specs() + fit_specs() + matching_specs()
 
 
 # the paper profile's walk-mix ablations trained with three seeds
-SEEDED_ABLATIONS = ("steps6k", "dropout3", "tempo", "uniform", "subjects")
+SEEDED_ABLATIONS = ("steps6k", "dropout3", "tempo", "uniform", "subjects", "subjects12k")
 
 
 def recipe_specs() -> list[Number]:
@@ -255,19 +256,38 @@ def recipe_specs() -> list[Number]:
                   f"{model}, seed {s}: mean validation error over the long gaps (cm)")
            for model, short in (("walk-mix", "mix"), *((ablation_label(a), a) for a in SEEDED_ABLATIONS))
            for s in (0, 1, 2)]
-    for a in ("tokens64", "small", *SEEDED_ABLATIONS):  # the ablations trained on walk-mix itself
-        out += [Number(f"recipe_{a}_cm", recipe, {"model": ablation_label(a), "seed": 0}, "mean cm", ".2f",
-                       f"{ablation_label(a)}, seed 0: mean validation error over the long gaps (cm)"),
-                Number(f"recipe_{a}_verdict", recipe, {"model": ablation_label(a), "seed": 0}, "verdict", "text",
-                       f"{ablation_label(a)}: against walk-mix's seeds on validation")]
+    # the ablations trained on walk-mix itself; a seeded one's seed 0 is recipe_<a>_seed0_cm above
+    out += [Number(f"recipe_{a}_cm", recipe, {"model": ablation_label(a), "seed": 0}, "mean cm", ".2f",
+                   f"{ablation_label(a)}, seed 0: mean validation error over the long gaps (cm)")
+            for a in ("tokens64", "small")]
+    out += [Number(f"recipe_{a}_verdict", recipe, {"model": ablation_label(a), "seed": 0}, "verdict", "text",
+                   f"{ablation_label(a)}: against the seeds of the recipe it is judged against, on validation")
+            for a in ("tokens64", "small", *SEEDED_ABLATIONS)]
+    return out
+
+
+def valset_specs() -> list[Number]:
+    """Notebook 42's Table 24d: the paper profile's validation trials per set (CMU's subject 06, Bandai's styles)
+    and their placements and shares at the long gaps (30, 60 and 120 frames at 30 fps)."""
+    sets, out = _file("table_mix_validation_sets"), []
+    for ts, tag in (("CMU 06", "cmu06"), ("Bandai", "bandai")):
+        out.append(Number(f"valset_{tag}_trials", sets, {"test set": ts}, "trials", "d",
+                          f"validation trials of {ts}"))
+        for g, p in itertools.product((30, 60, 120), PROTOCOLS):
+            out += [Number(f"valset_{tag}_{g}_{p}", sets, {"test set": ts}, f"{g} {p}", "d",
+                           f"{ts}: validation placements, gap {g}, {p}"),
+                    Number(f"valset_{tag}_{g}_{p}_share", sets, {"test set": ts}, f"{g} {p} share", ".0%",
+                           f"{ts}: share of the validation placements, gap {g}, {p}")]
     return out
 
 
 def fit_specs() -> list[Number]:
     """Notebook 42's Table 24c for the default recipe: its steps, training error on the longest gaps and validation
-    ratios at the block that ends half way through its steps and at its last (fit_curve's six blocks)."""
+    ratios at the block that ends half way through its steps and at its last (fit_curve's FIT_BLOCKS)."""
+    from .longgaps import FIT_BLOCKS
+
     fit, out = _file("table_mix_fit"), []
-    for b, at in ((3, "half"), (6, "last")):
+    for b, at in ((FIT_BLOCKS // 2, "half"), (FIT_BLOCKS, "last")):
         row = {"model": "walk-mix", "block": b}
         out += [Number(f"fit_mix_steps_{at}", fit, row, "steps", "d", f"walk-mix: optimiser steps, block {b}"),
                 Number(f"fit_mix_train_{at}", fit, row, "train cm, long gaps", ".2f",

@@ -245,6 +245,10 @@ _add("table_mix_recipe_validation", "table", MIX, "42_walk_mix", "Which recipe i
      "seeds' range is training randomness); one that changes more is judged the same way against an ablation with "
      "seeds one entry from it, and its verdict speaks of that recipe only; one training on either side decides "
      "nothing.", "Table 24b")
+_add("table_mix_validation_sets", "table", MIX, "42_walk_mix", "Whose validation placements decide Table 24b: "
+     "per test set of the validation trials (each CMU subject alone, the Bandai styles together) its trials and, "
+     "per long gap (frames at 30 fps) and protocol, its placements and their share of that gap's and protocol's. "
+     "No fill is run.", "Table 24d")
 _add("table_mix_fit", "table", MIX, "42_walk_mix", "Does a recipe lack optimiser steps or data? From each "
      "recipe's training histories alone (the seeds of Table 24b): per block of a sixth of its steps, over its "
      "seeds, the mean training error (cm) on the batches whose longest gap reaches the frames given, and the ratio "
