@@ -76,17 +76,20 @@ def test_the_validation_view_reads_no_test_trial():
 
 
 def test_validation_sets_count_each_sets_placements_and_their_share():
-    mix = load_dataset("walk-mix", sources=["cmu"])
-    val = [t.id for t in mix.spec.trials if t.subject in ("06", "07")]
-    view = longgaps.validation_view(mix, val)
-    t = longgaps.validation_sets(view, [30, 60]).set_index("test set")
-    assert set(t.index) == {"CMU 06", "CMU 07"}
-    assert t["trials"].sum() == len(val)
-    for cell in ("30 keyframes", "60 context"):
-        g, p = cell.split()
-        total = sum(1 for _ in longgaps._placements(view, int(g), E.PROTOCOLS[p]))
-        assert t[cell].sum() == total > 0
-        assert t[f"{cell} share"].sum() == pytest.approx(1.0)
+    mix = load_dataset("walk-mix")
+    ids = {s: [t.id for t in mix.spec.trials if t.split == "train" and t.subject in subj]
+           for s, subj in (("CMU 06", {"06"}), ("Bandai", {"bandai-happy", "bandai-active"}))}
+    view = longgaps.validation_view(mix, ids["CMU 06"] + ids["Bandai"])
+    never = 10 ** 6  # longer than every trial: no placement
+    t = longgaps.validation_sets(view, [30, never]).set_index("test set")
+    assert len(t) == 2 and set(t.index) == set(ids)  # the two Bandai styles in one row
+    for s, own in ids.items():
+        alone = longgaps.validation_view(mix, own)  # the set's trials scored by themselves
+        assert t.loc[s, "trials"] == len(own)
+        for p, context in E.PROTOCOLS.items():
+            assert t.loc[s, f"30 {p}"] == sum(1 for _ in longgaps._placements(alone, 30, context))
+    assert (t["30 keyframes"] > 0).all() and t["30 keyframes share"].sum() == pytest.approx(1.0)
+    assert (t[f"{never} context"] == 0).all() and t[f"{never} context share"].isna().all()
 
 
 def test_footfalls_count_contacts_begun():
@@ -149,6 +152,19 @@ def test_an_ablation_two_entries_from_the_default_is_judged_against_the_seeded_a
            "training on walk-mix's recipe" in text
     with pytest.raises(ValueError, match="no seeds of"):
         longgaps.recipe_table(_recipe_summary(means), "walk-mix", seeds, changes, {"short+x": "long"})
+    # the same change tried on the default's recipe too: the verdict names that ablation, the summary its verdict
+    means.update({sn("x", 0): 8.95, sn("x", 1): 9.05})
+    t = longgaps.recipe_table(_recipe_summary(means), "walk-mix", {**seeds, "x": [0, 1]}, {**changes, "x": ["x"]},
+                              against)
+    v = t.groupby("model", sort=False).verdict.first()
+    assert v["short+x"] == "below every seed of short: helps there; on walk-mix see the same change"
+    assert v["x"] == "overlaps the seeds of walk-mix: no effect"
+    same = t.groupby("model", sort=False)["same change on the default"].first()
+    assert same["short+x"] == "x" and same["short+y"] == "" and same["x"] == ""
+    text = longgaps.recipe_summary(t, "walk-mix")
+    assert "worth training" not in text
+    assert text.endswith("short+x helps on the recipe of short; the same change on walk-mix's recipe (x) reads: "
+                         "overlaps the seeds of walk-mix: no effect.")
 
 
 def test_recipe_bases_pick_the_seeded_ablation_one_entry_apart():

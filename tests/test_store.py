@@ -203,22 +203,6 @@ def test_an_edited_record_is_an_error(stored, tmp_path):
         Store(dst).record("ae_large", models.pose_material(ds, "ae_large", HP, 0))
 
 
-def test_keep_as_moves_a_model_to_a_new_name_and_loads_it_untrained(stored, tmp_path, monkeypatch):
-    ds = stored[0]
-    dst, rec = _copy_store(stored, tmp_path)
-    material = models.pose_material(ds, "ae_large", HP, 0)
-    st = Store(dst)
-    st.keep_as("ae_large", material, "ae_promoted")
-    (new,) = st.records()  # moved, not copied
-    assert new["name"] == "ae_promoted" and new["provenance"]["trained_as"] == "ae_large"
-    assert new["sha256"] == rec["sha256"] and st.record("ae_promoted", material) is not None
-    assert st.record("ae_large", material) is None
-    _no_training(monkeypatch)
-    assert st.load("ae_promoted", material, "pose") is not None
-    with pytest.raises(StoreError, match="no stored ae_large"):
-        st.keep_as("ae_large", material, "ae_promoted")
-
-
 def test_a_stale_model_is_retrained_with_the_reason(stored, tmp_path, capsys):
     ds = stored[0]
     dst, _ = _copy_store(stored, tmp_path)

@@ -39,8 +39,9 @@ def _placements(view: Dataset, gap: int, context: int):
 
 def validation_sets(view: Dataset, gaps) -> pd.DataFrame:
     """Who the validation placements of Tables 24 and 24b belong to: per test set (tables.test_set: each CMU
-    subject alone, Bandai's styles together) its scored trials and, per gap (frames) and protocol, its placements
-    and their share of that cell's. No fill is run."""
+    subject alone, Bandai's styles together) its scored trials (those too short for any gap too) and, per gap
+    (frames) and protocol, its placements and their share of that cell's (NaN where the cell has none). No fill is
+    run."""
     from .tables import test_set
 
     subject = {t.id: t.subject for t in view.spec.trials}
@@ -198,8 +199,9 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
     model's verdict: an ablation that changes one entry of the default replaces it only when all its seeds lie below
     all the default's (ranges apart: a lead inside the spread that training randomness alone gives is no effect);
     one judged against another ablation's seeds the same way helps there, which says nothing yet of the default's
-    recipe; one that changes more is not judged (the change it would credit is not one thing); with one seed on
-    either side nothing is decided."""
+    recipe (the column "same change on the default" names the ablation that makes that one change on the
+    default's recipe, if one does); one that changes more is not judged (the change it would credit is not one
+    thing); with one seed on either side nothing is decided."""
     d = summary[summary.method != "SLERP"]
     names = {(m, k): seed_name(m, k) for m, ks in seeds.items() for k in ks}
     missing = sorted(set(names.values()) - set(d.method))
@@ -223,10 +225,17 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
     cells = [f"{g} {p} (n={int(n[(g, p)].iloc[0])})" for g, p in wide.columns]
     mean = wide.mean(axis=1)
     rng = {m: (min(mean[names[m, k]] for k in ks), max(mean[names[m, k]] for k in ks)) for m, ks in seeds.items()}
+    # the same one change made on the default's recipe too, matched as recipe_changes words it (so only against
+    # bases whose entry reads alike; the first such ablation): a verdict "helps there" names it
+    on_default: dict = {}
+    for m, c in (changes or {}).items():
+        if m not in against and len(c) == 1 and m in seeds:
+            on_default.setdefault(tuple(c), m)
     rows = []
     for (m, k), method in names.items():
         changed = (changes or {}).get(m, [])
         base = against.get(m, default)
+        tried = on_default.get(tuple(changed), "") if base != default else ""
         lo, hi = rng[base]
         # verdicts are quoted in the book, whose typography curls an apostrophe: none in them
         if m == default:
@@ -237,6 +246,7 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
             verdict = f"one seed of {base if len(seeds[base]) < 2 else m}: too few to decide"
         elif rng[m][1] < lo:
             verdict = (f"below every seed of {base}: becomes the default" if base == default else
+                       f"below every seed of {base}: helps there; on {default} see the same change" if tried else
                        f"below every seed of {base}: helps there (not yet tried on {default})")
         elif rng[m][0] > hi:
             verdict = f"above every seed of {base}"
@@ -244,7 +254,7 @@ def recipe_table(summary: pd.DataFrame, default: str, seeds: dict, changes: dict
             verdict = f"overlaps the seeds of {base}: no effect"
         rows.append({"model": m, "seed": k, **dict(zip(cells, wide.loc[method])), "mean cm": mean[method],
                      "changes": "; ".join(changed), "judged against": base if m != default else "",
-                     "verdict": verdict})
+                     "same change on the default": tried, "verdict": verdict})
     return pd.DataFrame(rows)
 
 
@@ -263,10 +273,15 @@ def recipe_summary(table: pd.DataFrame, default: str) -> str:
     won = table[table.verdict.str.endswith("becomes the default")].model.unique()
     tail = (f" So the recipe of {' or '.join(won)} should replace {default}'s." if len(won) else
             f" So {default}'s recipe stays the default.")
-    helps = table[table.verdict.str.contains("helps there")].groupby("model", sort=False)["judged against"].first()
+    helps = table[table.verdict.str.contains("not yet tried")].groupby("model", sort=False)["judged against"].first()
     if len(helps):
         tail += (" " + "; ".join(f"{m} helps on the recipe of {b}" for m, b in helps.items()) +
                  f": the change is worth training on {default}'s recipe, with its seeds, before it may replace it.")
+    tried = table[table.verdict.str.endswith("see the same change")].groupby("model", sort=False)
+    for m, t in tried:
+        b, other = t["judged against"].iloc[0], t["same change on the default"].iloc[0]
+        tail += (f" {m} helps on the recipe of {b}; the same change on {default}'s recipe ({other}) reads: "
+                 f"{table[table.model == other].verdict.iloc[0]}.")
     return head + "; " + "; ".join(parts) + "." + tail
 
 

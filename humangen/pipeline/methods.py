@@ -46,7 +46,7 @@ ABLATION_LABELS = {"cmu": "CMU only, 30 fps", "small": "walk-mix, small network"
                    "tokens64": "walk-mix, 64 tokens, 6,000 steps", "steps6k": "walk-mix, 6,000 steps",
                    "dropout3": "walk-mix, dropout 0.3, 6,000 steps", "tempo": "walk-mix, wider tempo, 6,000 steps",
                    "uniform": "walk-mix, uniform gaps, 6,000 steps", "subjects": "walk-mix, people alike, 6,000 steps",
-                   "subjects12k": "walk-mix, people alike"}
+                   "subjects12k": "walk-mix, people alike", "skate": "walk-mix, planted feet x4, 6,000 steps"}
 
 
 def ablation_label(ablation: str) -> str:

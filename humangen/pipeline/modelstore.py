@@ -300,31 +300,6 @@ class Store:
         write_text(rec, json.dumps(r, indent=1, sort_keys=True) + "\n")
         return pt
 
-    def keep_as(self, name: str, material: dict, new_name: str) -> Path:
-        """Move the stored model `name` of this material to `new_name` (a recipe that became the default: its
-        material is the new name's request, so nothing is trained again); its provenance's `trained_as` keeps the
-        name it was trained under. The new pair is written (the file copied, the record last) before the old one
-        is removed, so an interruption leaves the model stored under one name or both."""
-        import shutil
-
-        from ..atomic import atomic_path
-
-        r = self.record(name, material)
-        if r is None:
-            raise StoreError(f"{relative(self.dir)}: no stored {name} of this material to keep as {new_name}")
-        if self.record(new_name, material) is not None:
-            raise StoreError(f"{relative(self.dir)}: {new_name} of this material is stored already")
-        old_pt, old_rec = self._paths(name, r["digest"])
-        pt, rec = self._paths(new_name, r["digest"])
-        with atomic_path(pt) as tmp:
-            shutil.copyfile(old_pt, tmp)
-        prov = {**r["provenance"], "trained_as": r["provenance"].get("trained_as", name)}
-        new = {**{k: v for k, v in r.items() if k != "_record"}, "name": new_name, "file": pt.name, "provenance": prov}
-        write_text(rec, json.dumps(new, indent=1, sort_keys=True) + "\n")
-        os.unlink(old_rec)
-        os.unlink(old_pt)
-        return pt
-
     def remove_others(self, name: str, keep: str) -> list[str]:
         """Delete the stored models of this name other than digest `keep` (stale ones); returns their files."""
         gone = []

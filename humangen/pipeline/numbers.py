@@ -197,7 +197,7 @@ ABLATION_MODELS = {**MIX_MODELS, ablation_label("small"): "small", ablation_labe
                    ablation_label("tokens64"): "tokens64", ablation_label("steps6k"): "steps6k",
                    ablation_label("dropout3"): "dropout3", ablation_label("tempo"): "tempo",
                    ablation_label("uniform"): "uniform", ablation_label("subjects"): "subjects",
-                   ablation_label("subjects12k"): "subjects12k"}
+                   ablation_label("subjects12k"): "subjects12k", ablation_label("skate"): "skate"}
 ABLATION_CALIBRATIONS = {label: short for _, label, short, *_ in CALIBRATIONS}
 MIX_TEST_SETS = {"CMU": "cmu", "CMU 08": "cmu08", "CMU 09": "cmu09", "Bandai": "bandai"}
 
@@ -240,11 +240,11 @@ def mix_specs() -> list[Number]:
                 out.append(Number(f"abl_{ms}_{cs}_{tag}_{p}", ablation, {"model": model, "calibration": cal},
                                   f"{p}, {ts}", ".3f",
                                   f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= {MIX_ABLATION_FROM_S:g} s"))
-    return out + recipe_specs() + valset_specs() + fit_specs() + matching_specs()
+    return out + recipe_specs() + valset_specs() + footfall_specs() + fit_specs() + matching_specs()
 
 
 # the paper profile's walk-mix ablations trained with three seeds
-SEEDED_ABLATIONS = ("steps6k", "dropout3", "tempo", "uniform", "subjects", "subjects12k")
+SEEDED_ABLATIONS = ("steps6k", "dropout3", "tempo", "uniform", "subjects", "subjects12k", "skate")
 
 
 def recipe_specs() -> list[Number]:
@@ -263,6 +263,23 @@ def recipe_specs() -> list[Number]:
     out += [Number(f"recipe_{a}_verdict", recipe, {"model": ablation_label(a), "seed": 0}, "verdict", "text",
                    f"{ablation_label(a)}: against the seeds of the recipe it is judged against, on validation")
             for a in ("tokens64", "small", *SEEDED_ABLATIONS)]
+    return out
+
+
+def footfall_specs() -> list[Number]:
+    """Notebook 42's Table 24 at the longest gap (120 frames, 4 s at 30 fps), per protocol: the reference's mean
+    footfalls and those of the walk-mix model, of tokens64 and each seeded ablation (SEEDED_ABLATIONS), and of the
+    blend with matching; all shipped seeds."""
+    from .longgaps import BLEND
+
+    long, out = _file("table_mix_long_gaps"), []
+    for p in PROTOCOLS:
+        out.append(Number(f"feet120_reference_{p}", long, {"method": "walk-mix", "gap": 120, "protocol": p},
+                          "reference footfalls", ".1f", f"the reference's footfalls in a 4 s gap, {p}"))
+        models = {"walk-mix": "mix", BLEND: "blend",
+                  **{ablation_label(a): a for a in ("tokens64", *SEEDED_ABLATIONS)}}
+        out += [Number(f"feet120_{short}_{p}", long, {"method": m, "gap": 120, "protocol": p}, "footfalls", ".1f",
+                       f"{m}: footfalls in a 4 s gap, {p}") for m, short in models.items()]
     return out
 
 

@@ -42,6 +42,7 @@ SECONDS_PER_SAMPLE = {
     "inbetween_mix_subjects": 853 / (6000 * 32),
     # three trained at once on the two cores (2,664-2,692 s each): two thirds of that, as two at once would take
     "inbetween_mix_subjects12k": 1780 / (12000 * 32),
+    "inbetween_mix_skate": 947 / (6000 * 32),  # the same way (1,404-1,422 s each)
     "vqvae": 26 / (2023 * 8),  # an epoch of 2,023 steps of 8 poses (autograd, one thread)
 }
 PROCESS_S = 5.0  # starting a process: python, torch, the dataset from its cache

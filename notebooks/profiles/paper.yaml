@@ -14,7 +14,7 @@ notebook_cores: 0
 # seed range
 seeds: {inbetween: [1, 2], inbetween_mix: [1, 2], inbetween_mix_steps6k: [1, 2], inbetween_mix_dropout3: [1, 2],
         inbetween_mix_tempo: [1, 2], inbetween_mix_uniform: [1, 2], inbetween_mix_subjects: [1, 2],
-        inbetween_mix_subjects12k: [1, 2]}
+        inbetween_mix_subjects12k: [1, 2], inbetween_mix_skate: [1, 2]}
 models:
   ae_large: {epochs: 400, batch_size: 128, lr: 1.0e-5}
   ae_small: {epochs: 400, batch_size: 8, lr: 1.0e-5}
@@ -68,10 +68,15 @@ mix:
   # the validation people are new people, and a person with many frames weighs less).
     uniform: {steps: 6000, hp: {p_uniform: 1.0}}
     subjects: {steps: 6000, hp: {subject_power: 1.0}}
-  # One more, chosen after those four had been scored (people alike alone lay below every 6,000-step seed) and
-  # before it was: people alike on the default's 12,000 steps, one entry from the default, so judged against the
-  # default's seeds; it becomes the default only if it lies below every one of them.
+  # One more, chosen after those four had been scored (in the run of 2026-12-24 people alike lay below every
+  # 6,000-step seed) and before it was: people alike on the default's 12,000 steps, one entry from the default, so
+  # judged against the default's seeds; it becomes the default only if it lies below every one of them.
     subjects12k: {hp: {subject_power: 1.0}}
+  # One more, chosen after that one had been scored (in the run of 2026-12-24 it overlapped the default's seeds)
+  # and before this was, at the footfalls Table 24 finds wrong at 4 s: the planted-foot velocity loss four times
+  # the default's weight (w_skate 1 instead of 0.25; it supervises when each foot is planted, which a fill that
+  # averages over the step phase misses), on the 6,000-step recipe and judged against its seeds.
+    skate: {steps: 6000, hp: {w_skate: 1.0}}
 # claims (notebook 43): the 2020 report's claims that its tables cannot decide, each with an experiment. Sweeps of the
 # VAE's training: the base recipe (a tenth of the paper VAE's optimiser steps, at a 10x learning rate) with one entry
 # replaced per setting; every setting trained once into the store (about 40 minutes of one core in all here).
