@@ -273,11 +273,10 @@ def footfall_specs() -> list[Number]:
     from .longgaps import BLEND
 
     long, out = _file("table_mix_long_gaps"), []
+    models = {"walk-mix": "mix", BLEND: "blend", **{ablation_label(a): a for a in ("tokens64", *SEEDED_ABLATIONS)}}
     for p in PROTOCOLS:
         out.append(Number(f"feet120_reference_{p}", long, {"method": "walk-mix", "gap": 120, "protocol": p},
                           "reference footfalls", ".1f", f"the reference's footfalls in a 4 s gap, {p}"))
-        models = {"walk-mix": "mix", BLEND: "blend",
-                  **{ablation_label(a): a for a in ("tokens64", *SEEDED_ABLATIONS)}}
         out += [Number(f"feet120_{short}_{p}", long, {"method": m, "gap": 120, "protocol": p}, "footfalls", ".1f",
                        f"{m}: footfalls in a 4 s gap, {p}") for m, short in models.items()]
     return out

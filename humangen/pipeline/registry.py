@@ -243,10 +243,9 @@ _add("table_mix_recipe_validation", "table", MIX, "42_walk_mix", "Which recipe i
      "changes against the recipe it is judged against, that recipe, the ablation making the same one change on "
      "the default's recipe where the recipe judged against is another ablation, and the verdict: an ablation that "
      "changes one entry replaces the default only when all its seeds' means lie below all the default's (a lead "
-     "inside the "
-     "seeds' range is training randomness); one that changes more is judged the same way against an ablation with "
-     "seeds one entry from it, and its verdict speaks of that recipe only; one training on either side decides "
-     "nothing.", "Table 24b")
+     "inside the seeds' range is training randomness); one that changes more is judged the same way against an "
+     "ablation with seeds one entry from it, and its verdict speaks of that recipe only; one training on either "
+     "side decides nothing.", "Table 24b")
 _add("table_mix_fit", "table", MIX, "42_walk_mix", "Does a recipe lack optimiser steps or data? From each "
      "recipe's training histories alone (the seeds of Table 24b): per block of a sixth of its steps, over its "
      "seeds, the mean training error (cm) on the batches whose longest gap reaches the frames given, and the ratio "
