@@ -92,6 +92,52 @@ def test_validation_sets_count_each_sets_placements_and_their_share():
     assert (t[f"{never} context"] == 0).all() and t[f"{never} context share"].isna().all()
 
 
+def test_stretch_oracle_bounds_choosing_among_the_candidates_it_bends(tmp_path, monkeypatch):
+    from humangen.matching import MatchFill
+
+    mix = load_dataset("walk-mix", sources=["cmu"])
+    view = longgaps.validation_view(mix, [t.id for t in mix.spec.trials if t.subject == "06"])
+    db = longgaps.match_database(view)
+    # the first candidate alone and the mean of 4, also passed in as fills: the oracle's options must agree with them
+    fills = {p: {"k=1": MatchFill(db, k=1), "k=4": MatchFill(db, k=4)} for p in E.PROTOCOLS}
+    rows, t = longgaps.stretch_oracle(view, db, [30], 4, fills, oracle_ks=(2, 4), feet=mix.spec.feet, n_boot=50,
+                                      store=tmp_path)
+    assert len(list((tmp_path / "rows").glob("stretch-oracle-*.csv.gz"))) == 1
+    # a second run reads the rows back (no placement is filled again) and gives the same table
+    def never(*args):
+        raise AssertionError("the stored rows were not read")
+
+    monkeypatch.setattr(longgaps, "_oracle_options", never)
+    _, again = longgaps.stretch_oracle(view, db, [30], 4, fills, oracle_ks=(2, 4), feet=mix.spec.feet, n_boot=50,
+                                       store=tmp_path)
+    pd.testing.assert_frame_equal(again, t)
+    wide = rows.pivot_table(index=["protocol", "trial", "a"], columns="method", values="pos_cm")
+    assert len(wide) == sum(1 for p, c in E.PROTOCOLS.items() for _ in longgaps._placements(view, 30, c)) > 0
+    np.testing.assert_allclose(wide[longgaps.ONE_STRETCH], wide["k=1"], rtol=1e-12)
+    np.testing.assert_allclose(wide[longgaps.MEAN_STRETCHES], wide["k=4"], rtol=1e-12)
+    best2, best4 = wide[longgaps.oracle_name(2)], wide[longgaps.oracle_name(4)]
+    assert (best4 <= best2).all() and (best2 <= wide[longgaps.ONE_STRETCH]).all()
+    assert (best4 <= wide[longgaps.ANY_STRETCH]).all() and (best4 < wide["SLERP"]).any()
+    t = t.set_index("method")
+    assert t.loc["SLERP", "ratio"] == 1.0 and t.loc["SLERP", "against 0.5x"] == "plain"
+    assert t["oracle"].sum() == 2 and t.loc[longgaps.oracle_name(4), "stretches"] == 4
+    assert t.loc[longgaps.MEAN_STRETCHES, "stretches"] == 4 and t.loc[longgaps.ANY_STRETCH, "stretches"] == 4
+    assert (t.drop(index="SLERP")["against 0.5x"].isin(["above", "below", "undecided"])
+            | t.drop(index="SLERP")["against 0.5x"].str.startswith("too few")).all()
+    assert (t.lo <= t.hi).all()
+    assert longgaps.oracle_name(4).replace(" (oracle)", "") in longgaps.oracle_summary(t.reset_index())
+    for bad in (0, True, 2.0):
+        with pytest.raises(ValueError, match="k must be an integer"):
+            longgaps.stretch_oracle(view, db, [30], bad)
+    with pytest.raises(ValueError, match="oracle_ks"):
+        longgaps.stretch_oracle(view, db, [30], 4, oracle_ks=(0, 2))
+    assert longgaps.oracle_settings({}) == longgaps.ORACLE_KS
+    assert longgaps.oracle_settings({"matching": {"oracle_ks": [16, 4, 16]}}) == (4, 16)
+    for bad in ([], [0], [True], "16", [2.5]):
+        with pytest.raises(ValueError, match="mix.matching.oracle_ks"):
+            longgaps.oracle_settings({"matching": {"oracle_ks": bad}})
+
+
 def test_footfalls_count_contacts_begun():
     h = np.array([[5.0], [1.0], [1.0], [4.0], [0.5], [6.0]])  # down at frames 1 and 4
     assert longgaps._footfalls(h, 2.5) == 2

@@ -63,6 +63,53 @@ def _footfalls(h: np.ndarray, threshold: float) -> int:
     return int((down[1:] & ~down[:-1]).sum())
 
 
+@dataclasses.dataclass
+class _Scored:
+    """One validation placement as diagnose and stretch_oracle score it: the protocol's view of it (seen), the
+    keyframes a and b in it, the reference's joint positions in the gap (gap, J, 3) and root (gap, 3) in cm, and
+    what footfalls need (foot joints, up axis, the reference's floor per foot, cm)."""
+
+    trial: str
+    a0: int
+    seen: object
+    a: int
+    b: int
+    pref: np.ndarray
+    rref: np.ndarray
+    horiz: list
+    fj: list
+    up: int
+    floor: np.ndarray | None
+    unit: float
+
+    def positions(self, out) -> np.ndarray:
+        """A fill's joint positions in the gap (gap, J, 3), cm."""
+        return out.positions()[self.a + 1:self.b] * self.unit
+
+    def error(self, p: np.ndarray) -> np.ndarray:
+        """(gap,) mean joint position error per frame, cm."""
+        return np.linalg.norm(p - self.pref, axis=-1).mean(axis=1)
+
+    def footfalls(self, p: np.ndarray, threshold: float) -> int | None:
+        return _footfalls(p[:, self.fj, self.up] - self.floor, threshold) if self.fj else None
+
+
+def _scored_placements(view: Dataset, gap: int, protocol: str, feet):
+    """_Scored for every placement of _placements, in its order."""
+    context = E.PROTOCOLS[protocol]
+    floors: dict = {}
+    for t, a0, b0 in _placements(view, gap, context):
+        full = view.motions[t]
+        unit, up = full.skeleton.unit_cm, full.up_axis
+        fj = full.skeleton.index(list(feet)) if feet else []
+        if fj and t not in floors:  # the reference's own floor, over the whole trial
+            floors[t] = (full.positions()[:, fj, up] * unit).min(axis=0)
+        ref = full[a0 - context + 1:b0 + 1]  # all the protocol may read, and the gap
+        a, b = context - 1, context + gap
+        yield _Scored(t, a0, E.visible(ref, E.Window(t, a, b, context)), a, b, ref.positions()[a + 1:b] * unit,
+                      ref.root_pos[a + 1:b] * unit, [k for k in range(3) if k != up], fj, up, floors.get(t), unit)
+
+
 def diagnose(view: Dataset, fills: dict, gap: int, protocol: str, feet, bins: int = 8,
              threshold: float = 2.5) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Each fill (and SLERP) over the validation placements of one gap length and protocol.
@@ -72,30 +119,16 @@ def diagnose(view: Dataset, fills: dict, gap: int, protocol: str, feet, bins: in
     joint position error, the root's share of it (horizontal root error / joint error), footfalls in the gap
     (contacts begun, feet's height below `threshold` cm over the reference's own floor) against the reference's,
     the mean absolute difference and the share of placements with the same count."""
-    context = E.PROTOCOLS[protocol]
     methods = {"SLERP": fill_slerp, **fills}
     prof_acc: dict = {}
     rows = {m: {"err": [], "root": [], "steps": [], "ref_steps": []} for m in methods}
-    floors: dict = {}
-    for t, a0, b0 in _placements(view, gap, context):
-        full = view.motions[t]
-        unit, up = full.skeleton.unit_cm, full.up_axis
-        horiz = [k for k in range(3) if k != up]
-        fj = full.skeleton.index(list(feet)) if feet else []
-        if fj and t not in floors:  # the reference's own floor, over the whole trial
-            floors[t] = (full.positions()[:, fj, up] * unit).min(axis=0)
-        floor = floors.get(t)
-        ref = full[a0 - context + 1:b0 + 1]  # all the protocol may read, and the gap
-        a, b = context - 1, context + gap
-        pref = ref.positions()[a + 1:b] * unit  # (gap, J, 3)
-        rref = ref.root_pos[a + 1:b] * unit
-        seen = E.visible(ref, E.Window(t, a, b, context))
-        pos_bin = np.minimum((np.arange(gap) / max(gap - 1, 1) * bins).astype(int), bins - 1)
+    pos_bin = np.minimum((np.arange(gap) / max(gap - 1, 1) * bins).astype(int), bins - 1)
+    for sc in _scored_placements(view, gap, protocol, feet):
         for name, f in methods.items():
-            out = f(seen, [(a, b)], root="lerp") if name == "SLERP" else f(seen, [(a, b)])
-            p = out.positions()[a + 1:b] * unit
-            err = np.linalg.norm(p - pref, axis=-1).mean(axis=1)  # (gap,) cm
-            root = np.linalg.norm((out.root_pos[a + 1:b] * unit - rref)[:, horiz], axis=-1)
+            out = f(sc.seen, [(sc.a, sc.b)], root="lerp") if name == "SLERP" else f(sc.seen, [(sc.a, sc.b)])
+            p = sc.positions(out)
+            err = sc.error(p)  # (gap,) cm
+            root = np.linalg.norm((out.root_pos[sc.a + 1:sc.b] * sc.unit - sc.rref)[:, sc.horiz], axis=-1)
             for k in range(bins):
                 acc = prof_acc.setdefault((name, k), np.zeros(3))
                 sel = pos_bin == k
@@ -103,9 +136,9 @@ def diagnose(view: Dataset, fills: dict, gap: int, protocol: str, feet, bins: in
             r = rows[name]
             r["err"].append(err.mean())
             r["root"].append(root.mean())
-            if fj:
-                r["steps"].append(_footfalls(p[:, fj, up] - floor, threshold))
-                r["ref_steps"].append(_footfalls(pref[:, fj, up] - floor, threshold))
+            if sc.fj:
+                r["steps"].append(sc.footfalls(p, threshold))
+                r["ref_steps"].append(sc.footfalls(sc.pref, threshold))
     profile = pd.DataFrame([{"method": m, "position": (k + 0.5) / bins, "joint error cm": v[0] / v[2],
                              "root error cm": v[1] / v[2]} for (m, k), v in prof_acc.items() if v[2]])
     summary = []
@@ -131,6 +164,165 @@ def long_gap_tables(view: Dataset, fills: dict, gaps, feet, bins: int = 8) -> tu
             profiles.append(prof.assign(gap=g, protocol=p))
             summaries.append(summ)
     return pd.concat(profiles, ignore_index=True), pd.concat(summaries, ignore_index=True)
+
+
+# Table 24e: the candidates an oracle picks among (the largest: how many are bent per placement); in the run of
+# 2026-12-24 the best of 32 at 4 s still fell with more, so the grid goes on to where it flattens
+ORACLE_KS = (4, 16, 64, 256)
+ONE_STRETCH, ANY_STRETCH = "one stretch, lowest cost", "one stretch at random"
+MEAN_STRETCHES = "mean of the stretches (matching)"
+
+
+def oracle_name(k: int) -> str:
+    return f"best of {k} stretches (oracle)"
+
+
+class _Ranked(MatchFill):
+    """Motion matching bending one of its k lowest-cost candidates alone (`pick`: 0 is the lowest) instead of
+    averaging them; the search runs once per gap, whichever candidate is then picked."""
+
+    def __init__(self, db: MotionDatabase, k: int):
+        super().__init__(db, k=k)
+        self.pick, self._found = 0, (None, None)
+
+    def candidates(self, qa, qb, va, disp, turn, length: float) -> list[tuple[int, int]]:
+        key = (qa.tobytes(), qb.tobytes(), None if va is None else va.tobytes(), disp.tobytes(), float(turn), length)
+        if self._found[0] != key:
+            self._found = (key, super().candidates(qa, qb, va, disp, turn, length))
+        found = self._found[1]
+        return [found[min(self.pick, len(found) - 1)]]
+
+
+def _oracle_options(sc: _Scored, named: dict, ranked: _Ranked, ks, threshold: float) -> dict:
+    """stretch_oracle's options at one placement: name -> {pos_cm, footfalls, reference footfalls}; named: the
+    fills (None: SLERP), then ranked's max(ks) candidates one at a time."""
+    ref = sc.footfalls(sc.pref, threshold)
+
+    def scored(out) -> dict:
+        pos = sc.positions(out)
+        return {"pos_cm": float(sc.error(pos).mean()), "footfalls": sc.footfalls(pos, threshold),
+                "reference footfalls": ref}
+
+    gap = [(sc.a, sc.b)]
+    got = {name: scored(fill_slerp(sc.seen, gap, root="lerp") if f is None else f(sc.seen, gap))
+           for name, f in named.items()}
+    cands = []
+    for i in range(ks[-1]):
+        ranked.pick = i
+        cands.append(scored(ranked(sc.seen, gap)))
+    err = np.array([c["pos_cm"] for c in cands])
+    got[ONE_STRETCH] = cands[0]
+    got[ANY_STRETCH] = {"pos_cm": float(err.mean()), "reference footfalls": ref,
+                        "footfalls": float(np.mean([c["footfalls"] for c in cands])) if sc.fj else None}
+    for K in ks:
+        got[oracle_name(K)] = cands[int(np.argmin(err[:K]))]
+    return got
+
+
+def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict | None = None,
+                   oracle_ks=ORACLE_KS, feet=(), threshold: float = 2.5, limit: float = 0.5, n_boot: int = 1000,
+                   seed: int = 0, store=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """How far choosing among real stretches of walking could go (Table 24e), on the validation placements of
+    diagnose: per placement, motion matching's max(oracle_ks) lowest-cost candidates each bent to the keyframes
+    alone, scored against the reference. Options: SLERP; fills (protocol -> name -> fill; e.g. the model and the
+    blend); matching's mean of k candidates (MEAN_STRETCHES, as the blend uses it); the lowest-cost candidate
+    alone (a real stretch, no truth read); one of the candidates at random (the mean over them of the error and the
+    footfalls); and, per K of oracle_ks, the candidate of the K lowest-cost ones nearest the reference: an oracle,
+    it reads the truth, so a bound on choosing among real stretches, never a fill.
+
+    Returns (rows, table). rows: per option and placement (protocol, trial, a, gap) its mean joint position error
+    pos_cm and footfalls (diagnose's count) beside the reference's. table: per gap and option, the stretches it
+    reads (k, 1, the largest K, K), `oracle`, n placements (both protocols), trials, the error (the mean of the two
+    protocols' means, cm), its ratio to SLERP's and that ratio's 95% interval over trials (lo, hi; _evidence
+    against SLERP, seeded), the interval against `limit` (the long-gap goal's ratio): `above` when its lower end is
+    above, `below` when its upper end is below, else `undecided` (_evidence's `too few` where it says so), and mean
+    footfalls beside the reference's. store: the rows are kept there (rowcache.cached) under a digest of all they
+    are computed from, so a run with the same data, fills and code reads them back instead of bending every
+    candidate again."""
+    from . import modelstore, rowcache
+    from .. import paths
+    from ..summaries import TOO_FEW
+
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise ValueError(f"stretch_oracle: k must be an integer >= 1, got {k!r}")
+    ks = sorted({int(x) for x in oracle_ks})
+    if not ks or ks[0] < 1:
+        raise ValueError(f"stretch_oracle: oracle_ks must be integers >= 1, got {list(oracle_ks)}")
+    ranked, mean_k = _Ranked(db, ks[-1]), MatchFill(db, k=k)
+    subject = {t.id: t.subject for t in view.spec.trials}
+    keys = {p: {n: rowcache.fill_key(f) for n, f in fl.items()} for p, fl in (fills or {}).items()}
+    material = None if any(None in v.values() for v in keys.values()) else {
+        "kind": "stretch-oracle", "method": "stretch-oracle", "candidates": rowcache.fill_key(ranked), "k": int(k),
+        "oracle_ks": ks, "fills": keys, "data": modelstore.data_hash(view), "trials": list(view.test_ids),
+        "gaps": [int(g) for g in gaps], "feet": list(feet), "threshold": float(threshold),
+        "code": modelstore.fingerprint_of(("humangen.pipeline.longgaps",), paths.ROOT,
+                                          exclude=("humangen.viz", "humangen.io"))}
+
+    def compute() -> pd.DataFrame:
+        rows = []
+        for g in gaps:
+            for p in E.PROTOCOLS:
+                named = {"SLERP": None, **(fills or {}).get(p, {}), MEAN_STRETCHES: mean_k}
+                for sc in _scored_placements(view, g, p, feet):
+                    where = {"protocol": p, "trial": sc.trial, "subject": subject[sc.trial], "a": sc.a0, "gap": g}
+                    rows += [{"method": m, **where, **r} for m, r in _oracle_options(sc, named, ranked, ks,
+                                                                                   threshold).items()]
+        return pd.DataFrame(rows)
+
+    rows = rowcache.cached(store, material, compute)
+    reads = {MEAN_STRETCHES: k, ONE_STRETCH: 1, ANY_STRETCH: ks[-1], **{oracle_name(K): K for K in ks}}
+    slerp = _mean_cm(rows[rows.method == "SLERP"])
+    out = []
+    for name in rows.method.unique():
+        d = rows[rows.method == name]
+        cm = _mean_cm(d)
+        ev = _evidence(rows, name, "SLERP", n_boot, seed).set_index("gap")
+        for g, v in cm.items():
+            e = ev.loc[g]
+            lo, hi = float(e["lo"]), float(e["hi"])
+            if name == "SLERP":
+                against = PLAIN
+            elif str(e["evidence"]).startswith(TOO_FEW):
+                against = e["evidence"]
+            else:
+                against = "above" if lo > limit else "below" if hi < limit else UNDECIDED
+            dg = d[d.gap == g]
+            out.append({"gap": g, "method": name, "stretches": reads.get(name, ""),
+                        "oracle": name.endswith("(oracle)"), "n": len(dg), "trials": int(e["trials"]), "cm": float(v),
+                        "ratio": float(v / slerp[g]), "lo": lo, "hi": hi, f"against {limit:g}x": against,
+                        "footfalls": float(pd.to_numeric(dg["footfalls"]).mean()),
+                        "reference footfalls": float(pd.to_numeric(dg["reference footfalls"]).mean())})
+    return rows, pd.DataFrame(out)
+
+
+def oracle_summary(table: pd.DataFrame, limit: float = 0.5) -> str:
+    """Table 24e in words, at its longest gap: the largest oracle against the goal's ratio, what a single real
+    stretch and the mean of the candidates do to the error and the footfalls, and the model's and blend's ratios."""
+    g = table.gap.max()
+    t = table[table.gap == g].set_index("method")
+    big = max((m for m in t.index if t.loc[m, "oracle"]), key=lambda m: int(m.split()[2]))
+    o = t.loc[big]
+    col = f"against {limit:g}x"
+    say = {"above": f"even it misses {limit:g}x (the interval's lower end lies above): no choice among these "
+                    "stretches reaches the goal at this gap",
+           "below": f"it would meet {limit:g}x (the interval's upper end lies below): the stretches hold the answer, "
+                    "and choosing among them without the truth is the lead",
+           UNDECIDED: f"its interval straddles {limit:g}x: undecided"}.get(o[col], f"{o[col]}")
+
+    def r(m):
+        return f"{t.loc[m, 'ratio']:.3f} (n={int(t.loc[m, 'n'])})"
+
+    mean = t.loc[MEAN_STRETCHES]
+    parts = [f"At {g} frames the {big.replace(' (oracle)', '')}, picked with the truth in hand, scores {o.ratio:.3f} "
+             f"of SLERP's error (95% interval {o.lo:.3f} to {o.hi:.3f}, n={int(o.n)}, {int(o.trials)} trials): {say}.",
+             f"The lowest-cost stretch alone takes {t.loc[ONE_STRETCH, 'footfalls']:.1f} footfalls against the "
+             f"reference's {o['reference footfalls']:.1f} and scores {r(ONE_STRETCH)}; the mean of "
+             f"{int(mean.stretches)} stretches, as the blend uses them, takes {mean.footfalls:.1f} and scores "
+             f"{r(MEAN_STRETCHES)}."]
+    others = [m for m in ("walk-mix", BLEND) if m in t.index]
+    if others:
+        parts.append("On the same placements: " + ", ".join(f"{m} {r(m)}" for m in others) + ".")
+    return " ".join(parts)
 
 
 def choice(summary: pd.DataFrame, gap: int, default: str) -> str:
@@ -361,7 +553,7 @@ MATCH_KS = (4, 8, 16, 32)  # candidates averaged (8 was the largest of (4, 8) an
 BLEND_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # 0: the in-betweener alone, 1: matching alone
 
 
-SETTINGS = ("ks", "weights", "pieces", "strengths", "reversal")
+SETTINGS = ("ks", "weights", "pieces", "strengths", "reversal", "oracle_ks")
 
 
 def _matching_entries(mix: dict) -> dict:
@@ -385,6 +577,16 @@ def match_settings(mix: dict) -> tuple[tuple[int, ...], tuple[float, ...]]:
     if not weights or any(not 0.0 <= w <= 1.0 for w in weights):
         raise ValueError(f"mix.matching.weights must lie in [0, 1], got {list(weights)}")
     return ks, weights
+
+
+def oracle_settings(mix: dict) -> tuple[int, ...]:
+    """Table 24e's oracle sizes from a profile's `mix.matching.oracle_ks` (ORACLE_KS where absent): the smoke
+    profile bends fewer candidates."""
+    ks = _matching_entries(mix).get("oracle_ks", ORACLE_KS)
+    if not isinstance(ks, (list, tuple)) or not ks or any(isinstance(k, bool) or not isinstance(k, int) or k < 1
+                                                            for k in ks):
+        raise ValueError(f"mix.matching.oracle_ks must be a list of integers >= 1, got {ks!r}")
+    return tuple(sorted(set(ks)))
 
 
 def match_database(view: Dataset) -> MotionDatabase:

@@ -240,7 +240,7 @@ def mix_specs() -> list[Number]:
                 out.append(Number(f"abl_{ms}_{cs}_{tag}_{p}", ablation, {"model": model, "calibration": cal},
                                   f"{p}, {ts}", ".3f",
                                   f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= {MIX_ABLATION_FROM_S:g} s"))
-    return out + recipe_specs() + valset_specs() + footfall_specs() + fit_specs() + matching_specs()
+    return out + recipe_specs() + valset_specs() + oracle_specs() + footfall_specs() + fit_specs() + matching_specs()
 
 
 # the paper profile's walk-mix ablations trained with three seeds
@@ -294,6 +294,38 @@ def valset_specs() -> list[Number]:
                            f"{ts}: validation placements, gap {g}, {p}"),
                     Number(f"valset_{tag}_{g}_{p}_share", sets, {"test set": ts}, f"{g} {p} share", ".0%",
                            f"{ts}: share of the validation placements, gap {g}, {p}")]
+    return out
+
+
+def oracle_specs() -> list[Number]:
+    """Notebook 42's Table 24e at 1, 2 and 4 s (30, 60 and 120 frames at 30 fps), for the paper profile's oracle
+    sizes (longgaps.ORACLE_KS): each option's ratio to SLERP; the largest oracle's, the single stretches' and the
+    mean's intervals and verdicts against the goal's 0.5x; footfalls; the candidates each oracle picks among."""
+    from .longgaps import ANY_STRETCH, BLEND, MEAN_STRETCHES, ONE_STRETCH, ORACLE_KS, oracle_name
+
+    t, out = _file("table_mix_stretch_oracle"), []
+    oracles = {f"oracle{k}": oracle_name(k) for k in ORACLE_KS}
+    largest = f"oracle{max(ORACLE_KS)}"
+    options = {**oracles, "one": ONE_STRETCH, "any": ANY_STRETCH, "mean": MEAN_STRETCHES, "mix": "walk-mix",
+               "blend": BLEND}
+    for g in (30, 60, 120):
+        for tag, m in options.items():
+            row = {"gap": g, "method": m}
+            out.append(Number(f"oracle{g}_{tag}_ratio", t, row, "ratio", ".3f", f"{m}: ratio to SLERP, gap {g}, "
+                              "validation"))
+            if tag in (largest, "one", "any", "mean"):
+                out += [Number(f"oracle{g}_{tag}_{c}", t, row, c, ".3f", f"{m}: {c}, gap {g}") for c in ("lo", "hi")]
+                out.append(Number(f"oracle{g}_{tag}_verdict", t, row, "against 0.5x", "text",
+                                  f"{m}: the interval against 0.5x, gap {g}"))
+            if tag in (largest, "one", "mean"):
+                out.append(Number(f"oracle{g}_{tag}_feet", t, row, "footfalls", ".1f", f"{m}: footfalls, gap {g}"))
+            if tag in oracles:
+                out.append(Number(f"oracle{g}_{tag}_stretches", t, row, "stretches", "d",
+                                  f"{m}: the candidates it picks among, gap {g}"))
+        out += [Number(f"oracle{g}_reference_feet", t, {"gap": g, "method": "SLERP"}, "reference footfalls", ".1f",
+                       f"the reference's footfalls, gap {g}"),
+                Number(f"oracle{g}_n", t, {"gap": g, "method": "SLERP"}, "n", "d", f"placements, gap {g}"),
+                Number(f"oracle{g}_trials", t, {"gap": g, "method": "SLERP"}, "trials", "d", f"trials, gap {g}")]
     return out
 
 

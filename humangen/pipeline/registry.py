@@ -256,6 +256,17 @@ _add("table_mix_validation_sets", "table", MIX, "42_walk_mix", "Whose validation
      "per test set of the validation trials (each CMU subject alone, the Bandai styles together) its trials and, "
      "per long gap (frames at 30 fps) and protocol, its placements and their share of that gap's and protocol's. "
      "No fill is run.", "Table 24d")
+_add("table_mix_stretch_oracle", "table", MIX, "42_walk_mix", "Could a fill that copies real walking reach the "
+     "long-gap goal? On the validation placements of Table 24, per gap (frames at 30 fps): SLERP, the walk-mix model "
+     "alone and its blend with matching (Tables 26a-26e), matching's mean of its k candidates as the blend uses it, "
+     "the lowest-cost candidate bent to the keyframes alone (a real stretch of walking, read from the other "
+     "training trials), one candidate at random (the mean over the candidates), and an oracle: of the K lowest-cost "
+     "candidates the one nearest the reference, which reads the truth, so a bound on choosing among real stretches "
+     "and never a fill. Per option: n placements (both protocols), trials, the mean joint position error (cm; the "
+     "mean of the two protocols' means), its ratio to SLERP's with that ratio's 95% interval over trials (lo, hi), "
+     "the interval against the long-gap goal's 0.5x (above: its lower end above; below: its upper end below; "
+     "undecided; too few: under the goals' placements per protocol or trials) and the footfalls in the gap (a foot "
+     "joint below {threshold:g} cm over the reference's floor) against the reference's.", "Table 24e")
 _add("fig23_mix_long_gaps", "figure", MIX, "42_walk_mix", "Where the error of a gap lies, on the {model} model's "
      "validation trials: mean joint position error (solid) and the root's horizontal error (dashed) against the "
      "position in the gap, SLERP grey, the model green and each ablation of Table 16, motion matching and its "

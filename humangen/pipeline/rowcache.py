@@ -145,7 +145,8 @@ class RowCache:
         # and 4 s): read as integers, a table of them would print otherwise than a computed one
         floats = {c: float for c in ("gap_s", *E.METRICS)}
         rows = pd.read_csv(data, dtype={**STR_COLUMNS, **floats}, keep_default_na=False, na_values=[""])
-        rows["subject"] = rows["subject"].fillna("")
+        if "subject" in rows:
+            rows["subject"] = rows["subject"].fillna("")
         os.utime(rec)  # read by this run: prune() keeps it
         return rows
 
@@ -171,6 +172,20 @@ class RowCache:
                         f.unlink()
                         gone.append(f.name)
         return gone
+
+
+def cached(store: str | Path | None, m: dict | None, compute) -> pd.DataFrame:
+    """Rows that are not evaluate()'s (an analysis over placements, e.g. longgaps.stretch_oracle's) kept the same
+    way: those of material m (its "method" names the files) read from the store, else compute() stored under m.
+    store or m None: computed, nothing kept; HUMANGEN_ROWS_REFRESH=1: computed again and replaced."""
+    if store is None or m is None:
+        return compute()
+    cache = RowCache(store)
+    rows = None if os.environ.get(REFRESH) == "1" else cache.get(m)
+    if rows is None:
+        rows = compute()
+        cache.put(m, rows)
+    return rows
 
 
 def evaluate(ds, methods: dict, gaps, protocol: str = "keyframes", stride_scale: float = 1.0,

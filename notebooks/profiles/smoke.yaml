@@ -35,7 +35,7 @@ mix:
   # motion matching's validation grid (notebook 42; the paper profile's: humangen.pipeline.longgaps MATCH_KS and
   # BLEND_WEIGHTS, SPLIT_PIECES, humangen.agreement STRENGTHS): one k, three weights, one way to cut, one pull, so
   # CI's cold run of the notebook stays short
-  matching: {ks: [8], weights: [0.0, 0.5, 1.0], pieces: [4], strengths: [1.0]}
+  matching: {ks: [8], weights: [0.0, 0.5, 1.0], pieces: [4], strengths: [1.0], oracle_ks: [4, 16]}
   # notebook 42's gaps placed more sparsely than the evaluation's (the paper profile: the evaluation's)
   stride_scale: 48.0
 # claims (notebook 43): each sweep of the paper profile's, one or two settings, seconds each
