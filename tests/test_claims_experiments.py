@@ -7,7 +7,7 @@ import torch
 from humangen import evaluation as E
 from humangen.datasets import load_dataset
 from humangen.features import Normalizer
-from humangen.pipeline import claims, longgaps, modelstore
+from humangen.pipeline import claims, longgaps, modelstore, placements
 from humangen.pipeline.profiles import resolve
 
 
@@ -87,50 +87,82 @@ def test_validation_sets_count_each_sets_placements_and_their_share():
         alone = longgaps.validation_view(mix, own)  # the set's trials scored by themselves
         assert t.loc[s, "trials"] == len(own)
         for p, context in E.PROTOCOLS.items():
-            assert t.loc[s, f"30 {p}"] == sum(1 for _ in longgaps._placements(alone, 30, context))
+            assert t.loc[s, f"30 {p}"] == sum(1 for _ in placements.placements(alone, 30, context))
     assert (t["30 keyframes"] > 0).all() and t["30 keyframes share"].sum() == pytest.approx(1.0)
     assert (t[f"{never} context"] == 0).all() and t[f"{never} context share"].isna().all()
 
 
 def test_stretch_oracle_bounds_choosing_among_the_candidates_it_bends(tmp_path, monkeypatch):
     from humangen.matching import MatchFill
+    from humangen.pipeline import placements as P
 
     mix = load_dataset("walk-mix", sources=["cmu"])
     view = longgaps.validation_view(mix, [t.id for t in mix.spec.trials if t.subject == "06"])
     db = longgaps.match_database(view)
     # the first candidate alone and the mean of 4, also passed in as fills: the oracle's options must agree with them
     fills = {p: {"k=1": MatchFill(db, k=1), "k=4": MatchFill(db, k=4)} for p in E.PROTOCOLS}
-    rows, t = longgaps.stretch_oracle(view, db, [30], 4, fills, oracle_ks=(2, 4), feet=mix.spec.feet, n_boot=50,
+    seen = []  # every candidate's error, per placement, in the order the oracle bends them
+    real = P.oracle_options
+
+    def spy(sc, named, ranked, ks, threshold):
+        got = real(sc, named, ranked, ks, threshold)
+        errs = []
+        for i in range(ks[-1]):
+            ranked.pick = i
+            errs.append(float(sc.error(sc.positions(ranked(sc.seen, [(sc.a, sc.b)]))).mean()))
+        seen.append(errs)
+        return got
+
+    monkeypatch.setattr(P, "oracle_options", spy)
+    rows, t = longgaps.stretch_oracle(view, db, [30], 4, fills, oracle_ks=(1, 2, 4), feet=mix.spec.feet, n_boot=50,
                                       store=tmp_path)
-    assert len(list((tmp_path / "rows").glob("stretch-oracle-*.csv.gz"))) == 1
-    # a second run reads the rows back (no placement is filled again) and gives the same table
+    monkeypatch.setattr(P, "oracle_options", real)
+    stored = list((tmp_path / "rows").glob("stretch-oracle-*.csv.gz"))
+    assert len(stored) == 1
+    wide = rows.pivot_table(index=["protocol", "trial", "a"], columns="method", values="pos_cm", sort=False)
+    assert len(wide) == len(seen) == sum(1 for p, c in E.PROTOCOLS.items() for _ in P.placements(view, 30, c)) > 0
+    np.testing.assert_allclose(wide[P.ONE_STRETCH], wide["k=1"], rtol=1e-12)
+    np.testing.assert_allclose(wide[P.oracle_name(1)], wide["k=1"], rtol=1e-12)
+    np.testing.assert_allclose(wide[P.MEAN_STRETCHES], wide["k=4"], rtol=1e-12)
+    errs = np.array(seen)  # (placements, 4)
+    for k in (1, 2, 4):  # each oracle is the least of the first k candidates' errors
+        np.testing.assert_allclose(wide[P.oracle_name(k)], errs[:, :k].min(1), rtol=1e-12)
+    np.testing.assert_allclose(wide[P.any_name(4)], errs.mean(1), rtol=1e-12)
+    assert errs[:, 0].min() < errs[:, 0].max() and (errs.std(1) > 0).all()  # different stretches, not one repeated
+    t = t.set_index("method")
+    assert t.loc["SLERP", "ratio"] == 1.0 and t.loc["SLERP", "against 0.5x"] == "plain"
+    assert t["oracle"].sum() == 3 and t.loc[P.oracle_name(4), "stretches"] == 4
+    assert t.loc[P.oracle_name(4), "against best oracle"] == "plain" and t.loc[P.oracle_name(4), "/ best oracle"] == 1
+    assert t.loc[P.MEAN_STRETCHES, "stretches"] == 4 and t.loc[P.any_name(4), "stretches"] == 4
+    for name, r in t.drop(index="SLERP").iterrows():  # the verdict follows the interval, unless too few decide
+        v = r["against 0.5x"]
+        assert v.startswith("too few") or v == ("above" if r.lo > 0.5 else "below" if r.hi < 0.5 else "undecided")
+    summary = longgaps.oracle_summary(t.reset_index())
+    assert summary.startswith(f"At 30 frames the best of 4 stretches, picked with the truth in hand, scores "
+                              f"{t.loc[P.oracle_name(4), 'ratio']:.3f}")
+    # a second run reads the rows back (no placement is filled again) and gives the same rows and table
     def never(*args):
         raise AssertionError("the stored rows were not read")
 
-    monkeypatch.setattr(longgaps, "_oracle_options", never)
-    _, again = longgaps.stretch_oracle(view, db, [30], 4, fills, oracle_ks=(2, 4), feet=mix.spec.feet, n_boot=50,
-                                       store=tmp_path)
-    pd.testing.assert_frame_equal(again, t)
-    wide = rows.pivot_table(index=["protocol", "trial", "a"], columns="method", values="pos_cm")
-    assert len(wide) == sum(1 for p, c in E.PROTOCOLS.items() for _ in longgaps._placements(view, 30, c)) > 0
-    np.testing.assert_allclose(wide[longgaps.ONE_STRETCH], wide["k=1"], rtol=1e-12)
-    np.testing.assert_allclose(wide[longgaps.MEAN_STRETCHES], wide["k=4"], rtol=1e-12)
-    best2, best4 = wide[longgaps.oracle_name(2)], wide[longgaps.oracle_name(4)]
-    assert (best4 <= best2).all() and (best2 <= wide[longgaps.ONE_STRETCH]).all()
-    assert (best4 <= wide[longgaps.ANY_STRETCH]).all() and (best4 < wide["SLERP"]).any()
-    t = t.set_index("method")
-    assert t.loc["SLERP", "ratio"] == 1.0 and t.loc["SLERP", "against 0.5x"] == "plain"
-    assert t["oracle"].sum() == 2 and t.loc[longgaps.oracle_name(4), "stretches"] == 4
-    assert t.loc[longgaps.MEAN_STRETCHES, "stretches"] == 4 and t.loc[longgaps.ANY_STRETCH, "stretches"] == 4
-    assert (t.drop(index="SLERP")["against 0.5x"].isin(["above", "below", "undecided"])
-            | t.drop(index="SLERP")["against 0.5x"].str.startswith("too few")).all()
-    assert (t.lo <= t.hi).all()
-    assert longgaps.oracle_name(4).replace(" (oracle)", "") in longgaps.oracle_summary(t.reset_index())
+    monkeypatch.setattr(P, "oracle_options", never)
+    again_rows, again = longgaps.stretch_oracle(view, db, [30], 4, fills, oracle_ks=(1, 2, 4), feet=mix.spec.feet,
+                                                n_boot=50, store=tmp_path)
+    pd.testing.assert_frame_equal(again.set_index("method"), t)
+    pd.testing.assert_frame_equal(again_rows, rows, check_dtype=False)
+    # what the rows are computed from is in their key: another threshold is computed again and stored beside
+    monkeypatch.setattr(P, "oracle_options", real)
+    longgaps.stretch_oracle(view, db, [30], 4, fills, oracle_ks=(1, 2, 4), feet=mix.spec.feet, threshold=3.0,
+                            n_boot=50, store=tmp_path)
+    assert len(list((tmp_path / "rows").glob("stretch-oracle-*.csv.gz"))) == 2
     for bad in (0, True, 2.0):
         with pytest.raises(ValueError, match="k must be an integer"):
             longgaps.stretch_oracle(view, db, [30], bad)
-    with pytest.raises(ValueError, match="oracle_ks"):
-        longgaps.stretch_oracle(view, db, [30], 4, oracle_ks=(0, 2))
+    for bad in ((0, 2), (2.5,), ()):
+        with pytest.raises(ValueError, match="oracle_ks"):
+            longgaps.stretch_oracle(view, db, [30], 4, oracle_ks=bad)
+    with pytest.raises(ValueError, match=r"06_\d+, gap 30 at frame \d+: motion matching: the database offers \d+ "
+                                         r"candidates, and 10000000 were asked for"):
+        longgaps.stretch_oracle(view, db, [30], 4, oracle_ks=(10 ** 7,))
     assert longgaps.oracle_settings({}) == longgaps.ORACLE_KS
     assert longgaps.oracle_settings({"matching": {"oracle_ks": [16, 4, 16]}}) == (4, 16)
     for bad in ([], [0], [True], "16", [2.5]):
@@ -140,8 +172,8 @@ def test_stretch_oracle_bounds_choosing_among_the_candidates_it_bends(tmp_path, 
 
 def test_footfalls_count_contacts_begun():
     h = np.array([[5.0], [1.0], [1.0], [4.0], [0.5], [6.0]])  # down at frames 1 and 4
-    assert longgaps._footfalls(h, 2.5) == 2
-    assert longgaps._footfalls(np.full((5, 2), 0.1), 2.5) == 0  # always down: no new contact
+    assert placements.footfalls(h, 2.5) == 2
+    assert placements.footfalls(np.full((5, 2), 0.1), 2.5) == 0  # always down: no new contact
 
 
 def _recipe_summary(means: dict) -> pd.DataFrame:

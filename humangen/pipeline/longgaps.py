@@ -14,6 +14,7 @@ from .. import evaluation as E
 from ..datasets import Dataset
 from ..fills import fill_slerp
 from ..matching import BlendFill, MatchFill, Memo, MotionDatabase, SplitFill
+from .placements import placements, scored_placements
 from .tables import history_frame
 
 
@@ -29,14 +30,6 @@ def validation_view(ds: Dataset, val_ids) -> Dataset:
     return dataclasses.replace(ds, spec=spec, motions={t.id: ds.motions[t.id] for t in keep}, _split={})
 
 
-def _placements(view: Dataset, gap: int, context: int):
-    """(trial, a, b) end to end over every scored trial: keyframes a and b = a + gap + 1, context frames before a."""
-    for t in view.test_ids:
-        n = view.motions[t].n_frames
-        for a in range(context - 1, n - gap - 1, gap + 1):
-            yield t, a, a + gap + 1
-
-
 def validation_sets(view: Dataset, gaps) -> pd.DataFrame:
     """Who the validation placements of Tables 24 and 24b belong to: per test set (tables.test_set: each CMU
     subject alone, Bandai's styles together) its scored trials (those too short for any gap too) and, per gap
@@ -49,65 +42,12 @@ def validation_sets(view: Dataset, gaps) -> pd.DataFrame:
     rows = {s: {"test set": s, "trials": sum(v == s for v in sets.values())} for s in dict.fromkeys(sets.values())}
     for g in gaps:
         for p, context in E.PROTOCOLS.items():
-            placed = [sets[t] for t, _, _ in _placements(view, g, context)]
+            placed = [sets[t] for t, _, _ in placements(view, g, context)]
             for s, r in rows.items():
                 n = placed.count(s)
                 r[f"{g} {p}"] = n
                 r[f"{g} {p} share"] = n / len(placed) if placed else np.nan
     return pd.DataFrame(list(rows.values()))
-
-
-def _footfalls(h: np.ndarray, threshold: float) -> int:
-    """Contacts begun in a stretch of foot heights (T, feet): a frame below threshold after one above it."""
-    down = h < threshold
-    return int((down[1:] & ~down[:-1]).sum())
-
-
-@dataclasses.dataclass
-class _Scored:
-    """One validation placement as diagnose and stretch_oracle score it: the protocol's view of it (seen), the
-    keyframes a and b in it, the reference's joint positions in the gap (gap, J, 3) and root (gap, 3) in cm, and
-    what footfalls need (foot joints, up axis, the reference's floor per foot, cm)."""
-
-    trial: str
-    a0: int
-    seen: object
-    a: int
-    b: int
-    pref: np.ndarray
-    rref: np.ndarray
-    horiz: list
-    fj: list
-    up: int
-    floor: np.ndarray | None
-    unit: float
-
-    def positions(self, out) -> np.ndarray:
-        """A fill's joint positions in the gap (gap, J, 3), cm."""
-        return out.positions()[self.a + 1:self.b] * self.unit
-
-    def error(self, p: np.ndarray) -> np.ndarray:
-        """(gap,) mean joint position error per frame, cm."""
-        return np.linalg.norm(p - self.pref, axis=-1).mean(axis=1)
-
-    def footfalls(self, p: np.ndarray, threshold: float) -> int | None:
-        return _footfalls(p[:, self.fj, self.up] - self.floor, threshold) if self.fj else None
-
-
-def _scored_placements(view: Dataset, gap: int, protocol: str, feet):
-    """_Scored for every placement of _placements, in its order."""
-    context = E.PROTOCOLS[protocol]
-    floors: dict = {}
-    for t, a0, b0 in _placements(view, gap, context):
-        full = view.motions[t]
-        unit, up = full.skeleton.unit_cm, full.up_axis
-        fj = full.skeleton.index(list(feet)) if feet else []
-        if fj and t not in floors:  # the reference's own floor, over the whole trial
-            floors[t] = (full.positions()[:, fj, up] * unit).min(axis=0)
-        ref = full[a0 - context + 1:b0 + 1]  # all the protocol may read, and the gap
-        a, b = context - 1, context + gap
-        yield _Scored(t, a0, E.visible(ref, E.Window(t, a, b, context)), a, b, ref.positions()[a + 1:b] * unit,
-                      ref.root_pos[a + 1:b] * unit, [k for k in range(3) if k != up], fj, up, floors.get(t), unit)
 
 
 def diagnose(view: Dataset, fills: dict, gap: int, protocol: str, feet, bins: int = 8,
@@ -123,7 +63,7 @@ def diagnose(view: Dataset, fills: dict, gap: int, protocol: str, feet, bins: in
     prof_acc: dict = {}
     rows = {m: {"err": [], "root": [], "steps": [], "ref_steps": []} for m in methods}
     pos_bin = np.minimum((np.arange(gap) / max(gap - 1, 1) * bins).astype(int), bins - 1)
-    for sc in _scored_placements(view, gap, protocol, feet):
+    for sc in scored_placements(view, gap, protocol, feet):
         for name, f in methods.items():
             out = f(sc.seen, [(sc.a, sc.b)], root="lerp") if name == "SLERP" else f(sc.seen, [(sc.a, sc.b)])
             p = sc.positions(out)
@@ -167,118 +107,80 @@ def long_gap_tables(view: Dataset, fills: dict, gaps, feet, bins: int = 8) -> tu
 
 
 # Table 24e: the candidates an oracle picks among (the largest: how many are bent per placement); in the run of
-# 2026-12-24 the best of 32 at 4 s still fell with more, so the grid goes on to where it flattens
+# 2026-12-24 the best of 32 at 4 s still fell with more, so the grid goes on to where it flattens. The book reads
+# these sizes' numbers (numbers.oracle_specs): another grid leaves its sentences "not in this run".
 ORACLE_KS = (4, 16, 64, 256)
-ONE_STRETCH, ANY_STRETCH = "one stretch, lowest cost", "one stretch at random"
-MEAN_STRETCHES = "mean of the stretches (matching)"
-
-
-def oracle_name(k: int) -> str:
-    return f"best of {k} stretches (oracle)"
-
-
-class _Ranked(MatchFill):
-    """Motion matching bending one of its k lowest-cost candidates alone (`pick`: 0 is the lowest) instead of
-    averaging them; the search runs once per gap, whichever candidate is then picked."""
-
-    def __init__(self, db: MotionDatabase, k: int):
-        super().__init__(db, k=k)
-        self.pick, self._found = 0, (None, None)
-
-    def candidates(self, qa, qb, va, disp, turn, length: float) -> list[tuple[int, int]]:
-        key = (qa.tobytes(), qb.tobytes(), None if va is None else va.tobytes(), disp.tobytes(), float(turn), length)
-        if self._found[0] != key:
-            self._found = (key, super().candidates(qa, qb, va, disp, turn, length))
-        found = self._found[1]
-        return [found[min(self.pick, len(found) - 1)]]
-
-
-def _oracle_options(sc: _Scored, named: dict, ranked: _Ranked, ks, threshold: float) -> dict:
-    """stretch_oracle's options at one placement: name -> {pos_cm, footfalls, reference footfalls}; named: the
-    fills (None: SLERP), then ranked's max(ks) candidates one at a time."""
-    ref = sc.footfalls(sc.pref, threshold)
-
-    def scored(out) -> dict:
-        pos = sc.positions(out)
-        return {"pos_cm": float(sc.error(pos).mean()), "footfalls": sc.footfalls(pos, threshold),
-                "reference footfalls": ref}
-
-    gap = [(sc.a, sc.b)]
-    got = {name: scored(fill_slerp(sc.seen, gap, root="lerp") if f is None else f(sc.seen, gap))
-           for name, f in named.items()}
-    cands = []
-    for i in range(ks[-1]):
-        ranked.pick = i
-        cands.append(scored(ranked(sc.seen, gap)))
-    err = np.array([c["pos_cm"] for c in cands])
-    got[ONE_STRETCH] = cands[0]
-    got[ANY_STRETCH] = {"pos_cm": float(err.mean()), "reference footfalls": ref,
-                        "footfalls": float(np.mean([c["footfalls"] for c in cands])) if sc.fj else None}
-    for K in ks:
-        got[oracle_name(K)] = cands[int(np.argmin(err[:K]))]
-    return got
 
 
 def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict | None = None,
                    oracle_ks=ORACLE_KS, feet=(), threshold: float = 2.5, limit: float = 0.5, n_boot: int = 1000,
                    seed: int = 0, store=None) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """How far choosing among real stretches of walking could go (Table 24e), on the validation placements of
+    """How far choosing one real stretch of walking could go (Table 24e), on the validation placements of
     diagnose: per placement, motion matching's max(oracle_ks) lowest-cost candidates each bent to the keyframes
-    alone, scored against the reference. Options: SLERP; fills (protocol -> name -> fill; e.g. the model and the
-    blend); matching's mean of k candidates (MEAN_STRETCHES, as the blend uses it); the lowest-cost candidate
-    alone (a real stretch, no truth read); one of the candidates at random (the mean over them of the error and the
-    footfalls); and, per K of oracle_ks, the candidate of the K lowest-cost ones nearest the reference: an oracle,
-    it reads the truth, so a bound on choosing among real stretches, never a fill.
+    alone (humangen.pipeline.placements), scored against the reference. Options: SLERP; fills (protocol -> name ->
+    fill; e.g. the model and the blend); matching's mean of k candidates (MEAN_STRETCHES, as the blend uses it);
+    the lowest-cost candidate alone (a real stretch, no truth read); the expected error of one of the candidates
+    drawn at random (their mean); and, per K of oracle_ks, the candidate of the K lowest-cost ones nearest the
+    reference: an oracle, it reads the truth, so a bound on picking one of those stretches, never a fill (a mean or
+    a blend of them is not bounded by it).
 
-    Returns (rows, table). rows: per option and placement (protocol, trial, a, gap) its mean joint position error
-    pos_cm and footfalls (diagnose's count) beside the reference's. table: per gap and option, the stretches it
-    reads (k, 1, the largest K, K), `oracle`, n placements (both protocols), trials, the error (the mean of the two
-    protocols' means, cm), its ratio to SLERP's and that ratio's 95% interval over trials (lo, hi; _evidence
-    against SLERP, seeded), the interval against `limit` (the long-gap goal's ratio): `above` when its lower end is
-    above, `below` when its upper end is below, else `undecided` (_evidence's `too few` where it says so), and mean
-    footfalls beside the reference's. store: the rows are kept there (rowcache.cached) under a digest of all they
-    are computed from, so a run with the same data, fills and code reads them back instead of bending every
-    candidate again."""
-    from . import modelstore, rowcache
+    Returns (rows, table). rows: per option and placement (protocol, trial, subject, a, gap) its mean joint
+    position error pos_cm and footfalls (diagnose's count) beside the reference's. table: per gap and option, the
+    stretches it reads of its own (blank for SLERP and the fills), `oracle`, n placements (both protocols),
+    trials, the error (the mean of the two protocols' means, cm), its ratio to SLERP's and that ratio's paired 95%
+    interval over trials (lo, hi; _evidence against SLERP, seeded), the interval against `limit` (the long-gap
+    goal's ratio): `above` when its lower end is above, `below` when its upper end is below, else `undecided`
+    (_evidence's `too few` where it says so; `plain` for SLERP itself); the same against the largest oracle (its
+    error over the oracle's, the paired interval, and _evidence's verdict: `lower`, `higher`, `undecided`, `too
+    few`, `plain` for the oracle itself); and mean footfalls beside the reference's.
+
+    store: the rows are kept there (rowcache.cached) under a digest of all they are computed from (the
+    candidates' and fills' keys, the data, trials, gaps, feet, threshold and the code of
+    humangen.pipeline.placements and what it imports), so a run with the same ones reads them back instead of
+    bending every candidate again; a fill of a kind the row cache cannot key leaves them uncached (a warning)."""
+    import warnings
+
+    from . import modelstore, placements as P, rowcache
     from .. import paths
     from ..summaries import TOO_FEW
 
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
         raise ValueError(f"stretch_oracle: k must be an integer >= 1, got {k!r}")
-    ks = sorted({int(x) for x in oracle_ks})
-    if not ks or ks[0] < 1:
-        raise ValueError(f"stretch_oracle: oracle_ks must be integers >= 1, got {list(oracle_ks)}")
-    ranked, mean_k = _Ranked(db, ks[-1]), MatchFill(db, k=k)
+    ks = list(oracle_settings({"matching": {"oracle_ks": list(oracle_ks)}}))
+    ranked, mean_k = P.Ranked(db, ks[-1]), MatchFill(db, k=k)
     subject = {t.id: t.subject for t in view.spec.trials}
     keys = {p: {n: rowcache.fill_key(f) for n, f in fl.items()} for p, fl in (fills or {}).items()}
-    material = None if any(None in v.values() for v in keys.values()) else {
+    unkeyed = sorted({n for v in keys.values() for n, key in v.items() if key is None})
+    if unkeyed and store is not None:
+        warnings.warn(f"stretch_oracle: the row cache cannot key the fills {unkeyed}; the rows are computed, not kept")
+    material = None if unkeyed else {
         "kind": "stretch-oracle", "method": "stretch-oracle", "candidates": rowcache.fill_key(ranked), "k": int(k),
         "oracle_ks": ks, "fills": keys, "data": modelstore.data_hash(view), "trials": list(view.test_ids),
         "gaps": [int(g) for g in gaps], "feet": list(feet), "threshold": float(threshold),
-        "code": modelstore.fingerprint_of(("humangen.pipeline.longgaps",), paths.ROOT,
+        "code": modelstore.fingerprint_of(("humangen.pipeline.placements",), paths.ROOT,
                                           exclude=("humangen.viz", "humangen.io"))}
 
     def compute() -> pd.DataFrame:
         rows = []
         for g in gaps:
             for p in E.PROTOCOLS:
-                named = {"SLERP": None, **(fills or {}).get(p, {}), MEAN_STRETCHES: mean_k}
-                for sc in _scored_placements(view, g, p, feet):
+                named = {"SLERP": None, **(fills or {}).get(p, {}), P.MEAN_STRETCHES: mean_k}
+                for sc in P.scored_placements(view, g, p, feet):
                     where = {"protocol": p, "trial": sc.trial, "subject": subject[sc.trial], "a": sc.a0, "gap": g}
-                    rows += [{"method": m, **where, **r} for m, r in _oracle_options(sc, named, ranked, ks,
-                                                                                   threshold).items()]
+                    got = P.oracle_options(sc, named, ranked, ks, threshold)
+                    rows += [{"method": m, **where, **r} for m, r in got.items()]
         return pd.DataFrame(rows)
 
     rows = rowcache.cached(store, material, compute)
-    reads = {MEAN_STRETCHES: k, ONE_STRETCH: 1, ANY_STRETCH: ks[-1], **{oracle_name(K): K for K in ks}}
-    slerp = _mean_cm(rows[rows.method == "SLERP"])
+    reads = {P.MEAN_STRETCHES: k, P.ONE_STRETCH: 1, P.any_name(ks[-1]): ks[-1], **{P.oracle_name(K): K for K in ks}}
+    best = P.oracle_name(ks[-1])
+    cms = {name: _mean_cm(d) for name, d in rows.groupby("method", sort=False)}
     out = []
-    for name in rows.method.unique():
-        d = rows[rows.method == name]
-        cm = _mean_cm(d)
+    for name, cm in cms.items():
         ev = _evidence(rows, name, "SLERP", n_boot, seed).set_index("gap")
+        vs = _evidence(rows, name, best, n_boot, seed).set_index("gap")
         for g, v in cm.items():
-            e = ev.loc[g]
+            e, w = ev.loc[g], vs.loc[g]
             lo, hi = float(e["lo"]), float(e["hi"])
             if name == "SLERP":
                 against = PLAIN
@@ -286,10 +188,12 @@ def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict 
                 against = e["evidence"]
             else:
                 against = "above" if lo > limit else "below" if hi < limit else UNDECIDED
-            dg = d[d.gap == g]
+            dg = rows[(rows.method == name) & (rows.gap == g)]
             out.append({"gap": g, "method": name, "stretches": reads.get(name, ""),
                         "oracle": name.endswith("(oracle)"), "n": len(dg), "trials": int(e["trials"]), "cm": float(v),
-                        "ratio": float(v / slerp[g]), "lo": lo, "hi": hi, f"against {limit:g}x": against,
+                        "ratio": float(v / cms["SLERP"][g]), "lo": lo, "hi": hi, f"against {limit:g}x": against,
+                        "/ best oracle": float(v / cms[best][g]), "best oracle lo": float(w["lo"]),
+                        "best oracle hi": float(w["hi"]), "against best oracle": w["evidence"],
                         "footfalls": float(pd.to_numeric(dg["footfalls"]).mean()),
                         "reference footfalls": float(pd.to_numeric(dg["reference footfalls"]).mean())})
     return rows, pd.DataFrame(out)
@@ -297,17 +201,21 @@ def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict 
 
 def oracle_summary(table: pd.DataFrame, limit: float = 0.5) -> str:
     """Table 24e in words, at its longest gap: the largest oracle against the goal's ratio, what a single real
-    stretch and the mean of the candidates do to the error and the footfalls, and the model's and blend's ratios."""
+    stretch and the mean of the candidates do to the error and the footfalls, and the model's and blend's ratios
+    with their paired verdicts against that oracle."""
+    from .placements import MEAN_STRETCHES, ONE_STRETCH
+
     g = table.gap.max()
     t = table[table.gap == g].set_index("method")
-    big = max((m for m in t.index if t.loc[m, "oracle"]), key=lambda m: int(m.split()[2]))
+    oracles = t[t.oracle.astype(bool)]
+    big = pd.to_numeric(oracles.stretches).idxmax()
     o = t.loc[big]
-    col = f"against {limit:g}x"
-    say = {"above": f"even it misses {limit:g}x (the interval's lower end lies above): no choice among these "
-                    "stretches reaches the goal at this gap",
-           "below": f"it would meet {limit:g}x (the interval's upper end lies below): the stretches hold the answer, "
-                    "and choosing among them without the truth is the lead",
-           UNDECIDED: f"its interval straddles {limit:g}x: undecided"}.get(o[col], f"{o[col]}")
+    say = {"above": f"even it misses {limit:g}x (the interval's lower end lies above): no single stretch among "
+                    "these reaches the goal at this gap",
+           "below": f"it would meet {limit:g}x (the interval's upper end lies below): one of these stretches holds "
+                    "the answer, and picking it without the truth is the lead",
+           UNDECIDED: f"its interval straddles {limit:g}x: undecided"}.get(o[f"against {limit:g}x"],
+                                                                           o[f"against {limit:g}x"])
 
     def r(m):
         return f"{t.loc[m, 'ratio']:.3f} (n={int(t.loc[m, 'n'])})"
@@ -321,7 +229,9 @@ def oracle_summary(table: pd.DataFrame, limit: float = 0.5) -> str:
              f"{r(MEAN_STRETCHES)}."]
     others = [m for m in ("walk-mix", BLEND) if m in t.index]
     if others:
-        parts.append("On the same placements: " + ", ".join(f"{m} {r(m)}" for m in others) + ".")
+        parts.append("On the same placements, against that oracle (paired): " + "; ".join(
+            f"{m} {r(m)}, {t.loc[m, '/ best oracle']:.3f} of the oracle's error ({t.loc[m, 'best oracle lo']:.3f} to "
+            f"{t.loc[m, 'best oracle hi']:.3f}: {t.loc[m, 'against best oracle']})" for m in others) + ".")
     return " ".join(parts)
 
 

@@ -300,14 +300,16 @@ def valset_specs() -> list[Number]:
 def oracle_specs() -> list[Number]:
     """Notebook 42's Table 24e at 1, 2 and 4 s (30, 60 and 120 frames at 30 fps), for the paper profile's oracle
     sizes (longgaps.ORACLE_KS): each option's ratio to SLERP; the largest oracle's, the single stretches' and the
-    mean's intervals and verdicts against the goal's 0.5x; footfalls; the candidates each oracle picks among."""
-    from .longgaps import ANY_STRETCH, BLEND, MEAN_STRETCHES, ONE_STRETCH, ORACLE_KS, oracle_name
+    mean's intervals and verdicts against the goal's 0.5x; the model's and the blend's paired ratio to the largest
+    oracle with its interval and verdict; footfalls; the stretches each option of matching's reads."""
+    from .longgaps import BLEND, ORACLE_KS
+    from .placements import MEAN_STRETCHES, ONE_STRETCH, any_name, oracle_name
 
     t, out = _file("table_mix_stretch_oracle"), []
     oracles = {f"oracle{k}": oracle_name(k) for k in ORACLE_KS}
     largest = f"oracle{max(ORACLE_KS)}"
-    options = {**oracles, "one": ONE_STRETCH, "any": ANY_STRETCH, "mean": MEAN_STRETCHES, "mix": "walk-mix",
-               "blend": BLEND}
+    options = {**oracles, "one": ONE_STRETCH, "any": any_name(max(ORACLE_KS)), "mean": MEAN_STRETCHES,
+               "mix": "walk-mix", "blend": BLEND}
     for g in (30, 60, 120):
         for tag, m in options.items():
             row = {"gap": g, "method": m}
@@ -319,9 +321,18 @@ def oracle_specs() -> list[Number]:
                                   f"{m}: the interval against 0.5x, gap {g}"))
             if tag in (largest, "one", "mean"):
                 out.append(Number(f"oracle{g}_{tag}_feet", t, row, "footfalls", ".1f", f"{m}: footfalls, gap {g}"))
-            if tag in oracles:
+            if tag in (*oracles, "mean", "any"):
                 out.append(Number(f"oracle{g}_{tag}_stretches", t, row, "stretches", "d",
-                                  f"{m}: the candidates it picks among, gap {g}"))
+                                  f"{m}: the candidates it reads, gap {g}"))
+            if tag in ("mix", "blend"):
+                out += [Number(f"oracle{g}_{tag}_vs_best", t, row, "/ best oracle", ".3f",
+                               f"{m}: error over the largest oracle's, gap {g}"),
+                        Number(f"oracle{g}_{tag}_vs_best_lo", t, row, "best oracle lo", ".3f",
+                               f"{m}: lower end of that ratio's interval, gap {g}"),
+                        Number(f"oracle{g}_{tag}_vs_best_hi", t, row, "best oracle hi", ".3f",
+                               f"{m}: upper end of that ratio's interval, gap {g}"),
+                        Number(f"oracle{g}_{tag}_vs_best_verdict", t, row, "against best oracle", "text",
+                               f"{m}: against the largest oracle, gap {g}")]
         out += [Number(f"oracle{g}_reference_feet", t, {"gap": g, "method": "SLERP"}, "reference footfalls", ".1f",
                        f"the reference's footfalls, gap {g}"),
                 Number(f"oracle{g}_n", t, {"gap": g, "method": "SLERP"}, "n", "d", f"placements, gap {g}"),

@@ -1,0 +1,141 @@
+"""The validation placements of notebook 42's long-gap diagnosis, scored one at a time (Tables 24 and 24e): each
+placement as the protocol sees it beside the reference's gap, and, for Table 24e, motion matching's candidate
+stretches bent to the keyframes one at a time. Kept apart from humangen.pipeline.longgaps, which builds the tables,
+so that the rows Table 24e stores in the row cache are keyed by this module's code and what it imports (the
+evaluation, the fills, matching) and not by every table and caption of the report.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .. import evaluation as E
+from ..fills import fill_slerp
+from ..matching import MatchFill, MotionDatabase
+
+ONE_STRETCH = "one stretch, lowest cost"
+MEAN_STRETCHES = "mean of the stretches (matching)"
+
+
+def oracle_name(k: int) -> str:
+    return f"best of {k} stretches (oracle)"
+
+
+def any_name(k: int) -> str:
+    """The expected error of one of the k lowest-cost stretches drawn at random: their mean, not a draw."""
+    return f"one of {k} stretches at random (expected)"
+
+
+def placements(view, gap: int, context: int):
+    """(trial, a, b) end to end over every scored trial of view (a Dataset): keyframes a and b = a + gap + 1,
+    context frames before a."""
+    for t in view.test_ids:
+        n = view.motions[t].n_frames
+        for a in range(context - 1, n - gap - 1, gap + 1):
+            yield t, a, a + gap + 1
+
+
+def footfalls(h: np.ndarray, threshold: float) -> int:
+    """Contacts begun in a stretch of foot heights (T, feet): a frame below threshold after one above it."""
+    down = h < threshold
+    return int((down[1:] & ~down[:-1]).sum())
+
+
+@dataclasses.dataclass
+class Scored:
+    """One validation placement: the protocol's view of it (seen), the keyframes a and b in it, the reference's
+    joint positions in the gap (gap, J, 3) and root (gap, 3) in cm, and what footfalls need (foot joints, up axis,
+    the reference's floor per foot, cm)."""
+
+    trial: str
+    a0: int
+    seen: object
+    a: int
+    b: int
+    pref: np.ndarray
+    rref: np.ndarray
+    horiz: list
+    fj: list
+    up: int
+    floor: np.ndarray | None
+    unit: float
+
+    def positions(self, out) -> np.ndarray:
+        """A fill's joint positions in the gap (gap, J, 3), cm."""
+        return out.positions()[self.a + 1:self.b] * self.unit
+
+    def error(self, p: np.ndarray) -> np.ndarray:
+        """(gap,) mean joint position error per frame, cm."""
+        return np.linalg.norm(p - self.pref, axis=-1).mean(axis=1)
+
+    def footfalls(self, p: np.ndarray, threshold: float) -> int | None:
+        return footfalls(p[:, self.fj, self.up] - self.floor, threshold) if self.fj else None
+
+
+def scored_placements(view, gap: int, protocol: str, feet):
+    """Scored for every placement of placements(), in its order."""
+    context = E.PROTOCOLS[protocol]
+    floors: dict = {}
+    for t, a0, b0 in placements(view, gap, context):
+        full = view.motions[t]
+        unit, up = full.skeleton.unit_cm, full.up_axis
+        fj = full.skeleton.index(list(feet)) if feet else []
+        if fj and t not in floors:  # the reference's own floor, over the whole trial
+            floors[t] = (full.positions()[:, fj, up] * unit).min(axis=0)
+        ref = full[a0 - context + 1:b0 + 1]  # all the protocol may read, and the gap
+        a, b = context - 1, context + gap
+        yield Scored(t, a0, E.visible(ref, E.Window(t, a, b, context)), a, b, ref.positions()[a + 1:b] * unit,
+                     ref.root_pos[a + 1:b] * unit, [k for k in range(3) if k != up], fj, up, floors.get(t), unit)
+
+
+class Ranked(MatchFill):
+    """Motion matching bending one of its k lowest-cost candidates alone (`pick`: 0 is the lowest) instead of
+    averaging them; the search runs once per gap, whichever candidate is then picked. A pick beyond the candidates
+    the database offers is an error: repeating the last one would bias every option read from them."""
+
+    def __init__(self, db: MotionDatabase, k: int):
+        super().__init__(db, k=k)
+        self.pick, self._found = 0, (None, None)
+
+    def candidates(self, qa, qb, va, disp, turn, length: float) -> list[tuple[int, int]]:
+        key = (qa.tobytes(), qb.tobytes(), None if va is None else va.tobytes(), disp.tobytes(), float(turn), length)
+        if self._found[0] != key:
+            self._found = (key, super().candidates(qa, qb, va, disp, turn, length))
+        found = self._found[1]
+        if self.pick >= len(found):
+            raise ValueError(f"motion matching: the database offers {len(found)} candidates for a gap of "
+                             f"{length:g} database frames; candidate {self.pick + 1} was asked for")
+        return [found[self.pick]]
+
+
+def oracle_options(sc: Scored, named: dict, ranked: Ranked, ks, threshold: float) -> dict:
+    """longgaps.stretch_oracle's options at one placement: name -> {pos_cm, footfalls, reference footfalls};
+    named: the fills (None: SLERP), then ranked's max(ks) candidates one at a time (ks sorted)."""
+    ref = sc.footfalls(sc.pref, threshold)
+
+    def scored(out) -> dict:
+        pos = sc.positions(out)
+        return {"pos_cm": float(sc.error(pos).mean()), "footfalls": sc.footfalls(pos, threshold),
+                "reference footfalls": ref}
+
+    gap = [(sc.a, sc.b)]
+    got = {name: scored(fill_slerp(sc.seen, gap, root="lerp") if f is None else f(sc.seen, gap))
+           for name, f in named.items()}
+    cands = []
+    for i in range(ks[-1]):
+        ranked.pick = i
+        cands.append(scored(ranked(sc.seen, gap)))
+        if i == 0 and len(ranked._found[1]) < ks[-1]:  # the search has run: too few before bending them all
+            raise ValueError(f"{sc.trial}, gap {sc.b - sc.a - 1} at frame {sc.a0}: motion matching: the database "
+                             f"offers {len(ranked._found[1])} candidates, and {ks[-1]} were asked for")
+    err = np.array([c["pos_cm"] for c in cands])
+    if not np.isfinite(err).all():  # argmin would pick a NaN, and the mean would be NaN
+        raise ValueError(f"{sc.trial}, gap {sc.b - sc.a - 1} at frame {sc.a0}: a bent candidate's error is not "
+                         "finite")
+    got[ONE_STRETCH] = cands[0]
+    got[any_name(ks[-1])] = {"pos_cm": float(err.mean()), "reference footfalls": ref,
+                             "footfalls": float(np.mean([c["footfalls"] for c in cands])) if sc.fj else None}
+    for k in ks:
+        got[oracle_name(k)] = cands[int(np.argmin(err[:k]))]
+    return got
