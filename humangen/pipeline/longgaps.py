@@ -14,6 +14,7 @@ from .. import evaluation as E
 from ..datasets import Dataset
 from ..fills import fill_slerp
 from ..matching import BlendFill, MatchFill, Memo, MotionDatabase, SplitFill
+from . import placements as P
 from .placements import placements, scored_placements
 from .tables import history_frame
 
@@ -140,14 +141,12 @@ def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict 
     bending every candidate again; a fill of a kind the row cache cannot key leaves them uncached (a warning)."""
     import warnings
 
-    from . import modelstore, placements as P, rowcache
+    from . import modelstore, rowcache
     from .. import paths
     from ..summaries import TOO_FEW
 
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-        raise ValueError(f"stretch_oracle: k must be an integer >= 1, got {k!r}")
-    ks = list(oracle_settings({"matching": {"oracle_ks": list(oracle_ks)}}))
-    ranked, mean_k = P.Ranked(db, ks[-1]), MatchFill(db, k=k)
+    ks = list(_oracle_ks(oracle_ks, "stretch_oracle: oracle_ks"))
+    ranked, mean_k = P.Ranked(db, ks[-1]), MatchFill(db, k=k)  # MatchFill refuses a k that is no integer >= 1
     subject = {t.id: t.subject for t in view.spec.trials}
     keys = {p: {n: rowcache.fill_key(f) for n, f in fl.items()} for p, fl in (fills or {}).items()}
     unkeyed = sorted({n for v in keys.values() for n, key in v.items() if key is None})
@@ -203,8 +202,6 @@ def oracle_summary(table: pd.DataFrame, limit: float = 0.5) -> str:
     """Table 24e in words, at its longest gap: the largest oracle against the goal's ratio, what a single real
     stretch and the mean of the candidates do to the error and the footfalls, and the model's and blend's ratios
     with their paired verdicts against that oracle."""
-    from .placements import MEAN_STRETCHES, ONE_STRETCH
-
     g = table.gap.max()
     t = table[table.gap == g].set_index("method")
     oracles = t[t.oracle.astype(bool)]
@@ -220,13 +217,13 @@ def oracle_summary(table: pd.DataFrame, limit: float = 0.5) -> str:
     def r(m):
         return f"{t.loc[m, 'ratio']:.3f} (n={int(t.loc[m, 'n'])})"
 
-    mean = t.loc[MEAN_STRETCHES]
+    mean = t.loc[P.MEAN_STRETCHES]
     parts = [f"At {g} frames the {big.replace(' (oracle)', '')}, picked with the truth in hand, scores {o.ratio:.3f} "
              f"of SLERP's error (95% interval {o.lo:.3f} to {o.hi:.3f}, n={int(o.n)}, {int(o.trials)} trials): {say}.",
-             f"The lowest-cost stretch alone takes {t.loc[ONE_STRETCH, 'footfalls']:.1f} footfalls against the "
-             f"reference's {o['reference footfalls']:.1f} and scores {r(ONE_STRETCH)}; the mean of "
+             f"The lowest-cost stretch alone takes {t.loc[P.ONE_STRETCH, 'footfalls']:.1f} footfalls against the "
+             f"reference's {o['reference footfalls']:.1f} and scores {r(P.ONE_STRETCH)}; the mean of "
              f"{int(mean.stretches)} stretches, as the blend uses them, takes {mean.footfalls:.1f} and scores "
-             f"{r(MEAN_STRETCHES)}."]
+             f"{r(P.MEAN_STRETCHES)}."]
     others = [m for m in ("walk-mix", BLEND) if m in t.index]
     if others:
         parts.append("On the same placements, against that oracle (paired): " + "; ".join(
@@ -492,11 +489,15 @@ def match_settings(mix: dict) -> tuple[tuple[int, ...], tuple[float, ...]]:
 def oracle_settings(mix: dict) -> tuple[int, ...]:
     """Table 24e's oracle sizes from a profile's `mix.matching.oracle_ks` (ORACLE_KS where absent): the smoke
     profile bends fewer candidates."""
-    ks = _matching_entries(mix).get("oracle_ks", ORACLE_KS)
-    if not isinstance(ks, (list, tuple)) or not ks or any(isinstance(k, bool) or not isinstance(k, int) or k < 1
-                                                            for k in ks):
-        raise ValueError(f"mix.matching.oracle_ks must be a list of integers >= 1, got {ks!r}")
-    return tuple(sorted(set(ks)))
+    return _oracle_ks(_matching_entries(mix).get("oracle_ks", ORACLE_KS), "mix.matching.oracle_ks")
+
+
+def _oracle_ks(ks, what: str) -> tuple[int, ...]:
+    """ks sorted, each once; anything but a non-empty list of integers >= 1 is an error naming `what`."""
+    if not isinstance(ks, (list, tuple)) or not ks or any(isinstance(k, bool) or not isinstance(k, (int, np.integer))
+                                                            or k < 1 for k in ks):
+        raise ValueError(f"{what} must be a list of integers >= 1, got {ks!r}")
+    return tuple(sorted({int(k) for k in ks}))
 
 
 def match_database(view: Dataset) -> MotionDatabase:
