@@ -170,6 +170,100 @@ def test_stretch_oracle_bounds_choosing_among_the_candidates_it_bends(tmp_path, 
             longgaps.oracle_settings({"matching": {"oracle_ks": bad}})
 
 
+def _walk_placement(gap: int = 40):
+    """A placements.Scored by hand: the root walks 100 cm along +x (up is y) at a constant 90 cm height, two
+    'feet' swing about it; the keyframes are frames 0 and gap + 1."""
+    from types import SimpleNamespace
+
+    from humangen.pipeline import placements as P
+
+    t = np.arange(gap + 2, dtype=float)
+    root = np.stack([100 * t / (gap + 1), np.full_like(t, 90.0), np.zeros_like(t)], axis=1)  # (gap + 2, 3)
+
+    def pose(t):  # (T, 3 joints, 3) about the root
+        s = 10 * np.sin(2 * np.pi * t / 20)
+        z = np.zeros_like(t)
+        return np.stack([np.stack([z, z, z], 1), np.stack([s, z - 40, z + 5], 1), np.stack([-s, z - 40, z - 5], 1)], 1)
+
+    inside = slice(1, gap + 1)
+    sc = P.Scored("t", 7, SimpleNamespace(root_pos=root), 0, gap + 1, (root[:, None] + pose(t))[inside],
+                  root[inside], [0, 2], [], 1, None, 1.0)
+    return sc, pose, t[inside]
+
+
+def test_error_part_rows_split_a_known_root_offset_and_a_late_pose():
+    sc, pose, t = _walk_placement()
+    root = sc.rref + [1.0, 2.0, 3.0]  # 1 cm ahead, 2 cm high, 3 cm to the side, at every frame
+    late = root[:, None] + pose(t - 3)  # the right steps, three frames late, on that root
+    rows = {r["part"]: r for r in longgaps.error_part_rows(sc, "late", "keyframes", late, root)}
+    assert set(rows) == set(longgaps.PARTS) and rows[longgaps.AS_FILLED]["method"] == "late"
+    assert rows[longgaps.ROOT_ALONE]["method"] == longgaps.part_name("late", longgaps.ROOT_ALONE)
+    assert rows[longgaps.ROOT_ALONE]["pos_cm"] == pytest.approx(np.sqrt(14), rel=1e-12)
+    got = {ax: rows[longgaps.ROOT_ALONE][f"{ax} cm"] for ax in longgaps.ROOT_AXES}
+    assert got == pytest.approx({"forward": 1.0, "lateral": 3.0, "vertical": 2.0}, rel=1e-12)
+    assert all("forward cm" not in rows[k] for k in longgaps.PARTS if k != longgaps.ROOT_ALONE)
+    assert rows[longgaps.AS_FILLED]["pos_cm"] == pytest.approx(float(sc.error(late).mean()), rel=1e-12)
+    late_pose = rows[longgaps.POSE_ALONE]["pos_cm"]
+    assert late_pose > 1.0
+    assert late_pose == pytest.approx(float(sc.error(sc.rref[:, None] + pose(t - 3)).mean()), rel=1e-12)
+    # re-timed, the late steps fall on the reference's (but at the pinned first frames): the root's offset is left
+    timed = rows[longgaps.TIMING_FITTED]["pos_cm"]
+    assert abs(timed - np.sqrt(14)) < 0.2 * (rows[longgaps.AS_FILLED]["pos_cm"] - np.sqrt(14))
+    # the reference's own pose on the reference's root path is no error at all, whatever the root
+    on_time = {r["part"]: r["pos_cm"] for r in longgaps.error_part_rows(sc, "x", "context", root[:, None] + pose(t),
+                                                                        root)}
+    assert on_time[longgaps.POSE_ALONE] == pytest.approx(0.0, abs=1e-9)
+    assert on_time[longgaps.TIMING_FITTED] == pytest.approx(np.sqrt(14), rel=1e-9)
+
+
+def test_against_reads_the_intervals_far_ends():
+    def ev(lo, hi, evidence="lower"):
+        return {"lo": lo, "hi": hi, "evidence": evidence}
+
+    assert longgaps._against(ev(0.6, 0.8), 0.5, plain=False) == "above"
+    assert longgaps._against(ev(0.3, 0.45), 0.5, plain=False) == "below"
+    assert longgaps._against(ev(0.45, 0.55), 0.5, plain=False) == "undecided"
+    assert longgaps._against(ev(0.3, 0.45, "too few (n=3, 1 trial)"), 0.5, plain=False) == "too few (n=3, 1 trial)"
+    assert longgaps._against(ev(1.0, 1.0), 0.5, plain=True) == "plain"
+
+
+def test_error_parts_score_each_part_of_the_fills_asked_for():
+    from humangen.fills import fill_slerp
+    from humangen.matching import MatchFill
+    from humangen.pipeline import placements as P
+
+    mix = load_dataset("walk-mix", sources=["cmu"])
+    view = longgaps.validation_view(mix, [t.id for t in mix.spec.trials if t.subject == "06"])
+    match = MatchFill(longgaps.match_database(view), k=2)
+    fills = {p: {"motion matching": match, "another": match} for p in E.PROTOCOLS}
+    parts = []
+    _, summary = longgaps.long_gap_tables(view, fills, [30], mix.spec.feet, parts=parts)
+    rows = pd.DataFrame(parts)
+    # only the fills of PART_METHODS give parts rows ("another" is scored by Table 24, not here)
+    assert set(rows.method) == {longgaps.part_name(m, k) for m in ("SLERP", "motion matching") for k in longgaps.PARTS}
+    filled = rows[rows.part == longgaps.AS_FILLED].groupby(["method", "protocol"]).pos_cm.mean()
+    for _, r in summary[summary.method != "another"].iterrows():  # as filled is diagnose's own error
+        assert filled[(r.method, r.protocol)] == pytest.approx(r["joint error cm"], rel=1e-12)
+    by = rows.set_index(["method", "protocol", "a", "trial"]).pos_cm
+    for p in E.PROTOCOLS:  # the rows belong to their placements: SLERP's root path alone, by hand
+        for sc in P.scored_placements(view, 30, p, mix.spec.feet):
+            root = fill_slerp(sc.seen, [(sc.a, sc.b)], root="lerp").root_pos[sc.a + 1:sc.b] * sc.unit
+            assert by[("SLERP: " + longgaps.ROOT_ALONE, p, sc.a0, sc.trial)] == pytest.approx(
+                np.linalg.norm(root - sc.rref, axis=1).mean(), rel=1e-12)
+    t = longgaps.error_parts(parts, n_boot=50)
+    assert len(t) == 2 * len(longgaps.PARTS) and (t.n == len(rows) // 8).all()
+    first = t.iloc[0]
+    assert (first.method, first.part, first.ratio, first["against 0.5x"]) == ("SLERP", longgaps.AS_FILLED, 1.0, "plain")
+    t = t.set_index(["method", "part"])
+    assert t.loc[("SLERP", longgaps.ROOT_ALONE), "cm"] < t.loc[("SLERP", longgaps.AS_FILLED), "cm"]
+    assert np.isfinite(t.loc[("SLERP", longgaps.ROOT_ALONE), ["forward cm", "lateral cm", "vertical cm"]]).all()
+    assert t.loc[("SLERP", longgaps.POSE_ALONE), ["forward cm"]].isna().all()
+    words = longgaps.parts_summary(t.reset_index(), model="motion matching")
+    assert words.startswith("At 30 frames the reference's own pose carried on SLERP's straight root path scores "
+                            f"{t.loc[('SLERP', longgaps.ROOT_ALONE), 'ratio']:.3f}")
+    assert words.count("motion matching 0.") == 1  # re-timed: each fill named once
+
+
 def test_footfalls_count_contacts_begun():
     h = np.array([[5.0], [1.0], [1.0], [4.0], [0.5], [6.0]])  # down at frames 1 and 4
     assert placements.footfalls(h, 2.5) == 2

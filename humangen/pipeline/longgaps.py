@@ -52,14 +52,19 @@ def validation_sets(view: Dataset, gaps) -> pd.DataFrame:
 
 
 def diagnose(view: Dataset, fills: dict, gap: int, protocol: str, feet, bins: int = 8,
-             threshold: float = 2.5) -> tuple[pd.DataFrame, pd.DataFrame]:
+             threshold: float = 2.5, parts: list | None = None,
+             part_methods=None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Each fill (and SLERP) over the validation placements of one gap length and protocol.
 
     Returns (profile, summary). profile: per method and position bin in the gap (0 = the first missing frame,
     1 = the last) the mean joint position error and the root's horizontal error, cm. summary: per method the mean
     joint position error, the root's share of it (horizontal root error / joint error), footfalls in the gap
     (contacts begun, feet's height below `threshold` cm over the reference's own floor) against the reference's,
-    the mean absolute difference and the share of placements with the same count."""
+    the mean absolute difference and the share of placements with the same count.
+
+    parts: a list to extend with error_part_rows' rows (Table 24f) at every placement, for each method of
+    part_methods (None: PART_METHODS) the fills have."""
+    part_methods = PART_METHODS if part_methods is None else part_methods
     methods = {"SLERP": fill_slerp, **fills}
     prof_acc: dict = {}
     rows = {m: {"err": [], "root": [], "steps": [], "ref_steps": []} for m in methods}
@@ -74,6 +79,8 @@ def diagnose(view: Dataset, fills: dict, gap: int, protocol: str, feet, bins: in
                 acc = prof_acc.setdefault((name, k), np.zeros(3))
                 sel = pos_bin == k
                 acc += [err[sel].sum(), root[sel].sum(), sel.sum()]
+            if parts is not None and name in part_methods:
+                parts += error_part_rows(sc, name, protocol, p, out.root_pos[sc.a + 1:sc.b] * sc.unit)
             r = rows[name]
             r["err"].append(err.mean())
             r["root"].append(root.mean())
@@ -96,15 +103,136 @@ def diagnose(view: Dataset, fills: dict, gap: int, protocol: str, feet, bins: in
     return profile, pd.DataFrame(summary)
 
 
-def long_gap_tables(view: Dataset, fills: dict, gaps, feet, bins: int = 8) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """diagnose() for every gap and protocol, stacked: (profile with gap and protocol columns, summary)."""
+def long_gap_tables(view: Dataset, fills: dict, gaps, feet, bins: int = 8, parts: list | None = None,
+                    part_methods=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """diagnose() for every gap and protocol, stacked: (profile with gap and protocol columns, summary); parts as
+    diagnose's."""
     profiles, summaries = [], []
     for g in gaps:
         for p in E.PROTOCOLS:
-            prof, summ = diagnose(view, fills[p], g, p, feet, bins)
+            prof, summ = diagnose(view, fills[p], g, p, feet, bins, parts=parts, part_methods=part_methods)
             profiles.append(prof.assign(gap=g, protocol=p))
             summaries.append(summ)
     return pd.concat(profiles, ignore_index=True), pd.concat(summaries, ignore_index=True)
+
+
+# Table 24f: each fill scored again with one part of it replaced by the reference's. The reference's pose (facing
+# included) carried on the fill's root path: an error of the root's path alone, the same offset at every joint. The
+# fill's pose on the reference's root path: an error of the pose alone. The fill's pose re-timed to the reference's
+# (humangen.timing, on poses about the root, so it fits when the steps fall, not how far along the path the body
+# is), carried on the fill's own root path: chosen with the truth in hand, an optimistic estimate, never a fill.
+AS_FILLED, ROOT_ALONE, POSE_ALONE, TIMING_FITTED = ("as filled", "reference pose on its root path",
+                                                    "its pose on the reference's root path",
+                                                    "its pose re-timed to the reference")
+PARTS = (AS_FILLED, ROOT_ALONE, POSE_ALONE, TIMING_FITTED)
+ROOT_AXES = ("forward", "lateral", "vertical")  # the root's error along the keyframes' chord, across it, up
+
+
+def part_name(method: str, part: str) -> str:
+    """The rows' method name of one part of a fill (the fill's own for AS_FILLED)."""
+    return method if part == AS_FILLED else f"{method}: {part}"
+
+
+def timing_band(gap: int) -> int:
+    """Frames either side of the diagonal the timing fit may shift a fill's frames: a quarter of the gap."""
+    return max(1, int(gap) // 4)
+
+
+def error_part_rows(sc, method: str, protocol: str, p: np.ndarray, root: np.ndarray) -> list[dict]:
+    """One fill at one placement (placements.Scored), its joint positions p (gap, J, 3) and root path (gap, 3) in
+    cm: a row per part of PARTS with the mean joint position error pos_cm; the ROOT_ALONE row also has the root
+    error's mean size along the keyframes' horizontal chord, across it and up (cm; along and across are NaN where
+    the keyframes' roots lie under a centimetre apart, which no walking gap of a second does)."""
+    from ..timing import fit_timing
+
+    off = root - sc.rref  # (gap, 3)
+    chord = (sc.seen.root_pos[sc.b] - sc.seen.root_pos[sc.a]) * sc.unit
+    chord[sc.up] = 0.0
+    length = float(np.linalg.norm(chord))
+    axes = {"vertical": np.eye(3)[sc.up]}
+    if length >= 1.0:
+        axes["forward"] = chord / length
+        axes["lateral"] = np.cross(axes["vertical"], axes["forward"])
+    pose, ref_pose = p - root[:, None], sc.pref - sc.rref[:, None]  # (gap, J, 3) about each one's root
+    where = {"method": method, "protocol": protocol, "trial": sc.trial, "a": sc.a0, "gap": sc.b - sc.a - 1}
+    errs = {AS_FILLED: sc.error(p), ROOT_ALONE: np.linalg.norm(off, axis=-1),
+            POSE_ALONE: sc.error(pose + sc.rref[:, None]),
+            TIMING_FITTED: sc.error(fit_timing(pose, ref_pose, timing_band(sc.b - sc.a - 1)) + root[:, None])}
+    rows = {k: {**where, "method": part_name(method, k), "part": k, "pos_cm": float(e.mean())}
+            for k, e in errs.items()}
+    rows[ROOT_ALONE].update({f"{ax} cm": float(np.abs(off @ axes[ax]).mean()) if ax in axes else np.nan
+                             for ax in ROOT_AXES})
+    return list(rows.values())
+
+
+def _mean_of(d: pd.DataFrame, column: str) -> pd.Series:
+    """(gap,) the mean over both protocols of each one's mean of a column (as _mean_cm's of pos_cm)."""
+    return d.groupby(["gap", "protocol"])[column].mean().groupby("gap").mean()
+
+
+def _against(e, limit: float, plain: bool) -> str:
+    """An _evidence row's interval against a goal's ratio: `above` when its lower end is above, `below` when its
+    upper end is below, else `undecided`; _evidence's `too few` where it says so; `plain` for SLERP itself."""
+    from ..summaries import TOO_FEW
+
+    if plain:
+        return PLAIN
+    if str(e["evidence"]).startswith(TOO_FEW):
+        return e["evidence"]
+    return "above" if e["lo"] > limit else "below" if e["hi"] < limit else UNDECIDED
+
+
+def error_parts(rows: pd.DataFrame, methods=None, limit: float = 0.5, n_boot: int = 1000,
+                seed: int = 0) -> pd.DataFrame:
+    """Table 24f from diagnose's parts rows (validation). Per gap, fill and part: n placements (both protocols),
+    trials, the mean joint position error (cm, _mean_cm's), its ratio to SLERP's as filled, that ratio's paired 95%
+    interval over trials (_evidence, seeded) and the interval against `limit` (_against); the ROOT_ALONE rows add
+    the root error along the keyframes' chord, across it and up (cm). methods: the fills to show (None:
+    PART_METHODS), those the rows have."""
+    rows, methods = pd.DataFrame(rows), PART_METHODS if methods is None else methods
+    slerp = _mean_cm(rows[rows.method == "SLERP"])
+    out = []
+    for m in [m for m in methods if (rows.method == m).any()]:
+        for part in PARTS:
+            name = part_name(m, part)
+            d = rows[rows.method == name]
+            ev = _evidence(rows, name, "SLERP", n_boot, seed).set_index("gap")
+            axes = {f"{ax} cm": _mean_of(d, f"{ax} cm") for ax in ROOT_AXES} if part == ROOT_ALONE else {}
+            for g, v in _mean_cm(d).items():
+                e = ev.loc[g]
+                out.append({"gap": g, "method": m, "part": part, "n": int((d.gap == g).sum()),
+                            "trials": int(e["trials"]), "cm": float(v), "ratio": float(v / slerp[g]),
+                            "lo": float(e["lo"]), "hi": float(e["hi"]),
+                            f"against {limit:g}x": _against(e, limit, plain=name == "SLERP"),
+                            **{k: float(s.get(g, np.nan)) for k, s in axes.items()}})
+    return pd.DataFrame(out)
+
+
+def parts_summary(table: pd.DataFrame, model: str = "walk-mix", limit: float = 0.5) -> str:
+    """Table 24f in words, at its longest gap: the reference's pose on the straight root path, on the model's root
+    path, the model's pose on the reference's, and what re-timing the pose leaves."""
+    g = table.gap.max()
+    t = table[table.gap == g].set_index(["method", "part"])
+
+    def r(m, part):
+        x = t.loc[(m, part)]
+        verdict = x[f"against {limit:g}x"]
+        return f"{x.ratio:.3f} ({x.lo:.3f} to {x.hi:.3f}, n={int(x.n)}, {int(x.trials)} trials: {verdict})"
+
+    parts = [f"At {g} frames the reference's own pose carried on SLERP's straight root path scores "
+             f"{r('SLERP', ROOT_ALONE)} of SLERP's error against the goal's {limit:g}x."]
+    if (model, AS_FILLED) in t.index:
+        fw = {m: t.loc[(m, ROOT_ALONE), "forward cm"] for m in ("SLERP", model)}
+        parts.append(f"The reference's pose on {model}'s root path scores {r(model, ROOT_ALONE)}, its error along the "
+                     f"chord {fw[model]:.2f} cm against the straight line's {fw['SLERP']:.2f}; {model}'s pose on the "
+                     f"reference's root path {r(model, POSE_ALONE)}; {model} as filled "
+                     f"{t.loc[(model, AS_FILLED), 'ratio']:.3f}.")
+    fitted = [m for m in dict.fromkeys((model, BLEND, "motion matching")) if (m, TIMING_FITTED) in t.index]
+    if fitted:
+        parts.append("With the pose re-timed to the reference's (optimistic): " + "; ".join(
+            f"{m} {t.loc[(m, TIMING_FITTED), 'ratio']:.3f} against {t.loc[(m, AS_FILLED), 'ratio']:.3f} as filled"
+            for m in fitted) + ".")
+    return " ".join(parts)
 
 
 # Table 24e: the candidates an oracle picks among (the largest: how many are bent per placement); in the run of
@@ -143,7 +271,6 @@ def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict 
 
     from . import modelstore, rowcache
     from .. import paths
-    from ..summaries import TOO_FEW
 
     ks = list(_oracle_ks(oracle_ks, "stretch_oracle: oracle_ks"))
     ranked, mean_k = P.Ranked(db, ks[-1]), MatchFill(db, k=k)  # MatchFill refuses a k that is no integer >= 1
@@ -181,12 +308,7 @@ def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict 
         for g, v in cm.items():
             e, w = ev.loc[g], vs.loc[g]
             lo, hi = float(e["lo"]), float(e["hi"])
-            if name == "SLERP":
-                against = PLAIN
-            elif str(e["evidence"]).startswith(TOO_FEW):
-                against = e["evidence"]
-            else:
-                against = "above" if lo > limit else "below" if hi < limit else UNDECIDED
+            against = _against(e, limit, plain=name == "SLERP")
             dg = rows[(rows.method == name) & (rows.gap == g)]
             out.append({"gap": g, "method": name, "stretches": reads.get(name, ""),
                         "oracle": name.endswith("(oracle)"), "n": len(dg), "trials": int(e["trials"]), "cm": float(v),
@@ -456,6 +578,7 @@ def fit_summary(curve: pd.DataFrame, model: str) -> str:
 # --- motion matching (humangen.matching): chosen on the validation trials ------------------------------------------
 
 BLEND = "walk-mix + matching"
+PART_METHODS = ("SLERP", "walk-mix", "motion matching", BLEND)  # Table 24f's fills, where the run has them
 MATCH_KS = (4, 8, 16, 32)  # candidates averaged (8 was the largest of (4, 8) and every seed chose it: issue 19)
 BLEND_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # 0: the in-betweener alone, 1: matching alone
 

@@ -240,7 +240,8 @@ def mix_specs() -> list[Number]:
                 out.append(Number(f"abl_{ms}_{cs}_{tag}_{p}", ablation, {"model": model, "calibration": cal},
                                   f"{p}, {ts}", ".3f",
                                   f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= {MIX_ABLATION_FROM_S:g} s"))
-    return out + recipe_specs() + valset_specs() + oracle_specs() + footfall_specs() + fit_specs() + matching_specs()
+    return (out + recipe_specs() + valset_specs() + oracle_specs() + parts_specs() + footfall_specs() + fit_specs()
+            + matching_specs())
 
 
 # the paper profile's walk-mix ablations trained with three seeds
@@ -337,6 +338,33 @@ def oracle_specs() -> list[Number]:
                        f"the reference's footfalls, gap {g}"),
                 Number(f"oracle{g}_n", t, {"gap": g, "method": "SLERP"}, "n", "d", f"placements, gap {g}"),
                 Number(f"oracle{g}_trials", t, {"gap": g, "method": "SLERP"}, "trials", "d", f"trials, gap {g}")]
+    return out
+
+
+def parts_specs() -> list[Number]:
+    """Notebook 42's Table 24f at 1, 2 and 4 s (30, 60 and 120 frames at 30 fps): per fill of
+    longgaps.PART_METHODS and part, its ratio to SLERP's error with the interval and verdict against 0.5x; the
+    root-alone rows' error along the chord, across it and up; n and trials per gap."""
+    from .longgaps import PART_METHODS, PARTS, ROOT_ALONE, ROOT_AXES
+
+    t, out = _file("table_mix_error_parts"), []
+    fill_tags = dict(zip(PART_METHODS, ("slerp", "mix", "match", "blend")))
+    part_tags = dict(zip(PARTS, ("filled", "root", "pose", "timed")))
+    for g in (30, 60, 120):
+        for m, ft in fill_tags.items():
+            for part, pt in part_tags.items():
+                row, name = {"gap": g, "method": m, "part": part}, f"parts{g}_{ft}_{pt}"
+                out.append(Number(f"{name}_ratio", t, row, "ratio", ".3f", f"{m}, {part}: ratio to SLERP, gap {g}"))
+                if (ft, pt) != ("slerp", "filled"):
+                    out += [Number(f"{name}_{c}", t, row, c, ".3f", f"{m}, {part}: {c}, gap {g}") for c in ("lo", "hi")]
+                    out.append(Number(f"{name}_verdict", t, row, "against 0.5x", "text",
+                                      f"{m}, {part}: the interval against 0.5x, gap {g}"))
+                if part == ROOT_ALONE:
+                    out += [Number(f"{name}_{ax}", t, row, f"{ax} cm", ".1f", f"{m}: root error {ax}, gap {g}, cm")
+                            for ax in ROOT_AXES]
+        row = {"gap": g, "method": "SLERP", "part": PARTS[0]}
+        out += [Number(f"parts{g}_n", t, row, "n", "d", f"placements, gap {g}"),
+                Number(f"parts{g}_trials", t, row, "trials", "d", f"trials, gap {g}")]
     return out
 
 
