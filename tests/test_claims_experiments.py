@@ -209,11 +209,14 @@ def test_error_part_rows_split_a_known_root_offset_and_a_late_pose():
     # re-timed, the late steps fall on the reference's (but at the pinned first frames): the root's offset is left
     timed = rows[longgaps.TIMING_FITTED]["pos_cm"]
     assert abs(timed - np.sqrt(14)) < 0.2 * (rows[longgaps.AS_FILLED]["pos_cm"] - np.sqrt(14))
+    # and re-timed on the reference's root path, the late pose has the reference's shape: next to no error is left
+    assert rows[longgaps.SHAPE_ALONE]["pos_cm"] < 0.2 * late_pose
     # the reference's own pose on the reference's root path is no error at all, whatever the root
     on_time = {r["part"]: r["pos_cm"] for r in longgaps.error_part_rows(sc, "x", "context", root[:, None] + pose(t),
                                                                         root)}
     assert on_time[longgaps.POSE_ALONE] == pytest.approx(0.0, abs=1e-9)
     assert on_time[longgaps.TIMING_FITTED] == pytest.approx(np.sqrt(14), rel=1e-9)
+    assert on_time[longgaps.SHAPE_ALONE] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_against_reads_the_intervals_far_ends():
@@ -251,7 +254,7 @@ def test_error_parts_score_each_part_of_the_fills_asked_for():
             assert by[("SLERP: " + longgaps.ROOT_ALONE, p, sc.a0, sc.trial)] == pytest.approx(
                 np.linalg.norm(root - sc.rref, axis=1).mean(), rel=1e-12)
     t = longgaps.error_parts(parts, n_boot=50)
-    assert len(t) == 2 * len(longgaps.PARTS) and (t.n == len(rows) // 8).all()
+    assert len(t) == 2 * len(longgaps.PARTS) and (t.n == len(rows) // (2 * len(longgaps.PARTS))).all()
     first = t.iloc[0]
     assert (first.method, first.part, first.ratio, first["against 0.5x"]) == ("SLERP", longgaps.AS_FILLED, 1.0, "plain")
     t = t.set_index(["method", "part"])
@@ -261,7 +264,7 @@ def test_error_parts_score_each_part_of_the_fills_asked_for():
     words = longgaps.parts_summary(t.reset_index(), model="motion matching")
     assert words.startswith("At 30 frames the reference's own pose carried on SLERP's straight root path scores "
                             f"{t.loc[('SLERP', longgaps.ROOT_ALONE), 'ratio']:.3f}")
-    assert words.count("motion matching 0.") == 1  # re-timed: each fill named once
+    assert words.count("motion matching 0.") == 2  # re-timed, then its shape: each fill named once in each
 
 
 def test_footfalls_count_contacts_begun():

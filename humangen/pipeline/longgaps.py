@@ -121,10 +121,11 @@ def long_gap_tables(view: Dataset, fills: dict, gaps, feet, bins: int = 8, parts
 # fill's pose on the reference's root path: an error of the pose alone. The fill's pose re-timed to the reference's
 # (humangen.timing, on poses about the root, so it fits when the steps fall, not how far along the path the body
 # is), carried on the fill's own root path: chosen with the truth in hand, an optimistic estimate, never a fill.
-AS_FILLED, ROOT_ALONE, POSE_ALONE, TIMING_FITTED = ("as filled", "reference pose on its root path",
-                                                    "its pose on the reference's root path",
-                                                    "its pose re-timed to the reference")
-PARTS = (AS_FILLED, ROOT_ALONE, POSE_ALONE, TIMING_FITTED)
+# Last, that re-timed pose on the reference's root path: what is left is the pose's shape alone.
+AS_FILLED, ROOT_ALONE, POSE_ALONE, TIMING_FITTED, SHAPE_ALONE = (
+    "as filled", "reference pose on its root path", "its pose on the reference's root path",
+    "its pose re-timed to the reference", "its pose re-timed, on the reference's root path")
+PARTS = (AS_FILLED, ROOT_ALONE, POSE_ALONE, TIMING_FITTED, SHAPE_ALONE)
 ROOT_AXES = ("forward", "lateral", "vertical")  # the root's error along the keyframes' chord, across it, up
 
 
@@ -155,9 +156,10 @@ def error_part_rows(sc, method: str, protocol: str, p: np.ndarray, root: np.ndar
         axes["lateral"] = np.cross(axes["vertical"], axes["forward"])
     pose, ref_pose = p - root[:, None], sc.pref - sc.rref[:, None]  # (gap, J, 3) about each one's root
     where = {"method": method, "protocol": protocol, "trial": sc.trial, "a": sc.a0, "gap": sc.b - sc.a - 1}
+    timed = fit_timing(pose, ref_pose, timing_band(sc.b - sc.a - 1))
     errs = {AS_FILLED: sc.error(p), ROOT_ALONE: np.linalg.norm(off, axis=-1),
-            POSE_ALONE: sc.error(pose + sc.rref[:, None]),
-            TIMING_FITTED: sc.error(fit_timing(pose, ref_pose, timing_band(sc.b - sc.a - 1)) + root[:, None])}
+            POSE_ALONE: sc.error(pose + sc.rref[:, None]), TIMING_FITTED: sc.error(timed + root[:, None]),
+            SHAPE_ALONE: sc.error(timed + sc.rref[:, None])}
     rows = {k: {**where, "method": part_name(method, k), "part": k, "pos_cm": float(e.mean())}
             for k, e in errs.items()}
     rows[ROOT_ALONE].update({f"{ax} cm": float(np.abs(off @ axes[ax]).mean()) if ax in axes else np.nan
@@ -210,7 +212,8 @@ def error_parts(rows: pd.DataFrame, methods=None, limit: float = 0.5, n_boot: in
 
 def parts_summary(table: pd.DataFrame, model: str = "walk-mix", limit: float = 0.5) -> str:
     """Table 24f in words, at its longest gap: the reference's pose on the straight root path, on the model's root
-    path, the model's pose on the reference's, and what re-timing the pose leaves."""
+    path, the model's pose on the reference's, and what re-timing the pose leaves, on the fill's root path and on
+    the reference's."""
     g = table.gap.max()
     t = table[table.gap == g].set_index(["method", "part"])
 
@@ -231,7 +234,8 @@ def parts_summary(table: pd.DataFrame, model: str = "walk-mix", limit: float = 0
     if fitted:
         parts.append("With the pose re-timed to the reference's (optimistic): " + "; ".join(
             f"{m} {t.loc[(m, TIMING_FITTED), 'ratio']:.3f} against {t.loc[(m, AS_FILLED), 'ratio']:.3f} as filled"
-            for m in fitted) + ".")
+            for m in fitted) + "; and that pose on the reference's root path, the pose's shape alone: " + "; ".join(
+            f"{m} {r(m, SHAPE_ALONE)}" for m in fitted) + ".")
     return " ".join(parts)
 
 

@@ -349,7 +349,7 @@ def parts_specs() -> list[Number]:
 
     t, out = _file("table_mix_error_parts"), []
     fill_tags = dict(zip(PART_METHODS, ("slerp", "mix", "match", "blend")))
-    part_tags = dict(zip(PARTS, ("filled", "root", "pose", "timed")))
+    part_tags = dict(zip(PARTS, ("filled", "root", "pose", "timed", "shape")))
     for g in (30, 60, 120):
         for m, ft in fill_tags.items():
             for part, pt in part_tags.items():
