@@ -170,9 +170,9 @@ def test_stretch_oracle_bounds_choosing_among_the_candidates_it_bends(tmp_path, 
             longgaps.oracle_settings({"matching": {"oracle_ks": bad}})
 
 
-def _walk_placement(gap: int = 40):
+def _walk_placement(gap: int = 40, period: float = 20):
     """A placements.Scored by hand: the root walks 100 cm along +x (up is y) at a constant 90 cm height, two
-    'feet' swing about it; the keyframes are frames 0 and gap + 1."""
+    'feet' swing about it once every `period` frames; the keyframes are frames 0 and gap + 1."""
     from types import SimpleNamespace
 
     from humangen.pipeline import placements as P
@@ -181,7 +181,7 @@ def _walk_placement(gap: int = 40):
     root = np.stack([100 * t / (gap + 1), np.full_like(t, 90.0), np.zeros_like(t)], axis=1)  # (gap + 2, 3)
 
     def pose(t):  # (T, 3 joints, 3) about the root
-        s = 10 * np.sin(2 * np.pi * t / 20)
+        s = 10 * np.sin(2 * np.pi * t / period)
         z = np.zeros_like(t)
         return np.stack([np.stack([z, z, z], 1), np.stack([s, z - 40, z + 5], 1), np.stack([-s, z - 40, z - 5], 1)], 1)
 
@@ -217,6 +217,26 @@ def test_error_part_rows_split_a_known_root_offset_and_a_late_pose():
     assert on_time[longgaps.POSE_ALONE] == pytest.approx(0.0, abs=1e-9)
     assert on_time[longgaps.TIMING_FITTED] == pytest.approx(np.sqrt(14), rel=1e-9)
     assert on_time[longgaps.SHAPE_ALONE] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_timing_parts_at_each_band_shift_the_pose_only_as_far_as_the_band_lets_them():
+    # one swing over three gaps: no lag aliases to a shorter one; bands of 5, 10 and 20 frames at gap/8, /4, /2
+    sc, pose, t = _walk_placement(gap=40, period=120)
+    assert [longgaps.timing_band(40, d) for d in longgaps.BAND_DIVISORS] == [5, 10, 20]
+    assert longgaps.timing_band(3, 8) == 1
+    root = sc.rref + [1.0, 2.0, 3.0]  # an offset root, as above: the re-timed parts keep it, the shapes do not
+    late = root[:, None] + pose(t - 15)  # fifteen frames late: past the two narrower bands, inside the widest
+    rows = {r["part"]: r["pos_cm"] for r in longgaps.error_part_rows(sc, "late", "keyframes", late, root)}
+    narrow, chosen, wide = (rows[longgaps.band_part(longgaps.SHAPE_ALONE, d)] for d in longgaps.BAND_DIVISORS)
+    assert wide < 0.5 * chosen and chosen < narrow < rows[longgaps.POSE_ALONE]
+    timed = [rows[longgaps.band_part(longgaps.TIMING_FITTED, d)] - np.sqrt(14) for d in longgaps.BAND_DIVISORS]
+    assert timed[2] < 0.5 * timed[1] and timed[1] < timed[0] < rows[longgaps.AS_FILLED] - np.sqrt(14)
+    # the chosen band's parts keep their names; the others name their band; the table's order goes narrow to wide
+    assert longgaps.band_part(longgaps.TIMING_FITTED, longgaps.TIMING_DIVISOR) == longgaps.TIMING_FITTED
+    assert longgaps.PARTS[3:6] == tuple(longgaps.band_part(longgaps.TIMING_FITTED, d) for d in (8, 4, 2))
+    assert longgaps.PARTS[6:] == tuple(f"{longgaps.SHAPE_ALONE}, band gap/{d}" if d != 4 else longgaps.SHAPE_ALONE
+                                       for d in (8, 4, 2))
+    assert list(rows) == list(longgaps.PARTS) and len(set(longgaps.PARTS)) == 9
 
 
 def test_against_reads_the_intervals_far_ends():
@@ -264,7 +284,14 @@ def test_error_parts_score_each_part_of_the_fills_asked_for():
     words = longgaps.parts_summary(t.reset_index(), model="motion matching")
     assert words.startswith("At 30 frames the reference's own pose carried on SLERP's straight root path scores "
                             f"{t.loc[('SLERP', longgaps.ROOT_ALONE), 'ratio']:.3f}")
-    assert words.count("motion matching 0.") == 2  # re-timed, then its shape: each fill named once in each
+    # re-timed, its shape, its shape at the other bands: each fill named once in each, each band's own row
+    assert words.count("motion matching 0.") == 3
+
+    def said(band):
+        x = t.loc[("motion matching", longgaps.band_part(longgaps.SHAPE_ALONE, band))]
+        return f"{x.ratio:.3f} ({x.lo:.3f} to {x.hi:.3f}, n={int(x.n)}, {int(x.trials)} trials: {x['against 0.5x']})"
+
+    assert words.endswith(f"motion matching {said(8)} at gap/8 and {said(2)} at gap/2 (gap/4: the sentence before).")
 
 
 def test_footfalls_count_contacts_begun():

@@ -121,11 +121,24 @@ def long_gap_tables(view: Dataset, fills: dict, gaps, feet, bins: int = 8, parts
 # fill's pose on the reference's root path: an error of the pose alone. The fill's pose re-timed to the reference's
 # (humangen.timing, on poses about the root, so it fits when the steps fall, not how far along the path the body
 # is), carried on the fill's own root path: chosen with the truth in hand, an optimistic estimate, never a fill.
-# Last, that re-timed pose on the reference's root path: what is left is the pose's shape alone.
+# Last, that re-timed pose on the reference's root path: what is left is the pose's shape alone. The timing fit's
+# band (how far it may shift a frame) was set by hand at a quarter of the gap; the two timing parts are scored again
+# with it halved and doubled, so the table shows how much of what re-timing removes hangs on that choice.
 AS_FILLED, ROOT_ALONE, POSE_ALONE, TIMING_FITTED, SHAPE_ALONE = (
     "as filled", "reference pose on its root path", "its pose on the reference's root path",
     "its pose re-timed to the reference", "its pose re-timed, on the reference's root path")
-PARTS = (AS_FILLED, ROOT_ALONE, POSE_ALONE, TIMING_FITTED, SHAPE_ALONE)
+BAND_DIVISORS, TIMING_DIVISOR = (8, 4, 2), 4  # band = gap // divisor frames, narrowest first; the one chosen
+OTHER_DIVISORS = tuple(d for d in BAND_DIVISORS if d != TIMING_DIVISOR)  # the checks beside it
+
+
+def band_part(part: str, divisor: int) -> str:
+    """A timing part (TIMING_FITTED or SHAPE_ALONE) scored with a band of gap // divisor frames; the part itself
+    at TIMING_DIVISOR."""
+    return part if divisor == TIMING_DIVISOR else f"{part}, band gap/{divisor}"
+
+
+PARTS = (AS_FILLED, ROOT_ALONE, POSE_ALONE) + tuple(
+    band_part(part, d) for part in (TIMING_FITTED, SHAPE_ALONE) for d in BAND_DIVISORS)
 ROOT_AXES = ("forward", "lateral", "vertical")  # the root's error along the keyframes' chord, across it, up
 
 
@@ -134,9 +147,10 @@ def part_name(method: str, part: str) -> str:
     return method if part == AS_FILLED else f"{method}: {part}"
 
 
-def timing_band(gap: int) -> int:
-    """Frames either side of the diagonal the timing fit may shift a fill's frames: a quarter of the gap."""
-    return max(1, int(gap) // 4)
+def timing_band(gap: int, divisor: int = TIMING_DIVISOR) -> int:
+    """Frames either side of the diagonal the timing fit may shift a fill's frames: gap // divisor (a quarter of
+    the gap unless asked), at least one."""
+    return max(1, int(gap) // int(divisor))
 
 
 def error_part_rows(sc, method: str, protocol: str, p: np.ndarray, root: np.ndarray) -> list[dict]:
@@ -156,10 +170,13 @@ def error_part_rows(sc, method: str, protocol: str, p: np.ndarray, root: np.ndar
         axes["lateral"] = np.cross(axes["vertical"], axes["forward"])
     pose, ref_pose = p - root[:, None], sc.pref - sc.rref[:, None]  # (gap, J, 3) about each one's root
     where = {"method": method, "protocol": protocol, "trial": sc.trial, "a": sc.a0, "gap": sc.b - sc.a - 1}
-    timed = fit_timing(pose, ref_pose, timing_band(sc.b - sc.a - 1))
     errs = {AS_FILLED: sc.error(p), ROOT_ALONE: np.linalg.norm(off, axis=-1),
-            POSE_ALONE: sc.error(pose + sc.rref[:, None]), TIMING_FITTED: sc.error(timed + root[:, None]),
-            SHAPE_ALONE: sc.error(timed + sc.rref[:, None])}
+            POSE_ALONE: sc.error(pose + sc.rref[:, None])}
+    for d in BAND_DIVISORS:
+        timed = fit_timing(pose, ref_pose, timing_band(sc.b - sc.a - 1, d))
+        errs[band_part(TIMING_FITTED, d)] = sc.error(timed + root[:, None])
+        errs[band_part(SHAPE_ALONE, d)] = sc.error(timed + sc.rref[:, None])
+    errs = {k: errs[k] for k in PARTS}  # the table's order
     rows = {k: {**where, "method": part_name(method, k), "part": k, "pos_cm": float(e.mean())}
             for k, e in errs.items()}
     rows[ROOT_ALONE].update({f"{ax} cm": float(np.abs(off @ axes[ax]).mean()) if ax in axes else np.nan
@@ -213,7 +230,7 @@ def error_parts(rows: pd.DataFrame, methods=None, limit: float = 0.5, n_boot: in
 def parts_summary(table: pd.DataFrame, model: str = "walk-mix", limit: float = 0.5) -> str:
     """Table 24f in words, at its longest gap: the reference's pose on the straight root path, on the model's root
     path, the model's pose on the reference's, and what re-timing the pose leaves, on the fill's root path and on
-    the reference's."""
+    the reference's (and the latter with the timing fit's other bands)."""
     g = table.gap.max()
     t = table[table.gap == g].set_index(["method", "part"])
 
@@ -236,6 +253,11 @@ def parts_summary(table: pd.DataFrame, model: str = "walk-mix", limit: float = 0
             f"{m} {t.loc[(m, TIMING_FITTED), 'ratio']:.3f} against {t.loc[(m, AS_FILLED), 'ratio']:.3f} as filled"
             for m in fitted) + "; and that pose on the reference's root path, the pose's shape alone: " + "; ".join(
             f"{m} {r(m, SHAPE_ALONE)}" for m in fitted) + ".")
+        banded = [m for m in fitted if all((m, band_part(SHAPE_ALONE, d)) in t.index for d in OTHER_DIVISORS)]
+        if banded:
+            parts.append("With the timing fit's band changed, the pose's shape alone: " + "; ".join(
+                f"{m} " + " and ".join(f"{r(m, band_part(SHAPE_ALONE, d))} at gap/{d}" for d in OTHER_DIVISORS)
+                for m in banded) + f" (gap/{TIMING_DIVISOR}: the sentence before).")
     return " ".join(parts)
 
 

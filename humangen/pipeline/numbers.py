@@ -343,13 +343,17 @@ def oracle_specs() -> list[Number]:
 
 def parts_specs() -> list[Number]:
     """Notebook 42's Table 24f at 1, 2 and 4 s (30, 60 and 120 frames at 30 fps): per fill of
-    longgaps.PART_METHODS and part, its ratio to SLERP's error with the interval and verdict against 0.5x; the
-    root-alone rows' error along the chord, across it and up; n and trials per gap."""
-    from .longgaps import PART_METHODS, PARTS, ROOT_ALONE, ROOT_AXES
+    longgaps.PART_METHODS and part (the timing parts at each band too), its ratio to SLERP's error with the interval
+    and verdict against 0.5x; the root-alone rows' error along the chord, across it and up; n and trials per gap."""
+    from .longgaps import (AS_FILLED, BAND_DIVISORS, PART_METHODS, POSE_ALONE, ROOT_ALONE, ROOT_AXES, SHAPE_ALONE,
+                           TIMING_DIVISOR, TIMING_FITTED, band_part)
 
     t, out = _file("table_mix_error_parts"), []
     fill_tags = dict(zip(PART_METHODS, ("slerp", "mix", "match", "blend")))
-    part_tags = dict(zip(PARTS, ("filled", "root", "pose", "timed", "shape")))
+    part_tags = {AS_FILLED: "filled", ROOT_ALONE: "root", POSE_ALONE: "pose"}
+    for part, tag in ((TIMING_FITTED, "timed"), (SHAPE_ALONE, "shape")):  # timed8: the band at gap // 8
+        part_tags.update({band_part(part, d): tag if d == TIMING_DIVISOR else f"{tag}{d}"
+                          for d in BAND_DIVISORS})
     for g in (30, 60, 120):
         for m, ft in fill_tags.items():
             for part, pt in part_tags.items():
@@ -362,7 +366,7 @@ def parts_specs() -> list[Number]:
                 if part == ROOT_ALONE:
                     out += [Number(f"{name}_{ax}", t, row, f"{ax} cm", ".1f", f"{m}: root error {ax}, gap {g}, cm")
                             for ax in ROOT_AXES]
-        row = {"gap": g, "method": "SLERP", "part": PARTS[0]}
+        row = {"gap": g, "method": "SLERP", "part": AS_FILLED}
         out += [Number(f"parts{g}_n", t, row, "n", "d", f"placements, gap {g}"),
                 Number(f"parts{g}_trials", t, row, "trials", "d", f"trials, gap {g}")]
     return out
