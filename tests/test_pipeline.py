@@ -73,7 +73,7 @@ def test_registry_keys_are_unique_and_name_existing_notebooks():
 
 def test_every_figure_and_table_has_its_own_number_as_the_2020_report_numbers_them():
     numbers = {a.key: a.number for a in registry.ARTIFACTS if a.kind in ("figure", "table")}
-    assert all(re.fullmatch(r"(Figure|Table) \d+[a-f]?", n) for n in numbers.values()), numbers
+    assert all(re.fullmatch(r"(Figure|Table) \d+[a-z]?", n) for n in numbers.values()), numbers
     assert len(set(numbers.values())) == len(numbers)
     assert all(numbers[k].startswith("Figure") == k.startswith("fig") for k in numbers)
     # the report's own numbers: Figures 1-12 and Tables 1a, 1b, 2

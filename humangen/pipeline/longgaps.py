@@ -53,7 +53,7 @@ def validation_sets(view: Dataset, gaps) -> pd.DataFrame:
 
 def diagnose(view: Dataset, fills: dict, gap: int, protocol: str, feet, bins: int = 8,
              threshold: float = 2.5, parts: list | None = None,
-             part_methods=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+             part_methods=None, part_only=()) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Each fill (and SLERP) over the validation placements of one gap length and protocol.
 
     Returns (profile, summary). profile: per method and position bin in the gap (0 = the first missing frame,
@@ -63,16 +63,23 @@ def diagnose(view: Dataset, fills: dict, gap: int, protocol: str, feet, bins: in
     the mean absolute difference and the share of placements with the same count.
 
     parts: a list to extend with error_part_rows' rows (Table 24f) at every placement, for each method of
-    part_methods (None: PART_METHODS) the fills have."""
+    part_methods (None: PART_METHODS) the fills have. part_only: fills scored for parts alone, without their timing
+    parts (Table 24g's learned root paths), left out of profile and summary."""
     part_methods = PART_METHODS if part_methods is None else part_methods
     methods = {"SLERP": fill_slerp, **fills}
+    only = set(part_only)
     prof_acc: dict = {}
-    rows = {m: {"err": [], "root": [], "steps": [], "ref_steps": []} for m in methods}
+    rows = {m: {"err": [], "root": [], "steps": [], "ref_steps": []} for m in methods if m not in only}
     pos_bin = np.minimum((np.arange(gap) / max(gap - 1, 1) * bins).astype(int), bins - 1)
     for sc in scored_placements(view, gap, protocol, feet):
         for name, f in methods.items():
             out = f(sc.seen, [(sc.a, sc.b)], root="lerp") if name == "SLERP" else f(sc.seen, [(sc.a, sc.b)])
             p = sc.positions(out)
+            if name in only:
+                if parts is not None:
+                    parts += error_part_rows(sc, name, protocol, p, out.root_pos[sc.a + 1:sc.b] * sc.unit,
+                                             timing=False)
+                continue
             err = sc.error(p)  # (gap,) cm
             root = np.linalg.norm((out.root_pos[sc.a + 1:sc.b] * sc.unit - sc.rref)[:, sc.horiz], axis=-1)
             for k in range(bins):
@@ -104,13 +111,14 @@ def diagnose(view: Dataset, fills: dict, gap: int, protocol: str, feet, bins: in
 
 
 def long_gap_tables(view: Dataset, fills: dict, gaps, feet, bins: int = 8, parts: list | None = None,
-                    part_methods=None) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """diagnose() for every gap and protocol, stacked: (profile with gap and protocol columns, summary); parts as
-    diagnose's."""
+                    part_methods=None, part_only=()) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """diagnose() for every gap and protocol, stacked: (profile with gap and protocol columns, summary); parts,
+    part_methods and part_only as diagnose's."""
     profiles, summaries = [], []
     for g in gaps:
         for p in E.PROTOCOLS:
-            prof, summ = diagnose(view, fills[p], g, p, feet, bins, parts=parts, part_methods=part_methods)
+            prof, summ = diagnose(view, fills[p], g, p, feet, bins, parts=parts, part_methods=part_methods,
+                                  part_only=part_only)
             profiles.append(prof.assign(gap=g, protocol=p))
             summaries.append(summ)
     return pd.concat(profiles, ignore_index=True), pd.concat(summaries, ignore_index=True)
@@ -153,11 +161,13 @@ def timing_band(gap: int, divisor: int = TIMING_DIVISOR) -> int:
     return max(1, int(gap) // int(divisor))
 
 
-def error_part_rows(sc, method: str, protocol: str, p: np.ndarray, root: np.ndarray) -> list[dict]:
+def error_part_rows(sc, method: str, protocol: str, p: np.ndarray, root: np.ndarray,
+                    timing: bool = True) -> list[dict]:
     """One fill at one placement (placements.Scored), its joint positions p (gap, J, 3) and root path (gap, 3) in
-    cm: a row per part of PARTS with the mean joint position error pos_cm; the ROOT_ALONE row also has the root
-    error's mean size along the keyframes' horizontal chord, across it and up (cm; along and across are NaN where
-    the keyframes' roots lie under a centimetre apart, which no walking gap of a second does)."""
+    cm: a row per part of PARTS (timing False: AS_FILLED, ROOT_ALONE and POSE_ALONE only) with the mean joint
+    position error pos_cm; the ROOT_ALONE row also has the root error's mean size along the keyframes' horizontal
+    chord, across it and up (cm; along and across are NaN where the keyframes' roots lie under a centimetre apart,
+    which no walking gap of a second does)."""
     from ..timing import fit_timing
 
     off = root - sc.rref  # (gap, 3)
@@ -172,11 +182,11 @@ def error_part_rows(sc, method: str, protocol: str, p: np.ndarray, root: np.ndar
     where = {"method": method, "protocol": protocol, "trial": sc.trial, "a": sc.a0, "gap": sc.b - sc.a - 1}
     errs = {AS_FILLED: sc.error(p), ROOT_ALONE: np.linalg.norm(off, axis=-1),
             POSE_ALONE: sc.error(pose + sc.rref[:, None])}
-    for d in BAND_DIVISORS:
+    for d in BAND_DIVISORS if timing else ():
         timed = fit_timing(pose, ref_pose, timing_band(sc.b - sc.a - 1, d))
         errs[band_part(TIMING_FITTED, d)] = sc.error(timed + root[:, None])
         errs[band_part(SHAPE_ALONE, d)] = sc.error(timed + sc.rref[:, None])
-    errs = {k: errs[k] for k in PARTS}  # the table's order
+    errs = {k: errs[k] for k in PARTS if k in errs}  # the table's order
     rows = {k: {**where, "method": part_name(method, k), "part": k, "pos_cm": float(e.mean())}
             for k, e in errs.items()}
     rows[ROOT_ALONE].update({f"{ax} cm": float(np.abs(off @ axes[ax]).mean()) if ax in axes else np.nan
@@ -215,6 +225,8 @@ def error_parts(rows: pd.DataFrame, methods=None, limit: float = 0.5, n_boot: in
         for part in PARTS:
             name = part_name(m, part)
             d = rows[rows.method == name]
+            if d.empty:  # a fill scored without its timing parts
+                continue
             ev = _evidence(rows, name, "SLERP", n_boot, seed).set_index("gap")
             axes = {f"{ax} cm": _mean_of(d, f"{ax} cm") for ax in ROOT_AXES} if part == ROOT_ALONE else {}
             for g, v in _mean_cm(d).items():
@@ -259,6 +271,128 @@ def parts_summary(table: pd.DataFrame, model: str = "walk-mix", limit: float = 0
                 f"{m} " + " and ".join(f"{r(m, band_part(SHAPE_ALONE, d))} at gap/{d}" for d in OTHER_DIVISORS)
                 for m in banded) + f" (gap/{TIMING_DIVISOR}: the sentence before).")
     return " ".join(parts)
+
+
+# Table 24g: "predicting the root path first" (issue 19) tried the cheapest way that learns from data: a ridge
+# regression from what each protocol sees to the root's path (humangen.rootpath), fitted on the training trials
+# with its penalty chosen by folds of them, then put under SLERP's pose and under the blend's in place of their own
+# root path. Scored with Table 24f's parts on the same validation placements, in the same pass.
+LEARNED = "learned root"
+ROOT_FILLS = ("SLERP", "walk-mix + matching")  # the fills whose root path is replaced (BLEND, defined below)
+ROOT_PARTS = (AS_FILLED, ROOT_ALONE)
+
+
+def learned_name(method: str) -> str:
+    return f"{method}, {LEARNED}"
+
+
+def learned_root_fills(view: Dataset, fills: dict, gaps, methods=ROOT_FILLS, seed: int = 0):
+    """(fills with learned_name(m) added per protocol beside each method m it has (SLERP: fill_slerp), those
+    names, the ridge's choice per protocol and gap as a DataFrame). Each added fill is a rootpath.LearnedRoot
+    around m's fill with a RootRidge per protocol fitted on view's training trials for these gaps (missing
+    frames); m's own fill is wrapped in a Memo, so diagnose fills each placement once for both. fills: protocol
+    -> name -> fill, left as it is."""
+    from ..rootpath import LearnedRoot, RootRidge
+
+    train = {t: view.motions[t] for t in view.train_ids}
+    out, names, choice = {}, [], []
+    for p, context in E.PROTOCOLS.items():
+        ridge = RootRidge(context, seed=seed).fit(train, gaps)
+        choice += [{"protocol": p, **c} for c in ridge.choice]
+        out[p] = dict(fills.get(p, {}))
+        for m in methods:
+            if m == "SLERP":
+                inner = fill_slerp
+            elif m in out[p]:
+                inner = out[p][m] = out[p][m] if isinstance(out[p][m], Memo) else Memo(out[p][m])
+            else:
+                continue
+            out[p][learned_name(m)] = LearnedRoot(inner, ridge, learned_name(m))
+            names.append(learned_name(m))
+    return out, list(dict.fromkeys(names)), pd.DataFrame(choice)
+
+
+def learned_root_table(rows: pd.DataFrame, methods=ROOT_FILLS, limit: float = 0.5, n_boot: int = 1000,
+                       seed: int = 0) -> pd.DataFrame:
+    """Table 24g from diagnose's parts rows: per gap, each method and its learned-root twin, as filled and the
+    reference's pose on its root path (error_parts' columns), and the twin's ratio to the method's own root path
+    on the same placements with its paired interval and verdict (`vs own root`: lower, higher, undecided)."""
+    rows = pd.DataFrame(rows)
+    names = [n for m in methods for n in (m, learned_name(m))]
+    t = error_parts(rows, names, limit, n_boot, seed)
+    t = t[t.part.isin(ROOT_PARTS)].reset_index(drop=True)
+    paired = []
+    for m in methods:
+        for part in ROOT_PARTS:
+            mine, own = (rows[rows.method == part_name(x, part)] for x in (learned_name(m), m))
+            if mine.empty or own.empty:
+                continue
+            ratio = _mean_cm(mine) / _mean_cm(own)  # same placements: diagnose scores both at each
+            ev = _evidence(rows, part_name(learned_name(m), part), part_name(m, part), n_boot, seed)
+            paired += [{"gap": r.gap, "method": learned_name(m), "part": part, "vs own root": float(ratio[r.gap]),
+                        "own lo": r.lo, "own hi": r.hi, "vs own verdict": r.evidence} for r in ev.itertuples()]
+    if not paired:
+        return t
+    return t.merge(pd.DataFrame(paired), on=["gap", "method", "part"], how="left")
+
+
+def path_straightness(ds: Dataset, val_ids, gap: int, stride: int = 4) -> pd.DataFrame:
+    """How far each part of ds walks off the straight line between two keyframes gap + 1 frames apart (a data
+    description, no fill): per split (train, validation, test) and test set (tables.test_set), the placements
+    (every `stride` frames of every trial), trials, and the root's mean offset from that line, 3-D and across the
+    chord, cm (rootpath.offsets: their mean and median over placements). It shows whether the validation trials
+    walk the paths the training and test trials do; nothing is chosen from it."""
+    from ..rootpath import offsets
+    from .tables import test_set
+
+    val, rows = set(val_ids), []
+    for t in ds.spec.trials:
+        m = ds.motions[t.id]
+        for a in range(0, m.n_frames - gap - 2 + 1, stride):
+            o = offsets(m, a, a + gap + 1).reshape(-1, 3) * m.skeleton.unit_cm  # (gap, 3) forward, lateral, up
+            rows.append({"split": "validation" if t.id in val else t.split, "test set": test_set(t.subject),
+                         "trial": t.id, "cm": float(np.linalg.norm(o, axis=1).mean()),
+                         "lateral": float(np.abs(o[:, 1]).mean())})
+    d = pd.DataFrame(rows, columns=["split", "test set", "trial", "cm", "lateral"])
+    out = d.groupby(["split", "test set"], sort=False).agg(
+        placements=("cm", "size"), trials=("trial", "nunique"), **{"mean cm": ("cm", "mean")},
+        **{"median cm": ("cm", "median")}, **{"lateral cm": ("lateral", "mean")}).reset_index()
+    order = {"train": 0, "validation": 1, "test": 2}
+    return out.assign(gap=int(gap)).sort_values(["split", "test set"], key=lambda c: c.map(order) if
+                                                 c.name == "split" else c).reset_index(drop=True)
+
+
+def learned_root_summary(table: pd.DataFrame, choice: pd.DataFrame, limit: float = 0.5) -> str:
+    """Table 24g in words at its longest gap: the learned root under the reference's pose and under the blend's,
+    each against the root path it replaces, and the penalties the folds chose."""
+    g = table.gap.max()
+    t = table[table.gap == g].set_index(["method", "part"])
+
+    def r(m, part):
+        x = t.loc[(m, part)]
+        return (f"{x.ratio:.3f} ({x.lo:.3f} to {x.hi:.3f}, n={int(x.n)}, {int(x.trials)} trials: "
+                f"{x[f'against {limit:g}x']})")
+
+    def own(m, part):
+        x = t.loc[(learned_name(m), part)]
+        return f"{x['vs own root']:.3f}x its own ({x['own lo']:.3f} to {x['own hi']:.3f}: {x['vs own verdict']})"
+
+    out = []
+    for m, what in (("SLERP", "the straight line"), (ROOT_FILLS[1], f"{ROOT_FILLS[1]}'s root path")):
+        if (learned_name(m), ROOT_ALONE) not in t.index:
+            continue
+        out.append(f"At {g} frames the reference's pose on the learned root path in place of {what} scores "
+                   f"{r(learned_name(m), ROOT_ALONE)}, {own(m, ROOT_ALONE)}; the fill itself on it "
+                   f"{r(learned_name(m), AS_FILLED)}, {own(m, AS_FILLED)}.")
+    c = choice[choice.gap == g]
+    if len(c):
+        def chosen(x):
+            cm = x[f"penalty {x['chosen penalty']:g} cm"]
+            return (f"{x['chosen penalty']:g} ({x.protocol}: a root error of {cm:.2f} cm against the straight "
+                    f"line's {x['straight line cm']:.2f} cm over the training trials' folds)")
+
+        out.append("The folds chose the penalty " + " and ".join(chosen(x) for _, x in c.iterrows()) + ".")
+    return " ".join(out)
 
 
 # Table 24e: the candidates an oracle picks among (the largest: how many are bent per placement); in the run of

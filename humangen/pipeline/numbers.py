@@ -240,7 +240,7 @@ def mix_specs() -> list[Number]:
                 out.append(Number(f"abl_{ms}_{cs}_{tag}_{p}", ablation, {"model": model, "calibration": cal},
                                   f"{p}, {ts}", ".3f",
                                   f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= {MIX_ABLATION_FROM_S:g} s"))
-    return (out + recipe_specs() + valset_specs() + oracle_specs() + parts_specs() + footfall_specs() + fit_specs()
+    return (out + recipe_specs() + valset_specs() + oracle_specs() + parts_specs() + learned_root_specs() + footfall_specs() + fit_specs()
             + matching_specs())
 
 
@@ -369,6 +369,41 @@ def parts_specs() -> list[Number]:
         row = {"gap": g, "method": "SLERP", "part": AS_FILLED}
         out += [Number(f"parts{g}_n", t, row, "n", "d", f"placements, gap {g}"),
                 Number(f"parts{g}_trials", t, row, "trials", "d", f"trials, gap {g}")]
+    return out
+
+
+def learned_root_specs() -> list[Number]:
+    """Notebook 42's Tables 24g-24i at 1, 2 and 4 s: SLERP and the blend with the learned root path (as filled and
+    the reference's pose on it), each ratio to SLERP with its interval and verdict and against the fill's own root
+    path; the ridge's fit at 4 s per protocol; the longest gap's straightness of the training, validation and
+    test sets."""
+    from .longgaps import AS_FILLED, BLEND, ROOT_ALONE, learned_name
+
+    t, out = _file("table_mix_learned_root"), []
+    for g in (30, 60, 120):
+        for m, ft in (("SLERP", "slerp"), (BLEND, "blend")):
+            for part, pt in ((AS_FILLED, "filled"), (ROOT_ALONE, "root")):
+                row, name = {"gap": g, "method": learned_name(m), "part": part}, f"learned{g}_{ft}_{pt}"
+                what = f"{learned_name(m)}, {part}"
+                out += [Number(f"{name}_{c.replace(' ', '_')}", t, row, c, ".3f", f"{what}: {c}, gap {g}")
+                        for c in ("ratio", "lo", "hi", "vs own root", "own lo", "own hi")]
+                out += [Number(f"{name}_verdict", t, row, "against 0.5x", "text", f"{what}: against 0.5x, gap {g}"),
+                        Number(f"{name}_own", t, row, "vs own verdict", "text", f"{what}: against its own root, "
+                               f"gap {g}")]
+    fit = _file("table_mix_root_fit")
+    for p in PROTOCOLS:
+        row = {"protocol": p, "gap": 120}
+        out += [Number(f"rootfit_{p}_line", fit, row, "straight line cm", ".1f", f"straight line, folds, {p}, cm"),
+                Number(f"rootfit_{p}_penalty", fit, row, "chosen penalty", "g", f"ridge penalty chosen, {p}"),
+                Number(f"rootfit_{p}_trials", fit, row, "trials", "d", f"training trials, {p}")]
+    st = _file("table_mix_path_straightness")
+    for split, ts, tag in (("train", "Bandai", "train_bandai"), ("train", "CMU 03", "train_cmu03"),
+                           ("validation", "Bandai", "val_bandai"), ("test", "Bandai", "test_bandai"),
+                           ("test", "CMU 09", "test_cmu09")):
+        row = {"split": split, "test set": ts}
+        out += [Number(f"straight_{tag}_mean", st, row, "mean cm", ".1f", f"{split} {ts}: mean offset, cm"),
+                Number(f"straight_{tag}_median", st, row, "median cm", ".1f", f"{split} {ts}: median offset, cm"),
+                Number(f"straight_{tag}_n", st, row, "placements", "d", f"{split} {ts}: placements")]
     return out
 
 
