@@ -5,8 +5,9 @@ better than the straight line between the keyframes?
 them, the frames before the first) to the root's offset from that straight line at every gap frame, expressed along
 the keyframes' horizontal chord, across it and up, so a walk's heading does not matter. Its penalty is chosen by
 cross-validation over the training trials (folds of whole trials, seeded), never on the trials it is scored on.
-Ridge, not a network: it fits in seconds on two cores with numpy's solver and nothing to train, so a negative
-answer says the path is not a linear function of what is seen, not that a training was too short.
+Ridge, not a network: a closed-form fit takes seconds on two cores with numpy's solver and no optimiser, so a
+negative answer cannot come from a training cut short; it says this linear fit, on these training trials, does not
+predict the path, not that no model could.
 """
 from __future__ import annotations
 
@@ -96,6 +97,7 @@ class RootRidge:
             stride, seed
         self.fits: dict[int, _Fit] = {}
         self.choice: list[dict] = []  # per gap: the cross-validated root error (cm) of each penalty and the line's
+        self.fold_trials: dict[int, list[list[str]]] = {}  # per gap: the trials of each fold
 
     def _samples(self, motions: dict, gap: int):
         x, y, g = [], [], []
@@ -107,34 +109,48 @@ class RootRidge:
                 g.append(i)
         return np.array(x), np.array(y), np.array(g)
 
-    def fit(self, motions: dict, gaps) -> "RootRidge":
-        """motions: {trial: Motion} of one skeleton (the training side); gaps: missing-frame counts."""
+    def fit(self, motions: dict, gaps, sets: dict | None = None) -> "RootRidge":
+        """motions: {trial: Motion} of one skeleton (the training side); gaps: missing-frame counts. sets: {trial:
+        label} (e.g. the dataset's test set a trial would belong to): the choice rows then add, per label, the
+        straight line's and the chosen penalty's fold error over that label's placements alone."""
         if not motions:
             raise ValueError("RootRidge.fit: no training motions")
         unit = next(iter(motions.values())).skeleton.unit_cm
-        rng = np.random.default_rng(self.seed)
-        fold = rng.permutation(len(motions)) % self.folds  # whole trials per fold
+        label = np.array([(sets or {}).get(t, "") for t in motions])
         for gap in gaps:
             x, y, g = self._samples(motions, int(gap))
-            if len(np.unique(g)) < self.folds:
-                raise ValueError(f"RootRidge.fit: gap {gap} has placements in {len(np.unique(g))} trials, fewer "
+            present = np.unique(g)
+            if len(present) < self.folds:
+                raise ValueError(f"RootRidge.fit: gap {gap} has placements in {len(present)} trials, fewer "
                                  f"than the {self.folds} folds")
-            errs = {p: [] for p in self.penalties}
-            line = []
+            # whole trials per fold (a trial's placements overlap: split apart, they would leak), dealt among the
+            # trials this gap has placements in, so every fold holds some; seeded per gap
+            deal = np.random.default_rng([self.seed, int(gap)]).permutation(len(present)) % self.folds
+            fold = np.full(len(motions), -1)
+            fold[present] = deal
+            names = list(motions)
+            self.fold_trials[int(gap)] = [sorted(names[i] for i in present[deal == k]) for k in range(self.folds)]
+            pred = {p: np.empty_like(y) for p in self.penalties}
             for k in range(self.folds):
                 tr, te = fold[g] != k, fold[g] == k
-                if not tr.any() or not te.any():
-                    continue
                 for p in self.penalties:
-                    e = _Fit(x[tr], y[tr], p)(x[te]) - y[te]
-                    errs[p].append(np.linalg.norm(e.reshape(len(e), -1, 3), axis=-1).ravel())
-                line.append(np.linalg.norm(y[te].reshape(te.sum(), -1, 3), axis=-1).ravel())
-            cv = {p: float(np.concatenate(v).mean()) * unit for p, v in errs.items()}
+                    pred[p][te] = _Fit(x[tr], y[tr], p)(x[te])
+
+            def err(e, sel=slice(None)):  # mean root error over the gap frames of the selected placements, cm
+                e = e[sel]
+                return float(np.linalg.norm(e.reshape(len(e), -1, 3), axis=-1).mean()) * unit
+
+            cv = {p: err(pred[p] - y) for p in self.penalties}
             best = min(cv, key=cv.get)
-            self.choice.append({"gap": int(gap), "context": self.context, "samples": len(x),
-                                "trials": int(len(np.unique(g))), "straight line cm": float(np.concatenate(
-                                    line).mean()) * unit, **{f"penalty {p:g} cm": v for p, v in cv.items()},
-                                "chosen penalty": best})
+            row = {"gap": int(gap), "context": self.context, "samples": len(x), "trials": int(len(present)),
+                   "straight line cm": err(y), **{f"penalty {p:g} cm": v for p, v in cv.items()},
+                   "chosen penalty": best}
+            if sets is not None:
+                for lab in sorted(set(label[present])):
+                    sel = label[g] == lab
+                    row.update({f"{lab}: placements": int(sel.sum()), f"{lab}: straight line cm": err(y, sel),
+                                f"{lab}: chosen cm": err(pred[best] - y, sel)})
+            self.choice.append(row)
             self.fits[int(gap)] = _Fit(x, y, best)
         return self
 

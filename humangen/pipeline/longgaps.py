@@ -278,7 +278,6 @@ def parts_summary(table: pd.DataFrame, model: str = "walk-mix", limit: float = 0
 # with its penalty chosen by folds of them, then put under SLERP's pose and under the blend's in place of their own
 # root path. Scored with Table 24f's parts on the same validation placements, in the same pass.
 LEARNED = "learned root"
-ROOT_FILLS = ("SLERP", "walk-mix + matching")  # the fills whose root path is replaced (BLEND, defined below)
 ROOT_PARTS = (AS_FILLED, ROOT_ALONE)
 
 
@@ -286,18 +285,23 @@ def learned_name(method: str) -> str:
     return f"{method}, {LEARNED}"
 
 
-def learned_root_fills(view: Dataset, fills: dict, gaps, methods=ROOT_FILLS, seed: int = 0):
-    """(fills with learned_name(m) added per protocol beside each method m it has (SLERP: fill_slerp), those
-    names, the ridge's choice per protocol and gap as a DataFrame). Each added fill is a rootpath.LearnedRoot
-    around m's fill with a RootRidge per protocol fitted on view's training trials for these gaps (missing
-    frames); m's own fill is wrapped in a Memo, so diagnose fills each placement once for both. fills: protocol
-    -> name -> fill, left as it is."""
+def learned_root_fills(view: Dataset, fills: dict, gaps, methods=None, seed: int = 0):
+    """(fills with learned_name(m) added per protocol beside each method m (None: ROOT_FILLS; SLERP is
+    fill_slerp), those names, the ridge's choice per protocol and gap as a DataFrame). Each added fill is a
+    rootpath.LearnedRoot around m's fill with a RootRidge per protocol fitted on view's training trials alone (its
+    scored trials, validation's, never read) for these gaps (missing frames), its fold errors also split by the
+    test set a trial belongs to (tables.test_set); m's own fill is wrapped in a Memo, so diagnose fills each
+    placement once for both. fills: protocol -> name -> fill, left as it is; a method it lacks is an error."""
     from ..rootpath import LearnedRoot, RootRidge
+    from .tables import test_set
 
+    methods = ROOT_FILLS if methods is None else methods
+    subject = {t.id: t.subject for t in view.spec.trials}
     train = {t: view.motions[t] for t in view.train_ids}
+    sets = {t: test_set(subject[t]) for t in train}
     out, names, choice = {}, [], []
     for p, context in E.PROTOCOLS.items():
-        ridge = RootRidge(context, seed=seed).fit(train, gaps)
+        ridge = RootRidge(context, seed=seed).fit(train, gaps, sets)
         choice += [{"protocol": p, **c} for c in ridge.choice]
         out[p] = dict(fills.get(p, {}))
         for m in methods:
@@ -306,18 +310,19 @@ def learned_root_fills(view: Dataset, fills: dict, gaps, methods=ROOT_FILLS, see
             elif m in out[p]:
                 inner = out[p][m] = out[p][m] if isinstance(out[p][m], Memo) else Memo(out[p][m])
             else:
-                continue
+                raise ValueError(f"learned_root_fills: no fill {m!r} for protocol {p!r} (it has "
+                                 f"{sorted(out[p])})")
             out[p][learned_name(m)] = LearnedRoot(inner, ridge, learned_name(m))
             names.append(learned_name(m))
     return out, list(dict.fromkeys(names)), pd.DataFrame(choice)
 
 
-def learned_root_table(rows: pd.DataFrame, methods=ROOT_FILLS, limit: float = 0.5, n_boot: int = 1000,
+def learned_root_table(rows: pd.DataFrame, methods=None, limit: float = 0.5, n_boot: int = 1000,
                        seed: int = 0) -> pd.DataFrame:
     """Table 24g from diagnose's parts rows: per gap, each method and its learned-root twin, as filled and the
     reference's pose on its root path (error_parts' columns), and the twin's ratio to the method's own root path
     on the same placements with its paired interval and verdict (`vs own root`: lower, higher, undecided)."""
-    rows = pd.DataFrame(rows)
+    rows, methods = pd.DataFrame(rows), ROOT_FILLS if methods is None else methods
     names = [n for m in methods for n in (m, learned_name(m))]
     t = error_parts(rows, names, limit, n_boot, seed)
     t = t[t.part.isin(ROOT_PARTS)].reset_index(drop=True)
@@ -336,30 +341,31 @@ def learned_root_table(rows: pd.DataFrame, methods=ROOT_FILLS, limit: float = 0.
     return t.merge(pd.DataFrame(paired), on=["gap", "method", "part"], how="left")
 
 
-def path_straightness(ds: Dataset, val_ids, gap: int, stride: int = 4) -> pd.DataFrame:
-    """How far each part of ds walks off the straight line between two keyframes gap + 1 frames apart (a data
-    description, no fill): per split (train, validation, test) and test set (tables.test_set), the placements
-    (every `stride` frames of every trial), trials, and the root's mean offset from that line, 3-D and across the
-    chord, cm (rootpath.offsets: their mean and median over placements). It shows whether the validation trials
-    walk the paths the training and test trials do; nothing is chosen from it."""
+def path_straightness(view: Dataset, gap: int, stride: int = 4) -> pd.DataFrame:
+    """How far the training side walks off the straight line between two keyframes gap + 1 frames apart (a data
+    description, no fill): per split of validation_view's view (train, and validation: its scored trials) and test
+    set (tables.test_set), the placements (every `stride` frames of every trial), trials, and the root's mean offset
+    from that line, 3-D and across the chord, cm (rootpath.offsets: their mean and median over placements). It
+    shows whether the validation trials walk the paths the training trials do; it reads no test trial, and nothing
+    is chosen from it."""
     from ..rootpath import offsets
     from .tables import test_set
 
-    val, rows = set(val_ids), []
-    for t in ds.spec.trials:
-        m = ds.motions[t.id]
+    scored, rows = set(view.test_ids), []
+    for t in view.spec.trials:
+        m = view.motions[t.id]
         for a in range(0, m.n_frames - gap - 2 + 1, stride):
             o = offsets(m, a, a + gap + 1).reshape(-1, 3) * m.skeleton.unit_cm  # (gap, 3) forward, lateral, up
-            rows.append({"split": "validation" if t.id in val else t.split, "test set": test_set(t.subject),
+            rows.append({"split": "validation" if t.id in scored else "train", "test set": test_set(t.subject),
                          "trial": t.id, "cm": float(np.linalg.norm(o, axis=1).mean()),
                          "lateral": float(np.abs(o[:, 1]).mean())})
     d = pd.DataFrame(rows, columns=["split", "test set", "trial", "cm", "lateral"])
-    out = d.groupby(["split", "test set"], sort=False).agg(
+    out = d.groupby(["split", "test set"]).agg(
         placements=("cm", "size"), trials=("trial", "nunique"), **{"mean cm": ("cm", "mean")},
         **{"median cm": ("cm", "median")}, **{"lateral cm": ("lateral", "mean")}).reset_index()
-    order = {"train": 0, "validation": 1, "test": 2}
-    return out.assign(gap=int(gap)).sort_values(["split", "test set"], key=lambda c: c.map(order) if
-                                                 c.name == "split" else c).reset_index(drop=True)
+    first = {"train": 0, "validation": 1}
+    return out.assign(gap=int(gap)).sort_values(["split", "test set"], ignore_index=True, key=lambda c: c.map(
+        first) if c.name == "split" else c)
 
 
 def learned_root_summary(table: pd.DataFrame, choice: pd.DataFrame, limit: float = 0.5) -> str:
@@ -378,7 +384,7 @@ def learned_root_summary(table: pd.DataFrame, choice: pd.DataFrame, limit: float
         return f"{x['vs own root']:.3f}x its own ({x['own lo']:.3f} to {x['own hi']:.3f}: {x['vs own verdict']})"
 
     out = []
-    for m, what in (("SLERP", "the straight line"), (ROOT_FILLS[1], f"{ROOT_FILLS[1]}'s root path")):
+    for m, what in (("SLERP", "the straight line"), (BLEND, f"{BLEND}'s root path")):
         if (learned_name(m), ROOT_ALONE) not in t.index:
             continue
         out.append(f"At {g} frames the reference's pose on the learned root path in place of {what} scores "
@@ -738,6 +744,7 @@ def fit_summary(curve: pd.DataFrame, model: str) -> str:
 # --- motion matching (humangen.matching): chosen on the validation trials ------------------------------------------
 
 BLEND = "walk-mix + matching"
+ROOT_FILLS = ("SLERP", BLEND)  # Table 24g's fills whose root path the ridge replaces
 PART_METHODS = ("SLERP", "walk-mix", "motion matching", BLEND)  # Table 24f's fills, where the run has them
 MATCH_KS = (4, 8, 16, 32)  # candidates averaged (8 was the largest of (4, 8) and every seed chose it: issue 19)
 BLEND_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # 0: the in-betweener alone, 1: matching alone

@@ -240,8 +240,8 @@ def mix_specs() -> list[Number]:
                 out.append(Number(f"abl_{ms}_{cs}_{tag}_{p}", ablation, {"model": model, "calibration": cal},
                                   f"{p}, {ts}", ".3f",
                                   f"{model} ({cal}) / SLERP, {ts}, {p}, gaps >= {MIX_ABLATION_FROM_S:g} s"))
-    return (out + recipe_specs() + valset_specs() + oracle_specs() + parts_specs() + learned_root_specs() + footfall_specs() + fit_specs()
-            + matching_specs())
+    return (out + recipe_specs() + valset_specs() + oracle_specs() + parts_specs() + learned_root_specs()
+            + footfall_specs() + fit_specs() + matching_specs())
 
 
 # the paper profile's walk-mix ablations trained with three seeds
@@ -375,8 +375,8 @@ def parts_specs() -> list[Number]:
 def learned_root_specs() -> list[Number]:
     """Notebook 42's Tables 24g-24i at 1, 2 and 4 s: SLERP and the blend with the learned root path (as filled and
     the reference's pose on it), each ratio to SLERP with its interval and verdict and against the fill's own root
-    path; the ridge's fit at 4 s per protocol; the longest gap's straightness of the training, validation and
-    test sets."""
+    path; the ridge's fit at 1 and 4 s per protocol (all its folds, and the Bandai and CMU 03 trials alone); the
+    longest gap's straightness of the training and validation trials."""
     from .longgaps import AS_FILLED, BLEND, ROOT_ALONE, learned_name
 
     t, out = _file("table_mix_learned_root"), []
@@ -392,18 +392,22 @@ def learned_root_specs() -> list[Number]:
                                f"gap {g}")]
     fit = _file("table_mix_root_fit")
     for p in PROTOCOLS:
-        row = {"protocol": p, "gap": 120}
-        out += [Number(f"rootfit_{p}_line", fit, row, "straight line cm", ".1f", f"straight line, folds, {p}, cm"),
-                Number(f"rootfit_{p}_penalty", fit, row, "chosen penalty", "g", f"ridge penalty chosen, {p}"),
-                Number(f"rootfit_{p}_trials", fit, row, "trials", "d", f"training trials, {p}")]
+        for g in (30, 120):
+            row, name = {"protocol": p, "gap": g}, f"rootfit{g}_{p}"
+            out += [Number(f"{name}_line", fit, row, "straight line cm", ".1f", f"straight line, folds, {p}, cm"),
+                    Number(f"{name}_penalty", fit, row, "chosen penalty", "g", f"ridge penalty chosen, {p}"),
+                    Number(f"{name}_trials", fit, row, "trials", "d", f"training trials, {p}")]
+            for ts, tag in (("Bandai", "bandai"), ("CMU 03", "cmu03")):
+                out += [Number(f"{name}_{tag}_{c.split()[0]}", fit, row, f"{ts}: {c}", f, f"{ts}: {c}, {p}, gap {g}")
+                        for c, f in (("straight line cm", ".1f"), ("chosen cm", ".1f"), ("placements", "d"))]
     st = _file("table_mix_path_straightness")
     for split, ts, tag in (("train", "Bandai", "train_bandai"), ("train", "CMU 03", "train_cmu03"),
-                           ("validation", "Bandai", "val_bandai"), ("test", "Bandai", "test_bandai"),
-                           ("test", "CMU 09", "test_cmu09")):
+                           ("validation", "Bandai", "val_bandai")):
         row = {"split": split, "test set": ts}
         out += [Number(f"straight_{tag}_mean", st, row, "mean cm", ".1f", f"{split} {ts}: mean offset, cm"),
                 Number(f"straight_{tag}_median", st, row, "median cm", ".1f", f"{split} {ts}: median offset, cm"),
-                Number(f"straight_{tag}_n", st, row, "placements", "d", f"{split} {ts}: placements")]
+                Number(f"straight_{tag}_n", st, row, "placements", "d", f"{split} {ts}: placements"),
+                Number(f"straight_{tag}_trials", st, row, "trials", "d", f"{split} {ts}: trials")]
     return out
 
 

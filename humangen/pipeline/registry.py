@@ -291,9 +291,10 @@ _add("table_mix_error_parts", "table", MIX, "42_walk_mix", "Where the long-gap e
 _add("table_mix_learned_root", "table", MIX, "42_walk_mix", "Predicting the root path first. On the placements "
      "of Table 24f, SLERP and the blend (walk-mix + matching) as filled and the reference's pose on their root path "
      "(Table 24f's rows), then each with its root path replaced by a ridge regression's (humangen.rootpath: from the "
-     "keyframes' poses, and with the context protocol the frames before the first, to the root's offset from the "
-     "straight line at every gap frame along the keyframes' chord, across it and up; fitted on the training trials, "
-     "its penalty chosen by folds of them, Table 24h): ', learned root'. Columns as Table 24f's, and for a learned "
+     "keyframes' poses and the chord between their roots, and with the context protocol the root's positions over "
+     "the frames before the first, to the root's offset from the straight line at every gap frame along the chord, "
+     "across it and up; fitted on the training trials, its penalty chosen by folds of them, Table 24h): ', learned "
+     "root' (the reference's pose on it is the same row for both fills). Columns as Table 24f's, and for a learned "
      "row its error over the same fill's with its own root path on the same placements (vs own root), that "
      "ratio's paired 95% interval over trials (own lo, own hi) and the verdict: lower (its upper end below 1), "
      "higher (its lower end above 1) or undecided.", "Table 24g")
@@ -301,11 +302,14 @@ _add("table_mix_root_fit", "table", MIX, "42_walk_mix", "The learned root path's
      "per protocol and gap (missing frames): its training placements (every fourth frame of each training trial) "
      "and trials, the straight line's mean root error (cm, 3-D, over the gap frames) and each penalty's, each "
      "placement predicted by a fit on the folds without its trial (four folds of whole trials, seeded), and the "
-     "penalty chosen (the lowest error), with which the ridge is then fitted on every training trial.", "Table 24h")
-_add("table_mix_path_straightness", "table", MIX, "42_walk_mix", "How straight each part of walk-mix walks (a "
-     "description of the data, no fill, nothing chosen from it): per split (train without the validation trials, "
-     "validation, test) and test set, over every placement of two keyframes the longest gap of Table 24 apart "
-     "(every fourth frame of every trial), the root's mean offset from the straight line between the keyframes' "
+     "penalty chosen (the lowest error), with which the ridge is then fitted on every training trial; then per test "
+     "set the training trials belong to (Bandai's styles together, each CMU subject alone): its placements, the "
+     "straight line's fold error over them and the chosen penalty's. No validation trial is read.", "Table 24h")
+_add("table_mix_path_straightness", "table", MIX, "42_walk_mix", "How straight walk-mix's training side walks (a "
+     "description of the data, no fill, nothing chosen from it, no test trial read): per split (train without the "
+     "validation trials, validation) and test set, over every placement of two keyframes the longest gap of "
+     "Table 24 apart (every fourth frame of every trial), the root's mean offset from the straight line between the "
+     "keyframes' "
      "roots (cm, 3-D over the gap frames): its mean and median over the placements, and its mean size across the "
      "chord (lateral cm).", "Table 24i")
 _add("fig23_mix_long_gaps", "figure", MIX, "42_walk_mix", "Where the error of a gap lies, on the {model} model's "
