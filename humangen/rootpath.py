@@ -115,6 +115,15 @@ class RootRidge:
         straight line's and the chosen penalty's fold error over that label's placements alone."""
         if not motions:
             raise ValueError("RootRidge.fit: no training motions")
+        shapes = {t: np.shape(m.lrot)[1:] for t, m in motions.items()}
+        first = next(iter(shapes))
+        odd = [t for t, sh in shapes.items() if sh != shapes[first]]
+        if odd:  # one feature vector per pose: every motion must share the skeleton
+            raise ValueError(f"RootRidge.fit: trial {odd[0]!r} has rotations of shape {shapes[odd[0]]}, trial "
+                             f"{first!r} {shapes[first]}: the motions must share one skeleton")
+        bad = [g for g in gaps if isinstance(g, bool) or not isinstance(g, (int, np.integer)) or g < 1]
+        if bad:
+            raise ValueError(f"RootRidge.fit: gaps must be integers >= 1 (missing frames), got {bad[0]!r}")
         unit = next(iter(motions.values())).skeleton.unit_cm
         label = np.array([(sets or {}).get(t, "") for t in motions])
         for gap in gaps:

@@ -103,6 +103,13 @@ def test_the_ridge_refuses_unseen_frames_and_bad_settings():
                 {"context": 1, "folds": 1}, {"context": 1, "stride": 0}):
         with pytest.raises(ValueError, match="RootRidge"):
             R.RootRidge(**bad)
+    odd = _walk(0.0)
+    odd.lrot = odd.lrot[:, :2]
+    with pytest.raises(ValueError, match="trial 'odd' has rotations of shape .* one skeleton"):
+        R.RootRidge(1).fit({"a": _walk(0.0), "odd": odd}, [30])
+    for gap in (0, 2.5, True):
+        with pytest.raises(ValueError, match="gaps must be integers >= 1"):
+            R.RootRidge(1).fit({"a": _walk(0.0)}, [gap])
     with pytest.raises(ValueError, match="fewer than the 4 folds"):
         R.RootRidge(1).fit({"a": _walk(0.0), "b": _walk(1e-4)}, [30])
 
