@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .fills import check_gaps
+from .fills import check_gaps, gap_frames
 
 PENALTIES = (0.01, 0.1, 1.0, 10.0, 100.0)  # ridge penalty per training sample, on standardised features
 FOLDS = 4
@@ -32,9 +32,9 @@ def chord_axes(ra: np.ndarray, rb: np.ndarray, up: int) -> np.ndarray:
 
 
 def straight(motion, a: int, b: int) -> np.ndarray:
-    """(b - a - 1, 3) the root's straight line from keyframe a to b, motion units."""
-    t = (np.arange(a + 1, b) - a) / (b - a)
-    return (1 - t[:, None]) * motion.root_pos[a] + t[:, None] * motion.root_pos[b]
+    """(b - a - 1, 3) the root's straight line from keyframe a to b, motion units (the lerp of fills' root="lerp")."""
+    _, ka, kb, t = gap_frames([(a, b)])
+    return (1 - t[:, None]) * motion.root_pos[ka] + t[:, None] * motion.root_pos[kb]
 
 
 def features(motion, a: int, b: int, context: int) -> np.ndarray:
@@ -62,6 +62,11 @@ def offsets(motion, a: int, b: int) -> np.ndarray:
     """(3 * (b - a - 1),) the root's offset from the straight line at each gap frame, in the chord's axes."""
     ax = chord_axes(motion.root_pos[a], motion.root_pos[b], motion.up_axis)
     return ((motion.root_pos[a + 1:b] - straight(motion, a, b)) @ ax.T).ravel()
+
+
+def _root_cm(e: np.ndarray, unit: float) -> float:
+    """(placements, 3 * gap) root offsets -> their mean size over every gap frame, cm."""
+    return float(np.linalg.norm(e.reshape(len(e), -1, 3), axis=-1).mean()) * unit
 
 
 def _solve(z: np.ndarray, y: np.ndarray, penalty: float) -> np.ndarray:
@@ -101,9 +106,8 @@ class RootRidge:
 
     def _samples(self, motions: dict, gap: int):
         x, y, g = [], [], []
-        start = max(self.context, 2) - 1
         for i, m in enumerate(motions.values()):
-            for a in range(start, m.n_frames - gap - 1, self.stride):
+            for a in range(self.context - 1, m.n_frames - gap - 1, self.stride):
                 x.append(features(m, a, a + gap + 1, self.context))
                 y.append(offsets(m, a, a + gap + 1))
                 g.append(i)
@@ -125,7 +129,8 @@ class RootRidge:
         if bad:
             raise ValueError(f"RootRidge.fit: gaps must be integers >= 1 (missing frames), got {bad[0]!r}")
         unit = next(iter(motions.values())).skeleton.unit_cm
-        label = np.array([(sets or {}).get(t, "") for t in motions])
+        names = list(motions)
+        label = np.array([(sets or {}).get(t, "") for t in names])
         for gap in gaps:
             x, y, g = self._samples(motions, int(gap))
             present = np.unique(g)
@@ -137,28 +142,23 @@ class RootRidge:
             deal = np.random.default_rng([self.seed, int(gap)]).permutation(len(present)) % self.folds
             fold = np.full(len(motions), -1)
             fold[present] = deal
-            names = list(motions)
             self.fold_trials[int(gap)] = [sorted(names[i] for i in present[deal == k]) for k in range(self.folds)]
             pred = {p: np.empty_like(y) for p in self.penalties}
             for k in range(self.folds):
                 tr, te = fold[g] != k, fold[g] == k
                 for p in self.penalties:
                     pred[p][te] = _Fit(x[tr], y[tr], p)(x[te])
-
-            def err(e, sel=slice(None)):  # mean root error over the gap frames of the selected placements, cm
-                e = e[sel]
-                return float(np.linalg.norm(e.reshape(len(e), -1, 3), axis=-1).mean()) * unit
-
-            cv = {p: err(pred[p] - y) for p in self.penalties}
+            cv = {p: _root_cm(pred[p] - y, unit) for p in self.penalties}
             best = min(cv, key=cv.get)
             row = {"gap": int(gap), "context": self.context, "samples": len(x), "trials": int(len(present)),
-                   "straight line cm": err(y), **{f"penalty {p:g} cm": v for p, v in cv.items()},
+                   "straight line cm": _root_cm(y, unit), **{f"penalty {p:g} cm": v for p, v in cv.items()},
                    "chosen penalty": best}
             if sets is not None:
                 for lab in sorted(set(label[present])):
                     sel = label[g] == lab
-                    row.update({f"{lab}: placements": int(sel.sum()), f"{lab}: straight line cm": err(y, sel),
-                                f"{lab}: chosen cm": err(pred[best] - y, sel)})
+                    row.update({f"{lab}: placements": int(sel.sum()),
+                                f"{lab}: straight line cm": _root_cm(y[sel], unit),
+                                f"{lab}: chosen cm": _root_cm(pred[best][sel] - y[sel], unit)})
             self.choice.append(row)
             self.fits[int(gap)] = _Fit(x, y, best)
         return self

@@ -168,16 +168,14 @@ def error_part_rows(sc, method: str, protocol: str, p: np.ndarray, root: np.ndar
     position error pos_cm; the ROOT_ALONE row also has the root error's mean size along the keyframes' horizontal
     chord, across it and up (cm; along and across are NaN where the keyframes' roots lie under a centimetre apart,
     which no walking gap of a second does)."""
+    from ..rootpath import chord_axes
     from ..timing import fit_timing
 
     off = root - sc.rref  # (gap, 3)
-    chord = (sc.seen.root_pos[sc.b] - sc.seen.root_pos[sc.a]) * sc.unit
-    chord[sc.up] = 0.0
-    length = float(np.linalg.norm(chord))
-    axes = {"vertical": np.eye(3)[sc.up]}
-    if length >= 1.0:
-        axes["forward"] = chord / length
-        axes["lateral"] = np.cross(axes["vertical"], axes["forward"])
+    ra, rb = sc.seen.root_pos[sc.a] * sc.unit, sc.seen.root_pos[sc.b] * sc.unit
+    ax = dict(zip(ROOT_AXES, chord_axes(ra, rb, sc.up)))
+    if np.linalg.norm(np.delete(rb - ra, sc.up)) < 1.0:  # no chord to measure along or across
+        ax = {"vertical": ax["vertical"]}
     pose, ref_pose = p - root[:, None], sc.pref - sc.rref[:, None]  # (gap, J, 3) about each one's root
     where = {"method": method, "protocol": protocol, "trial": sc.trial, "a": sc.a0, "gap": sc.b - sc.a - 1}
     errs = {AS_FILLED: sc.error(p), ROOT_ALONE: np.linalg.norm(off, axis=-1),
@@ -189,8 +187,8 @@ def error_part_rows(sc, method: str, protocol: str, p: np.ndarray, root: np.ndar
     errs = {k: errs[k] for k in PARTS if k in errs}  # the table's order
     rows = {k: {**where, "method": part_name(method, k), "part": k, "pos_cm": float(e.mean())}
             for k, e in errs.items()}
-    rows[ROOT_ALONE].update({f"{ax} cm": float(np.abs(off @ axes[ax]).mean()) if ax in axes else np.nan
-                             for ax in ROOT_AXES})
+    rows[ROOT_ALONE].update({f"{k} cm": float(np.abs(off @ ax[k]).mean()) if k in ax else np.nan
+                             for k in ROOT_AXES})
     return list(rows.values())
 
 
@@ -326,15 +324,16 @@ def learned_root_table(rows: pd.DataFrame, methods=None, limit: float = 0.5, n_b
     names = [n for m in methods for n in (m, learned_name(m))]
     t = error_parts(rows, names, limit, n_boot, seed)
     t = t[t.part.isin(ROOT_PARTS)].reset_index(drop=True)
+    cm = t.set_index(["gap", "method", "part"])["cm"]
     paired = []
     for m in methods:
         for part in ROOT_PARTS:
-            mine, own = (rows[rows.method == part_name(x, part)] for x in (learned_name(m), m))
-            if mine.empty or own.empty:
+            if not {(m, part), (learned_name(m), part)} <= set(zip(t.method, t.part)):
                 continue
-            ratio = _mean_cm(mine) / _mean_cm(own)  # same placements: diagnose scores both at each
             ev = _evidence(rows, part_name(learned_name(m), part), part_name(m, part), n_boot, seed)
-            paired += [{"gap": r.gap, "method": learned_name(m), "part": part, "vs own root": float(ratio[r.gap]),
+            # same placements: diagnose scores both at each
+            paired += [{"gap": r.gap, "method": learned_name(m), "part": part,
+                        "vs own root": float(cm[(r.gap, learned_name(m), part)] / cm[(r.gap, m, part)]),
                         "own lo": r.lo, "own hi": r.hi, "vs own verdict": r.evidence} for r in ev.itertuples()]
     if not paired:
         return t
@@ -354,7 +353,7 @@ def path_straightness(view: Dataset, gap: int, stride: int = 4) -> pd.DataFrame:
     scored, rows = set(view.test_ids), []
     for t in view.spec.trials:
         m = view.motions[t.id]
-        for a in range(0, m.n_frames - gap - 2 + 1, stride):
+        for a in range(0, m.n_frames - gap - 1, stride):
             o = offsets(m, a, a + gap + 1).reshape(-1, 3) * m.skeleton.unit_cm  # (gap, 3) forward, lateral, up
             rows.append({"split": "validation" if t.id in scored else "train", "test set": test_set(t.subject),
                          "trial": t.id, "cm": float(np.linalg.norm(o, axis=1).mean()),
