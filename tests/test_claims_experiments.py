@@ -99,22 +99,34 @@ def test_stretch_oracle_bounds_choosing_among_the_candidates_it_bends(tmp_path, 
     mix = load_dataset("walk-mix", sources=["cmu"])
     view = longgaps.validation_view(mix, [t.id for t in mix.spec.trials if t.subject == "06"])
     db = longgaps.match_database(view)
-    # the first candidate alone and the mean of 4, also passed in as fills: the oracle's options must agree with them
-    fills = {p: {"k=1": MatchFill(db, k=1), "k=4": MatchFill(db, k=4)} for p in E.PROTOCOLS}
-    seen = []  # every candidate's error, per placement, in the order the oracle bends them
+    # the first candidate alone and the mean of 2, also passed in as fills: the oracle's options must agree with them
+    fills = {p: {"k=1": MatchFill(db, k=1), "k=2": MatchFill(db, k=2)} for p in E.PROTOCOLS}
+    seen, told = [], []  # every candidate's error per placement, in the order the oracle bends them; the told means
     real = P.oracle_options
 
-    def spy(sc, named, ranked, ks, threshold):
-        got = real(sc, named, ranked, ks, threshold)
-        errs = []
-        for i in range(ks[-1]):
-            ranked.pick = i
-            errs.append(float(sc.error(sc.positions(ranked(sc.seen, [(sc.a, sc.b)]))).mean()))
-        seen.append(errs)
+    def spy(sc, named, ranked, ks, threshold, k=None):
+        got = real(sc, named, ranked, ks, threshold, k=k)
+        gap = [(sc.a, sc.b)]
+
+        def bent(pick):
+            ranked.pick = pick
+            return sc.positions(ranked(sc.seen, gap))
+
+        cands = [bent(i) for i in range(ks[-1])]
+        seen.append([float(sc.error(q).mean()) for q in cands])
+        # the truth's step count: the lowest-cost candidates whose footfalls are nearest the reference's; its step
+        # phase: the candidates planted on the reference's planted frames most often, ties by cost
+        off = [abs(sc.footfalls(q, threshold) - sc.footfalls(sc.pref, threshold)) for q in cands]
+        count = tuple(i for i in range(len(cands)) if off[i] == min(off))[:k]
+        in_step = [float((sc.planted(q, threshold) == sc.planted(sc.pref, threshold)).mean()) for q in cands]
+        phase = tuple(sorted(range(len(cands)), key=lambda i: (-in_step[i], i))[:k])
+        told.append({P.COUNT_STRETCHES: float(sc.error(bent(count)).mean()),
+                     P.PHASE_STRETCHES: float(sc.error(bent(phase)).mean()),
+                     "first k": float(sc.error(bent(tuple(range(k)))).mean()), "phase picks": phase})
         return got
 
     monkeypatch.setattr(P, "oracle_options", spy)
-    rows, t = longgaps.stretch_oracle(view, db, [30], 4, fills, oracle_ks=(1, 2, 4), feet=mix.spec.feet, n_boot=50,
+    rows, t = longgaps.stretch_oracle(view, db, [30], 2, fills, oracle_ks=(1, 2, 4), feet=mix.spec.feet, n_boot=50,
                                       store=tmp_path)
     monkeypatch.setattr(P, "oracle_options", real)
     stored = list((tmp_path / "rows").glob("stretch-oracle-*.csv.gz"))
@@ -123,7 +135,12 @@ def test_stretch_oracle_bounds_choosing_among_the_candidates_it_bends(tmp_path, 
     assert len(wide) == len(seen) == sum(1 for p, c in E.PROTOCOLS.items() for _ in P.placements(view, 30, c)) > 0
     np.testing.assert_allclose(wide[P.ONE_STRETCH], wide["k=1"], rtol=1e-12)
     np.testing.assert_allclose(wide[P.oracle_name(1)], wide["k=1"], rtol=1e-12)
-    np.testing.assert_allclose(wide[P.MEAN_STRETCHES], wide["k=4"], rtol=1e-12)
+    np.testing.assert_allclose(wide[P.MEAN_STRETCHES], wide["k=2"], rtol=1e-12)
+    # a tuple pick averages those candidates as matching averages its own k
+    np.testing.assert_allclose([d["first k"] for d in told], wide["k=2"], rtol=1e-12)
+    for name in (P.COUNT_STRETCHES, P.PHASE_STRETCHES):  # each told mean averages the candidates its rule names
+        np.testing.assert_allclose(wide[name], [d[name] for d in told], rtol=1e-12)
+    assert any(d["phase picks"] != (0, 1) for d in told)  # the phase's rule picks other than the lowest cost
     errs = np.array(seen)  # (placements, 4)
     for k in (1, 2, 4):  # each oracle is the least of the first k candidates' errors
         np.testing.assert_allclose(wide[P.oracle_name(k)], errs[:, :k].min(1), rtol=1e-12)
@@ -131,27 +148,33 @@ def test_stretch_oracle_bounds_choosing_among_the_candidates_it_bends(tmp_path, 
     assert errs[:, 0].min() < errs[:, 0].max() and (errs.std(1) > 0).all()  # different stretches, not one repeated
     t = t.set_index("method")
     assert t.loc["SLERP", "ratio"] == 1.0 and t.loc["SLERP", "against 0.5x"] == "plain"
-    assert t["oracle"].sum() == 3 and t.loc[P.oracle_name(4), "stretches"] == 4
+    assert t["oracle"].sum() == 5 and t.loc[P.oracle_name(4), "stretches"] == 4
     assert t.loc[P.oracle_name(4), "against best oracle"] == "plain" and t.loc[P.oracle_name(4), "/ best oracle"] == 1
-    assert t.loc[P.MEAN_STRETCHES, "stretches"] == 4 and t.loc[P.any_name(4), "stretches"] == 4
+    assert t.loc[P.MEAN_STRETCHES, "stretches"] == 2 and t.loc[P.any_name(4), "stretches"] == 4
+    assert t.loc[P.COUNT_STRETCHES, "stretches"] == t.loc[P.PHASE_STRETCHES, "stretches"] == 2
+    assert t.loc[P.MEAN_STRETCHES, "against mean of stretches"] == "plain"
+    assert t.loc[P.COUNT_STRETCHES, "/ mean of stretches"] == pytest.approx(
+        t.loc[P.COUNT_STRETCHES, "cm"] / t.loc[P.MEAN_STRETCHES, "cm"])
     for name, r in t.drop(index="SLERP").iterrows():  # the verdict follows the interval, unless too few decide
         v = r["against 0.5x"]
         assert v.startswith("too few") or v == ("above" if r.lo > 0.5 else "below" if r.hi < 0.5 else "undecided")
     summary = longgaps.oracle_summary(t.reset_index())
     assert summary.startswith(f"At 30 frames the best of 4 stretches, picked with the truth in hand, scores "
                               f"{t.loc[P.oracle_name(4), 'ratio']:.3f}")
+    assert "Given one thing from the truth, against the mean of 2 stretches (paired): the mean of the stretches with " \
+           "the reference's footfalls takes" in summary
     # a second run reads the rows back (no placement is filled again) and gives the same rows and table
     def never(*args):
         raise AssertionError("the stored rows were not read")
 
     monkeypatch.setattr(P, "oracle_options", never)
-    again_rows, again = longgaps.stretch_oracle(view, db, [30], 4, fills, oracle_ks=(1, 2, 4), feet=mix.spec.feet,
+    again_rows, again = longgaps.stretch_oracle(view, db, [30], 2, fills, oracle_ks=(1, 2, 4), feet=mix.spec.feet,
                                                 n_boot=50, store=tmp_path)
     pd.testing.assert_frame_equal(again.set_index("method"), t)
     pd.testing.assert_frame_equal(again_rows, rows, check_dtype=False)
     # what the rows are computed from is in their key: another threshold is computed again and stored beside
     monkeypatch.setattr(P, "oracle_options", real)
-    longgaps.stretch_oracle(view, db, [30], 4, fills, oracle_ks=(1, 2, 4), feet=mix.spec.feet, threshold=3.0,
+    longgaps.stretch_oracle(view, db, [30], 2, fills, oracle_ks=(1, 2, 4), feet=mix.spec.feet, threshold=3.0,
                             n_boot=50, store=tmp_path)
     assert len(list((tmp_path / "rows").glob("stretch-oracle-*.csv.gz"))) == 2
     for bad in (0, True, 2.0):
@@ -163,6 +186,17 @@ def test_stretch_oracle_bounds_choosing_among_the_candidates_it_bends(tmp_path, 
     with pytest.raises(ValueError, match=r"06_\d+, gap 30 at frame \d+: motion matching: the database offers \d+ "
                                          r"candidates, and 10000000 were asked for"):
         longgaps.stretch_oracle(view, db, [30], 4, oracle_ks=(10 ** 7,))
+    ranked = P.Ranked(db, 2)
+    assert ranked.found == []  # no search yet
+    sc = next(P.scored_placements(view, 30, "keyframes", mix.spec.feet))
+    ranked.pick = (0, 5)
+    with pytest.raises(ValueError, match=r"offers 2 candidates for a gap of [\d.]+ database frames; candidates "
+                                         r"\[1, 6\] were asked for"):
+        ranked(sc.seen, [(sc.a, sc.b)])
+    assert len(ranked.found) == 2  # the search ran, and its candidates are kept for the next pick
+    ranked.pick = ()
+    with pytest.raises(ValueError, match=r"candidates \[\] were asked for"):
+        ranked(sc.seen, [(sc.a, sc.b)])
     assert longgaps.oracle_settings({}) == longgaps.ORACLE_KS
     assert longgaps.oracle_settings({"matching": {"oracle_ks": [16, 4, 16]}}) == (4, 16)
     for bad in ([], [0], [True], "16", [2.5]):

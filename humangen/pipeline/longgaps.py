@@ -458,20 +458,22 @@ def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict 
                 named = {"SLERP": None, **(fills or {}).get(p, {}), P.MEAN_STRETCHES: mean_k}
                 for sc in P.scored_placements(view, g, p, feet):
                     where = {"protocol": p, "trial": sc.trial, "subject": subject[sc.trial], "a": sc.a0, "gap": g}
-                    got = P.oracle_options(sc, named, ranked, ks, threshold)
+                    got = P.oracle_options(sc, named, ranked, ks, threshold, k=k)
                     rows += [{"method": m, **where, **r} for m, r in got.items()]
         return pd.DataFrame(rows)
 
     rows = rowcache.cached(store, material, compute)
-    reads = {P.MEAN_STRETCHES: k, P.ONE_STRETCH: 1, P.any_name(ks[-1]): ks[-1], **{P.oracle_name(K): K for K in ks}}
+    reads = {P.MEAN_STRETCHES: k, P.ONE_STRETCH: 1, P.any_name(ks[-1]): ks[-1], **{P.oracle_name(K): K for K in ks},
+             P.COUNT_STRETCHES: k, P.PHASE_STRETCHES: k}
     best = P.oracle_name(ks[-1])
     cms = {name: _mean_cm(d) for name, d in rows.groupby("method", sort=False)}
     out = []
     for name, cm in cms.items():
         ev = _evidence(rows, name, "SLERP", n_boot, seed).set_index("gap")
         vs = _evidence(rows, name, best, n_boot, seed).set_index("gap")
+        vm = _evidence(rows, name, P.MEAN_STRETCHES, n_boot, seed).set_index("gap")
         for g, v in cm.items():
-            e, w = ev.loc[g], vs.loc[g]
+            e, w, u = ev.loc[g], vs.loc[g], vm.loc[g]
             lo, hi = float(e["lo"]), float(e["hi"])
             against = _against(e, limit, plain=name == "SLERP")
             dg = rows[(rows.method == name) & (rows.gap == g)]
@@ -480,6 +482,8 @@ def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict 
                         "ratio": float(v / cms["SLERP"][g]), "lo": lo, "hi": hi, f"against {limit:g}x": against,
                         "/ best oracle": float(v / cms[best][g]), "best oracle lo": float(w["lo"]),
                         "best oracle hi": float(w["hi"]), "against best oracle": w["evidence"],
+                        "/ mean of stretches": float(v / cms[P.MEAN_STRETCHES][g]), "mean lo": float(u["lo"]),
+                        "mean hi": float(u["hi"]), "against mean of stretches": u["evidence"],
                         "footfalls": float(pd.to_numeric(dg["footfalls"]).mean()),
                         "reference footfalls": float(pd.to_numeric(dg["reference footfalls"]).mean())})
     return rows, pd.DataFrame(out)
@@ -511,6 +515,13 @@ def oracle_summary(table: pd.DataFrame, limit: float = 0.5) -> str:
              f"reference's {o['reference footfalls']:.1f} and scores {r(P.ONE_STRETCH)}; the mean of "
              f"{int(mean.stretches)} stretches, as the blend uses them, takes {mean.footfalls:.1f} and scores "
              f"{r(P.MEAN_STRETCHES)}."]
+    told = [m for m in t.index if m.endswith("(oracle)") and not m.startswith("best of ")]
+    if told:
+        parts.append(f"Given one thing from the truth, against the mean of {int(mean.stretches)} stretches (paired): " +
+                     "; ".join(f"the {m.replace(' (oracle)', '')} takes {t.loc[m, 'footfalls']:.1f} footfalls and "
+                               f"scores {r(m)}, {t.loc[m, '/ mean of stretches']:.3f} of the mean's error "
+                               f"({t.loc[m, 'mean lo']:.3f} to {t.loc[m, 'mean hi']:.3f}: "
+                               f"{t.loc[m, 'against mean of stretches']})" for m in told) + ".")
     others = [m for m in ("walk-mix", BLEND) if m in t.index]
     if others:
         parts.append("On the same placements, against that oracle (paired): " + "; ".join(

@@ -304,25 +304,32 @@ def oracle_specs() -> list[Number]:
     mean's intervals and verdicts against the goal's 0.5x; the model's and the blend's paired ratio to the largest
     oracle with its interval and verdict; footfalls; the stretches each option of matching's reads."""
     from .longgaps import BLEND, ORACLE_KS
-    from .placements import MEAN_STRETCHES, ONE_STRETCH, any_name, oracle_name
+    from .placements import COUNT_STRETCHES, MEAN_STRETCHES, ONE_STRETCH, PHASE_STRETCHES, any_name, oracle_name
 
     t, out = _file("table_mix_stretch_oracle"), []
     oracles = {f"oracle{k}": oracle_name(k) for k in ORACLE_KS}
     largest = f"oracle{max(ORACLE_KS)}"
     options = {**oracles, "one": ONE_STRETCH, "any": any_name(max(ORACLE_KS)), "mean": MEAN_STRETCHES,
-               "mix": "walk-mix", "blend": BLEND}
+               "mix": "walk-mix", "blend": BLEND, "count": COUNT_STRETCHES, "phase": PHASE_STRETCHES}
     for g in (30, 60, 120):
         for tag, m in options.items():
             row = {"gap": g, "method": m}
             out.append(Number(f"oracle{g}_{tag}_ratio", t, row, "ratio", ".3f", f"{m}: ratio to SLERP, gap {g}, "
                               "validation"))
-            if tag in (largest, "one", "any", "mean"):
+            if tag in ("count", "phase"):
+                out += [Number(f"oracle{g}_{tag}_vs_mean", t, row, "/ mean of stretches", ".3f",
+                               f"{m}: error over the mean of the stretches', gap {g}"),
+                        *[Number(f"oracle{g}_{tag}_vs_mean_{c}", t, row, f"mean {c}", ".3f",
+                                 f"{m}: {c} end of that ratio's interval, gap {g}") for c in ("lo", "hi")],
+                        Number(f"oracle{g}_{tag}_vs_mean_verdict", t, row, "against mean of stretches", "text",
+                               f"{m}: against the mean of the stretches, gap {g}")]
+            if tag in (largest, "one", "any", "mean", "count", "phase"):
                 out += [Number(f"oracle{g}_{tag}_{c}", t, row, c, ".3f", f"{m}: {c}, gap {g}") for c in ("lo", "hi")]
                 out.append(Number(f"oracle{g}_{tag}_verdict", t, row, "against 0.5x", "text",
                                   f"{m}: the interval against 0.5x, gap {g}"))
-            if tag in (largest, "one", "mean"):
+            if tag in (largest, "one", "mean", "count", "phase"):
                 out.append(Number(f"oracle{g}_{tag}_feet", t, row, "footfalls", ".1f", f"{m}: footfalls, gap {g}"))
-            if tag in (*oracles, "mean", "any"):
+            if tag in (*oracles, "mean", "any", "count", "phase"):
                 out.append(Number(f"oracle{g}_{tag}_stretches", t, row, "stretches", "d",
                                   f"{m}: the candidates it reads, gap {g}"))
             if tag in ("mix", "blend"):

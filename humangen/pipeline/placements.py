@@ -16,6 +16,11 @@ from ..matching import MatchFill, MotionDatabase
 
 ONE_STRETCH = "one stretch, lowest cost"
 MEAN_STRETCHES = "mean of the stretches (matching)"
+# as many stretches as matching's mean, each reading one thing from the truth: its step count (the lowest-cost
+# stretches with the reference's footfalls), or its step phase (those whose feet are planted on the reference's
+# frames most often: when its feet are down, not where its joints are)
+COUNT_STRETCHES = "mean of the stretches with the reference's footfalls (oracle)"
+PHASE_STRETCHES = "mean of the stretches in step with the reference (oracle)"
 
 
 def oracle_name(k: int) -> str:
@@ -72,6 +77,10 @@ class Scored:
     def footfalls(self, p: np.ndarray, threshold: float) -> int | None:
         return footfalls(p[:, self.fj, self.up] - self.floor, threshold) if self.fj else None
 
+    def planted(self, p: np.ndarray, threshold: float) -> np.ndarray:
+        """(gap, feet) True where a foot joint is below threshold over the reference's floor."""
+        return p[:, self.fj, self.up] - self.floor < threshold
+
 
 def scored_placements(view, gap: int, protocol: str, feet):
     """Scored for every placement of placements(), in its order."""
@@ -91,27 +100,37 @@ def scored_placements(view, gap: int, protocol: str, feet):
 
 class Ranked(MatchFill):
     """Motion matching bending one of its k lowest-cost candidates alone (`pick`: 0 is the lowest) instead of
-    averaging them; the search runs once per gap, whichever candidate is then picked. A pick beyond the candidates
-    the database offers is an error: repeating the last one would bias every option read from them."""
+    averaging them, or averaging those a tuple `pick` names, as MatchFill averages its own; the search runs once per
+    gap, whichever candidates are then picked. A pick beyond the candidates the database offers is an error:
+    repeating the last one would bias every option read from them."""
 
     def __init__(self, db: MotionDatabase, k: int):
         super().__init__(db, k=k)
-        self.pick, self._found = 0, (None, None)
+        self.pick, self._found = 0, (None, [])
 
     def candidates(self, qa, qb, va, disp, turn, length: float) -> list[tuple[int, int]]:
         key = (qa.tobytes(), qb.tobytes(), None if va is None else va.tobytes(), disp.tobytes(), float(turn), length)
         if self._found[0] != key:
             self._found = (key, super().candidates(qa, qb, va, disp, turn, length))
         found = self._found[1]
-        if self.pick >= len(found):
+        picks = self.pick if isinstance(self.pick, tuple) else (self.pick,)
+        if not picks or max(picks) >= len(found):
             raise ValueError(f"motion matching: the database offers {len(found)} candidates for a gap of "
-                             f"{length:g} database frames; candidate {self.pick + 1} was asked for")
-        return [found[self.pick]]
+                             f"{length:g} database frames; candidates {[i + 1 for i in picks]} were asked for")
+        return [found[i] for i in picks]
+
+    @property
+    def found(self) -> list[tuple[int, int]]:
+        """The candidates of the last search (start, length in database frames), lowest cost first; [] before one."""
+        return self._found[1]
 
 
-def oracle_options(sc: Scored, named: dict, ranked: Ranked, ks, threshold: float) -> dict:
+def oracle_options(sc: Scored, named: dict, ranked: Ranked, ks, threshold: float, k: int | None = None) -> dict:
     """longgaps.stretch_oracle's options at one placement: name -> {pos_cm, footfalls, reference footfalls};
-    named: the fills (None: SLERP), then ranked's max(ks) candidates one at a time (ks sorted)."""
+    named: the fills (None: SLERP), then ranked's max(ks) candidates one at a time (ks sorted); with k and foot
+    joints, two means of k of those candidates that read one thing from the truth each (COUNT_STRETCHES: the lowest-cost
+    ones whose footfalls are nearest the reference's, the same count where any has it; PHASE_STRETCHES: those whose feet
+    are planted on the frames the reference's are most often, ties by cost)."""
     ref = sc.footfalls(sc.pref, threshold)
 
     def scored(out) -> dict:
@@ -122,13 +141,16 @@ def oracle_options(sc: Scored, named: dict, ranked: Ranked, ks, threshold: float
     gap = [(sc.a, sc.b)]
     got = {name: scored(fill_slerp(sc.seen, gap, root="lerp") if f is None else f(sc.seen, gap))
            for name, f in named.items()}
-    cands = []
+    cands, planted = [], []
     for i in range(ks[-1]):
         ranked.pick = i
-        cands.append(scored(ranked(sc.seen, gap)))
-        if i == 0 and len(ranked._found[1]) < ks[-1]:  # the search has run: too few before bending them all
+        out = ranked(sc.seen, gap)
+        cands.append(scored(out))
+        if k is not None and sc.fj:
+            planted.append(sc.planted(sc.positions(out), threshold))
+        if i == 0 and len(ranked.found) < ks[-1]:  # the search has run: too few before bending them all
             raise ValueError(f"{sc.trial}, gap {sc.b - sc.a - 1} at frame {sc.a0}: motion matching: the database "
-                             f"offers {len(ranked._found[1])} candidates, and {ks[-1]} were asked for")
+                             f"offers {len(ranked.found)} candidates, and {ks[-1]} were asked for")
     err = np.array([c["pos_cm"] for c in cands])
     if not np.isfinite(err).all():  # argmin would pick a NaN, and the mean would be NaN
         raise ValueError(f"{sc.trial}, gap {sc.b - sc.a - 1} at frame {sc.a0}: a bent candidate's error is not "
@@ -136,6 +158,13 @@ def oracle_options(sc: Scored, named: dict, ranked: Ranked, ks, threshold: float
     got[ONE_STRETCH] = cands[0]
     got[any_name(ks[-1])] = {"pos_cm": float(err.mean()), "reference footfalls": ref,
                              "footfalls": float(np.mean([c["footfalls"] for c in cands])) if sc.fj else None}
-    for k in ks:
-        got[oracle_name(k)] = cands[int(np.argmin(err[:k]))]
+    for K in ks:
+        got[oracle_name(K)] = cands[int(np.argmin(err[:K]))]
+    if planted:
+        off = np.abs(np.array([c["footfalls"] for c in cands]) - ref)
+        in_step = np.array([(q == sc.planted(sc.pref, threshold)).mean() for q in planted])
+        for name, order in ((COUNT_STRETCHES, np.flatnonzero(off == off.min())),
+                            (PHASE_STRETCHES, np.argsort(-in_step, kind="stable"))):
+            ranked.pick = tuple(int(i) for i in order[:k])
+            got[name] = scored(ranked(sc.seen, gap))
     return got
