@@ -44,14 +44,22 @@ def dtw_pairs(cost: np.ndarray, band: int) -> np.ndarray:
 
 def fit_timing(p: np.ndarray, ref: np.ndarray, band: int) -> np.ndarray:
     """p, ref (T, J, 3) -> p re-timed to ref (T, J, 3) by DTW within `band` frames (module docstring)."""
+    return fit_timings(p, ref, [band])[0]
+
+
+def fit_timings(p: np.ndarray, ref: np.ndarray, bands) -> list[np.ndarray]:
+    """fit_timing for each band of `bands`, the pair costs (T fill x T reference) computed once for all."""
     p, ref = np.asarray(p, dtype=float), np.asarray(ref, dtype=float)
     if p.shape != ref.shape or p.ndim != 3:
         raise ValueError(f"fit_timing: p and ref must be (T, J, 3) alike, got {p.shape} and {ref.shape}")
     cost = np.linalg.norm(p[:, None] - ref[None, :], axis=-1).mean(-1)  # (T fill, T reference)
-    path = dtw_pairs(cost, band)
-    at = np.bincount(path[:, 1], weights=path[:, 0], minlength=len(ref)) / np.bincount(path[:, 1],
-                                                                                         minlength=len(ref))
-    i0 = np.minimum(np.floor(at).astype(int), len(p) - 1)
-    i1 = np.minimum(i0 + 1, len(p) - 1)
-    f = (at - i0)[:, None, None]
-    return (1 - f) * p[i0] + f * p[i1]
+    out = []
+    for band in bands:
+        path = dtw_pairs(cost, band)
+        at = np.bincount(path[:, 1], weights=path[:, 0], minlength=len(ref)) / np.bincount(path[:, 1],
+                                                                                             minlength=len(ref))
+        i0 = np.minimum(np.floor(at).astype(int), len(p) - 1)
+        i1 = np.minimum(i0 + 1, len(p) - 1)
+        f = (at - i0)[:, None, None]
+        out.append((1 - f) * p[i0] + f * p[i1])
+    return out

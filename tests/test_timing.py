@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from humangen.timing import dtw_pairs, fit_timing
+from humangen.timing import dtw_pairs, fit_timing, fit_timings
 
 
 def _least_cost(c: np.ndarray, band: int) -> float:
@@ -43,6 +43,13 @@ def test_fitting_the_timing_undoes_a_change_of_tempo_and_leaves_a_match_alone():
     after = np.linalg.norm(fit_timing(slow, ref, 30) - ref, axis=-1).mean()
     assert after < 0.15 * before
     np.testing.assert_allclose(fit_timing(ref, ref, 30), ref, atol=1e-12)
+    # several bands from one cost matrix: each as fit_timing gives it alone
+    many = fit_timings(slow, ref, [0, 5, 30])
+    for band, got in zip([0, 5, 30], many):
+        np.testing.assert_array_equal(got, fit_timing(slow, ref, band))
+    np.testing.assert_array_equal(many[0], slow)  # band 0 pairs each frame with itself
+    errs = [np.linalg.norm(g - ref, axis=-1).mean() for g in many]
+    assert errs[2] < errs[0] and fit_timings(slow, ref, []) == []
 
 
 def test_bad_input_is_a_named_error():

@@ -169,7 +169,7 @@ def error_part_rows(sc, method: str, protocol: str, p: np.ndarray, root: np.ndar
     chord, across it and up (cm; along and across are NaN where the keyframes' roots lie under a centimetre apart,
     which no walking gap of a second does)."""
     from ..rootpath import chord_axes
-    from ..timing import fit_timing
+    from ..timing import fit_timings
 
     off = root - sc.rref  # (gap, 3)
     ra, rb = sc.seen.root_pos[sc.a] * sc.unit, sc.seen.root_pos[sc.b] * sc.unit
@@ -180,8 +180,9 @@ def error_part_rows(sc, method: str, protocol: str, p: np.ndarray, root: np.ndar
     where = {"method": method, "protocol": protocol, "trial": sc.trial, "a": sc.a0, "gap": sc.b - sc.a - 1}
     errs = {AS_FILLED: sc.error(p), ROOT_ALONE: np.linalg.norm(off, axis=-1),
             POSE_ALONE: sc.error(pose + sc.rref[:, None])}
-    for d in BAND_DIVISORS if timing else ():
-        timed = fit_timing(pose, ref_pose, timing_band(sc.b - sc.a - 1, d))
+    divisors = BAND_DIVISORS if timing else ()
+    bands = [timing_band(sc.b - sc.a - 1, d) for d in divisors]
+    for d, timed in zip(divisors, fit_timings(pose, ref_pose, bands)):
         errs[band_part(TIMING_FITTED, d)] = sc.error(timed + root[:, None])
         errs[band_part(SHAPE_ALONE, d)] = sc.error(timed + sc.rref[:, None])
     errs = {k: errs[k] for k in PARTS if k in errs}  # the table's order
