@@ -117,7 +117,11 @@ def test_stretch_oracle_bounds_choosing_among_the_candidates_it_bends(tmp_path, 
         # the truth's step count: the lowest-cost candidates whose footfalls are nearest the reference's; its step
         # phase: the candidates planted on the reference's planted frames most often, ties by cost
         off = [abs(sc.footfalls(q, threshold) - sc.footfalls(sc.pref, threshold)) for q in cands]
-        count = tuple(i for i in range(len(cands)) if off[i] == min(off))[:k]
+        count = tuple(sorted(range(len(cands)), key=lambda i: (off[i], i))[:k])
+        rest = [off[i] for i in range(len(cands)) if i not in count]
+        # k of them always, none farther from the reference's count than one left out, the count itself where any has it
+        assert len(count) == k and max(off[i] for i in count) <= min(rest, default=np.inf)
+        assert off[count[0]] == min(off)
         in_step = [float((sc.planted(q, threshold) == sc.planted(sc.pref, threshold)).mean()) for q in cands]
         phase = tuple(sorted(range(len(cands)), key=lambda i: (-in_step[i], i))[:k])
         told.append({P.COUNT_STRETCHES: float(sc.error(bent(count)).mean()),
@@ -180,6 +184,8 @@ def test_stretch_oracle_bounds_choosing_among_the_candidates_it_bends(tmp_path, 
     for bad in (0, True, 2.0):
         with pytest.raises(ValueError, match="k must be an integer"):
             longgaps.stretch_oracle(view, db, [30], bad)
+    with pytest.raises(ValueError, match=r"k=8 is more than the largest of oracle_ks \(4\)"):
+        longgaps.stretch_oracle(view, db, [30], 8, oracle_ks=(1, 2, 4))
     for bad in ((0, 2), (2.5,), ()):
         with pytest.raises(ValueError, match="oracle_ks"):
             longgaps.stretch_oracle(view, db, [30], 4, oracle_ks=bad)

@@ -19,6 +19,19 @@ def _least_cost(c: np.ndarray, band: int) -> float:
     return acc[-1, -1]
 
 
+def _retimed(p: np.ndarray, ref: np.ndarray, band: int) -> np.ndarray:
+    """The re-timing written out: each reference frame reads p at the mean of the fill frames paired with it."""
+    cost = np.array([[np.linalg.norm(p[i] - ref[j], axis=-1).mean() for j in range(len(ref))] for i in range(len(p))])
+    pairs = dtw_pairs(cost, band)
+    out = np.empty_like(ref)
+    for j in range(len(ref)):
+        at = pairs[pairs[:, 1] == j, 0].mean()
+        i0 = min(int(np.floor(at)), len(p) - 1)
+        i1, f = min(i0 + 1, len(p) - 1), at - i0
+        out[j] = (1 - f) * p[i0] + f * p[i1]
+    return out
+
+
 @pytest.mark.parametrize("shape, band", [((6, 6), 10), ((9, 5), 10), ((12, 12), 2), ((1, 4), 0), ((15, 15), 0)])
 def test_the_pairs_are_the_least_cost_monotone_path(shape, band):
     c = np.random.default_rng(sum(shape) + band).random(shape)
@@ -43,10 +56,10 @@ def test_fitting_the_timing_undoes_a_change_of_tempo_and_leaves_a_match_alone():
     after = np.linalg.norm(fit_timing(slow, ref, 30) - ref, axis=-1).mean()
     assert after < 0.15 * before
     np.testing.assert_allclose(fit_timing(ref, ref, 30), ref, atol=1e-12)
-    # several bands from one cost matrix: each as fit_timing gives it alone
+    # several bands from one cost matrix: each as the module docstring's rule gives it, one band at a time
     many = fit_timings(slow, ref, [0, 5, 30])
     for band, got in zip([0, 5, 30], many):
-        np.testing.assert_array_equal(got, fit_timing(slow, ref, band))
+        np.testing.assert_allclose(got, _retimed(slow, ref, band), rtol=0, atol=1e-12)
     np.testing.assert_array_equal(many[0], slow)  # band 0 pairs each frame with itself
     errs = [np.linalg.norm(g - ref, axis=-1).mean() for g in many]
     assert errs[2] < errs[0] and fit_timings(slow, ref, []) == []

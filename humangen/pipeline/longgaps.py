@@ -417,7 +417,9 @@ def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict 
     the lowest-cost candidate alone (a real stretch, no truth read); the expected error of one of the candidates
     drawn at random (their mean); and, per K of oracle_ks, the candidate of the K lowest-cost ones nearest the
     reference: an oracle, it reads the truth, so a bound on picking one of those stretches, never a fill (a mean or
-    a blend of them is not bounded by it).
+    a blend of them is not bounded by it); and two told oracles (placements.oracle_options), means of k of the
+    max(oracle_ks) candidates chosen by the reference's step count or its step phase (k <= max(oracle_ks)): what
+    matching given that one thing, by that rule, would score.
 
     Returns (rows, table). rows: per option and placement (protocol, trial, subject, a, gap) its mean joint
     position error pos_cm and footfalls (diagnose's count) beside the reference's. table: per gap and option, the
@@ -427,7 +429,8 @@ def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict 
     goal's ratio): `above` when its lower end is above, `below` when its upper end is below, else `undecided`
     (_evidence's `too few` where it says so; `plain` for SLERP itself); the same against the largest oracle (its
     error over the oracle's, the paired interval, and _evidence's verdict: `lower`, `higher`, `undecided`, `too
-    few`, `plain` for the oracle itself); and mean footfalls beside the reference's.
+    few`, `plain` for the oracle itself); the same against matching's mean (MEAN_STRETCHES); and mean footfalls
+    beside the reference's.
 
     store: the rows are kept there (rowcache.cached) under a digest of all they are computed from (the
     candidates' and fills' keys, the data, trials, gaps, feet, threshold and the code of
@@ -440,6 +443,9 @@ def stretch_oracle(view: Dataset, db: MotionDatabase, gaps, k: int, fills: dict 
 
     ks = list(_oracle_ks(oracle_ks, "stretch_oracle: oracle_ks"))
     ranked, mean_k = P.Ranked(db, ks[-1]), MatchFill(db, k=k)  # MatchFill refuses a k that is no integer >= 1
+    if k > ks[-1]:
+        raise ValueError(f"stretch_oracle: k={k} is more than the largest of oracle_ks ({ks[-1]}): the told oracles "
+                         "average k of those candidates")
     subject = {t.id: t.subject for t in view.spec.trials}
     keys = {p: {n: rowcache.fill_key(f) for n, f in fl.items()} for p, fl in (fills or {}).items()}
     unkeyed = sorted({n for v in keys.values() for n, key in v.items() if key is None})

@@ -318,7 +318,7 @@ def oracle_specs() -> list[Number]:
                               "validation"))
             if tag in ("count", "phase"):
                 out += [Number(f"oracle{g}_{tag}_vs_mean", t, row, "/ mean of stretches", ".3f",
-                               f"{m}: error over the mean of the stretches', gap {g}"),
+                               f"{m}: error over matching's mean's, gap {g}"),
                         *[Number(f"oracle{g}_{tag}_vs_mean_{c}", t, row, f"mean {c}", ".3f",
                                  f"{m}: {c} end of that ratio's interval, gap {g}") for c in ("lo", "hi")],
                         Number(f"oracle{g}_{tag}_vs_mean_verdict", t, row, "against mean of stretches", "text",

@@ -16,9 +16,10 @@ from ..matching import MatchFill, MotionDatabase
 
 ONE_STRETCH = "one stretch, lowest cost"
 MEAN_STRETCHES = "mean of the stretches (matching)"
-# as many stretches as matching's mean, each reading one thing from the truth: its step count (the lowest-cost
-# stretches with the reference's footfalls), or its step phase (those whose feet are planted on the reference's
-# frames most often: when its feet are down, not where its joints are)
+# as many stretches as matching's mean, chosen from all the candidates the oracles bend by one thing read from the
+# truth: its step count (the stretches whose footfalls are nearest the reference's, ties by cost), or its step phase
+# (those whose feet are down and up on the same frames as the reference's most often: when its feet are planted, not
+# where its joints are)
 COUNT_STRETCHES = "mean of the stretches with the reference's footfalls (oracle)"
 PHASE_STRETCHES = "mean of the stretches in step with the reference (oracle)"
 
@@ -128,9 +129,9 @@ class Ranked(MatchFill):
 def oracle_options(sc: Scored, named: dict, ranked: Ranked, ks, threshold: float, k: int | None = None) -> dict:
     """longgaps.stretch_oracle's options at one placement: name -> {pos_cm, footfalls, reference footfalls};
     named: the fills (None: SLERP), then ranked's max(ks) candidates one at a time (ks sorted); with k and foot
-    joints, two means of k of those candidates that read one thing from the truth each (COUNT_STRETCHES: the lowest-cost
-    ones whose footfalls are nearest the reference's, the same count where any has it; PHASE_STRETCHES: those whose feet
-    are planted on the frames the reference's are most often, ties by cost)."""
+    joints, two means of k of those candidates, each chosen by one thing read from the truth (COUNT_STRETCHES: those
+    whose footfalls are nearest the reference's count; PHASE_STRETCHES: those whose feet are down and up on the same
+    frames as the reference's most often; ties by cost). k must not exceed max(ks)."""
     ref = sc.footfalls(sc.pref, threshold)
 
     def scored(out) -> dict:
@@ -141,6 +142,8 @@ def oracle_options(sc: Scored, named: dict, ranked: Ranked, ks, threshold: float
     gap = [(sc.a, sc.b)]
     got = {name: scored(fill_slerp(sc.seen, gap, root="lerp") if f is None else f(sc.seen, gap))
            for name, f in named.items()}
+    if k is not None and not 1 <= k <= ks[-1]:
+        raise ValueError(f"the told oracles average k of the {ks[-1]} candidates bent; k={k} is not in 1..{ks[-1]}")
     cands, planted = [], []
     for i in range(ks[-1]):
         ranked.pick = i
@@ -163,7 +166,7 @@ def oracle_options(sc: Scored, named: dict, ranked: Ranked, ks, threshold: float
     if planted:
         off = np.abs(np.array([c["footfalls"] for c in cands]) - ref)
         in_step = np.array([(q == sc.planted(sc.pref, threshold)).mean() for q in planted])
-        for name, order in ((COUNT_STRETCHES, np.flatnonzero(off == off.min())),
+        for name, order in ((COUNT_STRETCHES, np.argsort(off, kind="stable")),
                             (PHASE_STRETCHES, np.argsort(-in_step, kind="stable"))):
             ranked.pick = tuple(int(i) for i in order[:k])
             got[name] = scored(ranked(sc.seen, gap))
