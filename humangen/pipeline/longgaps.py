@@ -522,7 +522,7 @@ def oracle_summary(table: pd.DataFrame, limit: float = 0.5) -> str:
              f"reference's {o['reference footfalls']:.1f} and scores {r(P.ONE_STRETCH)}; the mean of "
              f"{int(mean.stretches)} stretches, as the blend uses them, takes {mean.footfalls:.1f} and scores "
              f"{r(P.MEAN_STRETCHES)}."]
-    told = [m for m in t.index if m.endswith("(oracle)") and not m.startswith("best of ")]
+    told = [m for m in (P.COUNT_STRETCHES, P.PHASE_STRETCHES) if m in t.index]
     if told:
         parts.append(f"Given one thing from the truth, against the mean of {int(mean.stretches)} stretches (paired): " +
                      "; ".join(f"the {m.replace(' (oracle)', '')} takes {t.loc[m, 'footfalls']:.1f} footfalls and "

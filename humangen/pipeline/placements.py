@@ -131,26 +131,28 @@ def oracle_options(sc: Scored, named: dict, ranked: Ranked, ks, threshold: float
     named: the fills (None: SLERP), then ranked's max(ks) candidates one at a time (ks sorted); with k and foot
     joints, two means of k of those candidates, each chosen by one thing read from the truth (COUNT_STRETCHES: those
     whose footfalls are nearest the reference's count; PHASE_STRETCHES: those whose feet are down and up on the same
-    frames as the reference's most often; ties by cost). k must not exceed max(ks)."""
+    frames as the reference's most often; ties by cost); k <= max(ks), as stretch_oracle checks."""
     ref = sc.footfalls(sc.pref, threshold)
 
-    def scored(out) -> dict:
-        pos = sc.positions(out)
+    def scored_at(pos) -> dict:
         return {"pos_cm": float(sc.error(pos).mean()), "footfalls": sc.footfalls(pos, threshold),
                 "reference footfalls": ref}
+
+    def scored(out) -> dict:
+        return scored_at(sc.positions(out))
 
     gap = [(sc.a, sc.b)]
     got = {name: scored(fill_slerp(sc.seen, gap, root="lerp") if f is None else f(sc.seen, gap))
            for name, f in named.items()}
-    if k is not None and not 1 <= k <= ks[-1]:
-        raise ValueError(f"the told oracles average k of the {ks[-1]} candidates bent; k={k} is not in 1..{ks[-1]}")
-    cands, planted = [], []
+    told = k is not None and bool(sc.fj)
+    ref_planted = sc.planted(sc.pref, threshold) if told else None
+    cands, in_step = [], []
     for i in range(ks[-1]):
         ranked.pick = i
-        out = ranked(sc.seen, gap)
-        cands.append(scored(out))
-        if k is not None and sc.fj:
-            planted.append(sc.planted(sc.positions(out), threshold))
+        pos = sc.positions(ranked(sc.seen, gap))
+        cands.append(scored_at(pos))
+        if told:  # the share of (frame, foot) cells planted or lifted as the reference's are
+            in_step.append((sc.planted(pos, threshold) == ref_planted).mean())
         if i == 0 and len(ranked.found) < ks[-1]:  # the search has run: too few before bending them all
             raise ValueError(f"{sc.trial}, gap {sc.b - sc.a - 1} at frame {sc.a0}: motion matching: the database "
                              f"offers {len(ranked.found)} candidates, and {ks[-1]} were asked for")
@@ -163,11 +165,10 @@ def oracle_options(sc: Scored, named: dict, ranked: Ranked, ks, threshold: float
                              "footfalls": float(np.mean([c["footfalls"] for c in cands])) if sc.fj else None}
     for K in ks:
         got[oracle_name(K)] = cands[int(np.argmin(err[:K]))]
-    if planted:
+    if told:
         off = np.abs(np.array([c["footfalls"] for c in cands]) - ref)
-        in_step = np.array([(q == sc.planted(sc.pref, threshold)).mean() for q in planted])
         for name, order in ((COUNT_STRETCHES, np.argsort(off, kind="stable")),
-                            (PHASE_STRETCHES, np.argsort(-in_step, kind="stable"))):
+                            (PHASE_STRETCHES, np.argsort(-np.array(in_step), kind="stable"))):
             ranked.pick = tuple(int(i) for i in order[:k])
             got[name] = scored(ranked(sc.seen, gap))
     return got
