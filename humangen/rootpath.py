@@ -101,7 +101,8 @@ class RootRidge:
         self.context, self.penalties, self.folds, self.stride, self.seed = int(context), tuple(penalties), folds, \
             stride, seed
         self.fits: dict[int, _Fit] = {}
-        self.choice: list[dict] = []  # per gap: the cross-validated root error (cm) of each penalty and the line's
+        # per gap: the straight line's root error and each penalty's cross-validated one (cm), the chosen penalty
+        self.choice: list[dict] = []
         self.fold_trials: dict[int, list[list[str]]] = {}  # per gap: the trials of each fold
 
     def _samples(self, motions: dict, gap: int):
